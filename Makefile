@@ -1,0 +1,27 @@
+# Two commands on a fresh machine: `make run` (the main job) and `make test`.
+VENV ?= .venv
+PYTHON ?= python3
+STAMP := $(VENV)/.installed
+
+.PHONY: run sim test bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --upgrade pip
+	$(VENV)/bin/pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+run: $(STAMP)  ## full SIL run of the paper's scenario (embedded Zenoh router, separate processes)
+	$(VENV)/bin/scc sil configs/paper.yaml --out runs/paper
+
+sim: $(STAMP)  ## the same scenario in the batch engine
+	$(VENV)/bin/scc sim configs/paper.yaml
+
+test: $(STAMP)
+	$(VENV)/bin/python -m pytest
+
+bench: $(STAMP)
+	$(VENV)/bin/python bench/bench_engine.py
+
+clean:
+	rm -rf $(VENV) runs

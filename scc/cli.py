@@ -1,0 +1,140 @@
+"""The `scc` command: `scc sim` (batch engine), `scc sil` (the SIL system), `scc reproduce`."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .config import ConfigError, Scenario, load_scenario, scenario_to_dict
+
+EXIT_CONFIG = 2
+
+
+def _progress(total: int, label: str):
+    """A tqdm bar on a terminal; nothing when stderr is not a TTY."""
+    if not sys.stderr.isatty() or total < 50_000:
+        return None, lambda: None
+    from tqdm import tqdm
+    bar = tqdm(total=total, desc=label, unit="slot", unit_scale=True, file=sys.stderr)
+
+    def update(done: int, _total: int) -> None:
+        bar.update(done - bar.n)
+    return update, bar.close
+
+
+def write_run(out: Path, sc: Scenario, metrics: dict, traces: dict | None) -> None:
+    """metrics.json, config.yaml (fully resolved) and traces.npz under `out`."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.yaml").write_text(yaml.safe_dump(scenario_to_dict(sc), sort_keys=False))
+    if traces is not None:
+        np.savez_compressed(out / "traces.npz", **traces)
+    tmp = out / "metrics.json.tmp"
+    tmp.write_text(json.dumps(metrics, indent=2) + "\n")
+    tmp.replace(out / "metrics.json")
+
+
+def print_summary(m: dict) -> None:
+    rate = m["sensing_success_rate"]
+    print(f"{m['scenario']}: scheme {m['scheme']}, {m['slots']} slots, seed {m['seed']}")
+    print(f"  scheduling      {m['scheduling_rate']:.4f} schedules / UAV_A / s")
+    print(f"  symbols         {m['symbols_rate']:.2f} symbols / UAV_A / s")
+    print(f"  sensing success {'-' if rate is None else f'{rate:.4f}'}")
+    print(f"  service failure {m['service_failure_rate']:.3e} of UE-slots")
+    print(f"  max E[MSE]      {m['max_expected_mse']:.2f} m^2;  max ILS error "
+          f"{m['max_position_error']:.2f} m;  cap hits {m['blocklength_cap_hits']}")
+
+
+def _load(args) -> Scenario:
+    return load_scenario(args.config, args.set)
+
+
+def cmd_sim(args) -> int:
+    from . import engine
+    sc = _load(args)
+    slots = args.slots if args.slots is not None else sc.slots
+    update, close = _progress(slots, f"sim {sc.name}")
+    try:
+        res = engine.run(sc, slots=slots, seed=args.seed, scheme=args.scheme,
+                         traces=args.out is not None, progress=update)
+    finally:
+        close()
+    m = res.metrics.data
+    if args.out:
+        write_run(Path(args.out), sc, m, res.traces)
+    if args.json:
+        print(json.dumps(m))
+    else:
+        print_summary(m)
+    return 0
+
+
+def cmd_sil(args) -> int:
+    from .sil.launch import run_sil
+    sc = _load(args)
+    m = run_sil(args.config, sc, slots=args.slots, seed=args.seed, realtime=args.realtime,
+                out=args.out, overrides=args.set)
+    if args.json:
+        print(json.dumps(m))
+    else:
+        print_summary(m)
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from .reproduce.runner import main as reproduce_main
+    return reproduce_main(args)
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", help="scenario YAML (e.g. configs/paper.yaml)")
+    p.add_argument("--slots", type=int, default=None, help="number of slots (default: scenario)")
+    p.add_argument("--seed", type=int, default=None, help="run seed (default: scenario)")
+    p.add_argument("--set", action="append", default=[], metavar="dotted.key=value",
+                   help="override a scenario field, e.g. scheme.scaling_factor=0.6")
+    p.add_argument("--out", default=None, metavar="DIR", help="write metrics, traces, config")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="scc", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+    sim = sub.add_parser("sim", help="run a scenario in the batch engine")
+    _common(sim)
+    sim.add_argument("--scheme", choices=["proposed", "continuous", "periodic", "none"],
+                     default=None, help="scheduling scheme (default: scenario)")
+    sim.set_defaults(func=cmd_sim)
+    sil = sub.add_parser("sil", help="run a scenario through the SIL processes")
+    _common(sil)
+    sil.add_argument("--realtime", action="store_true", help="wall-clock slots instead of lockstep")
+    sil.set_defaults(func=cmd_sil)
+    rep = sub.add_parser("reproduce", help="rebuild the figures and tables of Sec. V")
+    rep.add_argument("--out", default="reproduction", metavar="DIR")
+    rep.add_argument("--quick", action="store_true", help="10^4-slot sweeps")
+    rep.add_argument("--workers", type=int, default=None)
+    rep.add_argument("--cluster", default=None, metavar="ADDRESS", help="Dask scheduler address")
+    rep.add_argument("--resume", action="store_true", help="skip finished experiments")
+    rep.set_defaults(func=cmd_reproduce)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    if getattr(args, "slots", None) is not None and args.slots < 1:
+        print(f"scc: error: --slots must be >= 1 (got {args.slots})", file=sys.stderr)
+        return EXIT_CONFIG
+    try:
+        return args.func(args)
+    except ConfigError as err:
+        print(f"scc: error: {err}", file=sys.stderr)
+        return EXIT_CONFIG
+    except KeyboardInterrupt:
+        print("scc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""UAV_A dynamics (eq. 11, 56-68) and the LQR gain.
+
+State ordering (eq. 1): x = [dq_x, dq_y, v_x, v_y, a_x, a_y]. The continuous model (eq. 56-58,
+with the y-axis of eq. 58 written in y, MODEL_NOTES pitfall 2) is discretised by an exact
+zero-order hold with python-control; the closed form it must equal is :func:`zoh_position_gain`
+etc. (eq. 59-61 with the factor 1/2 of MODEL_NOTES pitfall 1).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numba
+import numpy as np
+
+
+def continuous_model(rho: float) -> tuple[np.ndarray, np.ndarray]:
+    """A_c, B_c of eq. (56)-(58): triple integrator per axis with first-order acceleration lag."""
+    a = np.zeros((6, 6))
+    a[0, 2] = a[1, 3] = 1.0          # dq' = v        (56)
+    a[2, 4] = a[3, 5] = 1.0          # v'  = a        (57)
+    a[4, 4] = a[5, 5] = -1.0 / rho   # a'  = (u - a)/rho  (58)
+    b = np.zeros((6, 2))
+    b[4, 0] = b[5, 1] = 1.0 / rho
+    return a, b
+
+
+def discretise(rho: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """A_j, B_j of eq. (11) by exact ZOH discretisation (python-control ``c2d``)."""
+    ac, bc = continuous_model(rho)
+    sysd = control.c2d(control.ss(ac, bc, np.eye(6), np.zeros((6, 2))), dt, method="zoh")
+    return np.asarray(sysd.A), np.asarray(sysd.B)
+
+
+def zoh_position_gain(rho: float, dt: float) -> float:
+    """Position response to a unit commanded acceleration held over one slot (corrected eq. 59/65)."""
+    return dt**2 / 2 - rho * dt + rho**2 * (1 - np.exp(-dt / rho))
+
+
+def process_noise_cov(dt: float, sx2: float, sy2: float) -> np.ndarray:
+    """Q_w of eq. (66)-(68), in the state ordering of eq. (1)."""
+    q = np.zeros((6, 6))
+    for axis, s2 in ((0, sx2), (1, sy2)):
+        p, v, a = axis, axis + 2, axis + 4
+        q[p, p] = dt**3 * s2 / 3
+        q[p, v] = q[v, p] = dt**2 * s2 / 2
+        q[v, v] = dt * s2
+        q[a, a] = s2
+    return q
+
+
+def lqr_gain(a: np.ndarray, b: np.ndarray, q_weights, r_weights) -> np.ndarray:
+    """K_j in the paper's convention u = K x (MODEL_NOTES pitfall 4: dlqr returns u = -K x)."""
+    k, _, _ = control.dlqr(a, b, np.diag(q_weights), np.diag(r_weights))
+    return -np.asarray(k)
+
+
+@dataclass(frozen=True)
+class Plant:
+    """Discrete model of one UAV_A: A, B, K, A^(c) = A + BK (eq. 27), Q_w and its Cholesky factor."""
+
+    a: np.ndarray
+    b: np.ndarray
+    k: np.ndarray
+    a_cl: np.ndarray
+    q_w: np.ndarray
+    q_w_chol: np.ndarray
+    accel_limit: float
+
+    @classmethod
+    def build(cls, rho: float, dt: float, sx2: float, sy2: float, q_weights, r_weights,
+              accel_limit: float) -> "Plant":
+        a, b = discretise(rho, dt)
+        k = lqr_gain(a, b, q_weights, r_weights)
+        q_w = process_noise_cov(dt, sx2, sy2)
+        chol = np.linalg.cholesky(q_w) if np.all(np.diag(q_w) > 0) else np.zeros((6, 6))
+        return cls(a, b, k, a + b @ k, q_w, chol, float(accel_limit))
+
+
+@numba.njit(cache=True)
+def step_truth(a, b, l_w, x, u, z, out):
+    """x_{t+1} = A x_t + B u_t + w_t with w_t = L_w z (eq. 11); u may be zero (no control)."""
+    for r in range(6):
+        s = 0.0
+        for c in range(6):
+            s += a[r, c] * x[c]
+        s += b[r, 0] * u[0] + b[r, 1] * u[1]
+        w = 0.0
+        for c in range(r + 1):
+            w += l_w[r, c] * z[c]
+        out[r] = s + w
+
+
+@numba.njit(cache=True)
+def command(k, x, limit, out):
+    """u = K x (eq. 12-14), clipped to the vehicle limit and rounded to float32 (MAVLink float)."""
+    for r in range(2):
+        s = 0.0
+        for c in range(6):
+            s += k[r, c] * x[c]
+        if s > limit:
+            s = limit
+        elif s < -limit:
+            s = -limit
+        out[r] = np.float64(np.float32(s))

@@ -1,0 +1,99 @@
+"""State sensing of UAV_A (eq. 2-10): TWR ranges, ML position estimate, CRLB, R_eta."""
+from __future__ import annotations
+
+import numba
+import numpy as np
+from scipy.linalg import block_diag
+
+from .geometry import range_jacobian
+
+
+def crlb(hp: np.ndarray, beacons: np.ndarray, h_v: float, sigma_d2: float) -> np.ndarray:
+    """CRLB(q_j) = sigma_d^2 (H_j^T H_j)^-1 with H_j evaluated at the HP (eq. 4, 6).
+
+    UAV_B and UAV_A fly at the same altitude, so the rows are horizontal unit vectors.
+    """
+    h = range_jacobian(hp, h_v, beacons, h_v)
+    return sigma_d2 * np.linalg.inv(h.T @ h)
+
+
+def noise_cov(crlb_q: np.ndarray, sigma_v: float, sigma_a: float) -> np.ndarray:
+    """R_eta,j = blkdiag(R_dq,j, R_v, R_a) (eq. 10), with R_dq,j = CRLB (eq. 7)."""
+    return block_diag(crlb_q, sigma_v**2 * np.eye(2), sigma_a**2 * np.eye(2))
+
+
+@numba.njit(cache=True)
+def measure_ranges(q, beacons, sigma_d, z, out):
+    """d^_i = ||q^3D - b_i^3D|| + n_d (eq. 2), same altitude; rounded to float32 (MAVLink float)."""
+    for i in range(beacons.shape[0]):
+        dx = q[0] - beacons[i, 0]
+        dy = q[1] - beacons[i, 1]
+        out[i] = np.float64(np.float32(np.sqrt(dx * dx + dy * dy) + sigma_d * z[i]))
+
+
+@numba.njit(cache=True)
+def measure_kinematics(x, sigma_v, sigma_a, z, out):
+    """v^ = v + n_v, a^ = a + n_a (eq. 8), float32; out = [v^_x, v^_y, a^_x, a^_y]."""
+    out[0] = np.float64(np.float32(x[2] + sigma_v * z[0]))
+    out[1] = np.float64(np.float32(x[3] + sigma_v * z[1]))
+    out[2] = np.float64(np.float32(x[4] + sigma_a * z[2]))
+    out[3] = np.float64(np.float32(x[5] + sigma_a * z[3]))
+
+
+@numba.njit(cache=True)
+def ils_fix(ranges, anchors, dz, guess, tol, max_iter, out):
+    """Iterative least squares (eq. 19-23) for a 2-D point from ranges to 3-D anchors.
+
+    Anchors are at horizontal positions `anchors` and a height difference `dz` from the point.
+    Starts at `guess`; stops when the step is below `tol` metres or after `max_iter` steps.
+    Returns the number of iterations used. Used for the ML estimate of UAV_A positions (Gaussian
+    ranges: ML = nonlinear LS) and for the UEs' own positioning.
+    """
+    px = guess[0]
+    py = guess[1]
+    n = anchors.shape[0]
+    it = 0
+    while it < max_iter:
+        it += 1
+        g00 = 0.0
+        g01 = 0.0
+        g11 = 0.0
+        r0 = 0.0
+        r1 = 0.0
+        for i in range(n):
+            dx = px - anchors[i, 0]
+            dy = py - anchors[i, 1]
+            d = np.sqrt(dx * dx + dy * dy + dz * dz)
+            hx = dx / d
+            hy = dy / d
+            res = ranges[i] - d
+            g00 += hx * hx
+            g01 += hx * hy
+            g11 += hy * hy
+            r0 += hx * res
+            r1 += hy * res
+        det = g00 * g11 - g01 * g01
+        if det == 0.0:
+            break
+        sx = (g11 * r0 - g01 * r1) / det
+        sy = (g00 * r1 - g01 * r0) / det
+        px += sx
+        py += sy
+        if np.sqrt(sx * sx + sy * sy) < tol:
+            break
+    out[0] = px
+    out[1] = py
+    return it
+
+
+@numba.njit(cache=True)
+def estimate_state(ranges, kin, beacons, hp, tol, max_iter, out):
+    """x^_j = [dq^, v^, a^] (eq. 7, 9): ML position from the measured ranges, minus the HP."""
+    q = np.empty(2)
+    ils_fix(ranges, beacons, 0.0, hp, tol, max_iter, q)
+    out[0] = q[0] - hp[0]
+    out[1] = q[1] - hp[1]
+    out[2] = kin[0]
+    out[3] = kin[1]
+    out[4] = kin[2]
+    out[5] = kin[3]

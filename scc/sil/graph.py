@@ -1,0 +1,207 @@
+"""The SIL process graph: which processes run, with which command lines.
+
+:func:`process_graph` is the single source of the command lines. The local
+launcher (``scc sil``) starts its services with :class:`~scc.sil.supervisor.Supervisor`
+after :func:`with_executable`; ``docker-compose.yml`` is generated from the same
+function by::
+
+    python -m scc.sil.graph --compose configs/paper.yaml > docker-compose.yml
+
+so that the two never drift (``tests/test_compose.py`` checks it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+
+from link_emulator.router import READY_PREFIX
+from scc.sil.supervisor import Service
+
+PYTHON = "python"
+"""``argv[0]`` of every service in the graph (the launcher substitutes ``sys.executable``)."""
+
+ROUTER = "router"
+LINK_EMULATOR = "link-emulator"
+EVALUATOR = "evaluator"
+CC = "cc"
+"""Service names; vehicles are ``uav-{j}`` (see :func:`uav_service_name`)."""
+
+COMPOSE_IMAGE = "scc-uav-positioning:latest"
+ZENOHD_IMAGE = "eclipse/zenoh:1.10.2"
+ZENOHD_COMMAND = ("--listen", "tcp/0.0.0.0:7447", "--no-multicast-scouting")
+COMPOSE_ROUTER = "tcp/router:7447"
+COMPOSE_SEED = 1
+
+
+def uav_service_name(uav_ids: Sequence[int]) -> str:
+    """``uav-3`` for one vehicle, ``uav-1_2_3`` for a process hosting several."""
+    return "uav-" + "_".join(str(j) for j in uav_ids)
+
+
+def _check_ids(uav_ids: Sequence[int]) -> list[int]:
+    ids = list(uav_ids)
+    if not ids:
+        raise ValueError("the graph needs at least one UAV_A")
+    for j in ids:
+        if isinstance(j, bool) or not isinstance(j, int) or j < 1:
+            raise ValueError(f"UAV_A ids are integers >= 1, got {j!r}")
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"duplicate UAV_A ids in {ids}")
+    return ids
+
+
+def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, out_dir: str,
+                  realtime: bool, slots: int | None, *, with_router: bool = True,
+                  vehicles_per_process: int = 1) -> list[Service]:
+    """The SIL services in start order.
+
+    Order: ``router`` (only with ``with_router``, i.e. for the local launcher;
+    it listens on ``router``), ``link-emulator``, one ``uav-{j}`` per UAV_A
+    (or per group of ``vehicles_per_process`` consecutive ids), ``evaluator``,
+    ``cc``. ``cc`` is the main service: the run is over when it exits.
+
+    Args:
+        config_path: scenario YAML, as the processes will see the path.
+        uav_ids: 1-based UAV_A indices to simulate.
+        seed: seed of all random streams of the run.
+        router: Zenoh locator every process connects to.
+        out_dir: run output directory (evaluator and CC write there).
+        realtime: pace slots by the wall clock instead of lockstep.
+        slots: number of slots (``None``: the scenario's).
+        with_router: prepend the embedded router service.
+        vehicles_per_process: how many UAV_A one ``uav_sim`` process hosts.
+    """
+    ids = _check_ids(uav_ids)
+    if slots is not None and (isinstance(slots, bool) or not isinstance(slots, int) or slots < 1):
+        raise ValueError(f"slots must be a positive integer or None, got {slots!r}")
+    if vehicles_per_process < 1:
+        raise ValueError("vehicles_per_process must be >= 1")
+    common = ("--config", config_path, "--connect", router, "--seed", str(seed))
+    slot_args = () if slots is None else ("--slots", str(slots))
+    rt_args = ("--realtime",) if realtime else ()
+
+    services: list[Service] = []
+    if with_router:
+        services.append(Service(ROUTER, (PYTHON, "-m", "link_emulator.router", "--listen", router),
+                                ready_line=READY_PREFIX, persistent=True))
+    services.append(Service(LINK_EMULATOR, (PYTHON, "-m", "link_emulator", *common, *slot_args, *rt_args)))
+    for start in range(0, len(ids), vehicles_per_process):
+        group = ids[start:start + vehicles_per_process]
+        uav_arg = ",".join(str(j) for j in group)
+        services.append(Service(
+            uav_service_name(group),
+            (PYTHON, "-m", "uav_sim", "--config", config_path, "--uav", uav_arg, "--connect", router,
+             "--seed", str(seed), *rt_args)))
+    services.append(Service(EVALUATOR, (PYTHON, "-m", "ue_sim", *common, "--out", out_dir)))
+    services.append(Service(CC, (PYTHON, "-m", "cc", *common, "--out", out_dir, *slot_args, *rt_args)))
+    return services
+
+
+def with_executable(services: Sequence[Service], executable: str = sys.executable) -> list[Service]:
+    """``services`` with a leading ``python`` in argv replaced by ``executable``."""
+    return [replace(s, argv=(executable, *s.argv[1:])) if s.argv[0] == PYTHON else s for s in services]
+
+
+# --- docker-compose ---------------------------------------------------------
+def _flow(items: Sequence[str]) -> str:
+    """A YAML flow sequence of strings (JSON is valid YAML)."""
+    return json.dumps(list(items))
+
+
+def compose_text(config_path: str, uav_ids: list[int], seed: int = COMPOSE_SEED,
+                 router: str = COMPOSE_ROUTER, out_dir: str | None = None, realtime: bool = False,
+                 slots: int | None = None, *, command_line: str | None = None) -> str:
+    """The ``docker-compose.yml`` text for this graph (router = the ``zenohd`` image)."""
+    out = out_dir if out_dir is not None else f"/runs/{Path(config_path).stem}"
+    services = process_graph(config_path, uav_ids, seed, router, out, realtime, slots, with_router=False)
+    generator = command_line or f"python -m scc.sil.graph --compose {config_path}"
+    lines = [
+        f"# Generated by `{generator} > docker-compose.yml`.",
+        "# Do not edit by hand: tests/test_compose.py checks that it matches scc/sil/graph.py.",
+        "# Run: docker-compose up --build --abort-on-container-exit --exit-code-from cc",
+        'version: "3.8"',
+        "",
+        "services:",
+        f"  {ROUTER}:",
+        f"    image: {ZENOHD_IMAGE}",
+        f"    command: {_flow(ZENOHD_COMMAND)}",
+        "    restart: \"no\"",
+    ]
+    earlier: list[str] = []
+    for svc in services:
+        deps = [ROUTER] + (earlier if svc.name == CC else [])
+        lines += [
+            "",
+            f"  {svc.name}:",
+            "    build: .",
+            f"    image: {COMPOSE_IMAGE}",
+            f"    command: {_flow(svc.argv)}",
+            "    environment:",
+            '      PYTHONUNBUFFERED: "1"',
+            "    volumes:",
+            "      - ./runs:/runs",
+            "    depends_on:",
+            *(f"      - {d}" for d in deps),
+            "    restart: \"no\"",
+        ]
+        earlier.append(svc.name)
+    return "\n".join(lines) + "\n"
+
+
+def _uav_count(config_path: str, uavs: int | None) -> int:
+    if uavs is not None:
+        return uavs
+    try:
+        from scc.config import load_scenario
+    except ImportError as exc:  # pragma: no cover - the config module is part of the package
+        raise SystemExit(f"scc.sil.graph: cannot read {config_path} ({exc}); pass --uavs N") from None
+    try:
+        return load_scenario(config_path).n_uav
+    except Exception as exc:  # noqa: BLE001 - any config problem: ask for an explicit count
+        raise SystemExit(f"scc.sil.graph: cannot read the UAV_A count from {config_path} ({exc}); "
+                         f"pass --uavs N") from None
+
+
+def main(argv: list[str] | None = None) -> int:
+    """CLI: print the compose file (``--compose CFG``) or the local argv list."""
+    parser = argparse.ArgumentParser(prog="python -m scc.sil.graph",
+                                     description="Print the SIL process graph.")
+    parser.add_argument("--compose", metavar="CONFIG", help="print docker-compose.yml for CONFIG")
+    parser.add_argument("--config", metavar="CONFIG", help="print the local command lines for CONFIG")
+    parser.add_argument("--uavs", type=int, help="number of UAV_A (default: from the config)")
+    parser.add_argument("--seed", type=int, default=COMPOSE_SEED)
+    parser.add_argument("--router", help=f"Zenoh locator (default {COMPOSE_ROUTER} for --compose, "
+                                         "tcp/127.0.0.1:7447 otherwise)")
+    parser.add_argument("--out", help="output directory (default /runs/<config stem> for --compose)")
+    parser.add_argument("--slots", type=int)
+    parser.add_argument("--realtime", action="store_true")
+    args = parser.parse_args(argv)
+    if (args.compose is None) == (args.config is None):
+        parser.error("give exactly one of --compose CONFIG or --config CONFIG")
+    if args.uavs is not None and args.uavs < 1:
+        parser.error("--uavs must be >= 1")
+
+    if args.compose is not None:
+        n = _uav_count(args.compose, args.uavs)
+        extra = "" if args.uavs is None else f" --uavs {args.uavs}"
+        sys.stdout.write(compose_text(
+            args.compose, list(range(1, n + 1)), args.seed, args.router or COMPOSE_ROUTER, args.out,
+            args.realtime, args.slots,
+            command_line=None if not extra else f"python -m scc.sil.graph --compose {args.compose}{extra}"))
+        return 0
+
+    n = _uav_count(args.config, args.uavs)
+    out = args.out or f"runs/{Path(args.config).stem}"
+    for svc in process_graph(args.config, list(range(1, n + 1)), args.seed,
+                             args.router or "tcp/127.0.0.1:7447", out, args.realtime, args.slots):
+        sys.stdout.write(f"{svc.name}: {' '.join(svc.argv)}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

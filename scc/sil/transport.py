@@ -1,0 +1,275 @@
+"""Zenoh session helpers shared by every SIL process.
+
+All SIL processes are Zenoh *clients* of one router (``python -m
+link_emulator.router`` locally, ``zenohd`` in docker-compose). Sessions opened
+here never scout (multicast scouting and gossip are off), never listen, and
+connect only to the endpoints they are given, so a local run stays on loopback.
+
+Ordering. The lockstep design relies on samples published by one session
+arriving at a subscribing session in publication order, across keys. Zenoh
+keeps that order on the wire (one reliable link, one priority, blocking
+congestion control), but zenoh-python by default runs each subscriber's
+callback on its own Python thread, which re-orders samples *between*
+subscribers. :class:`Bus` therefore runs callbacks directly on the Zenoh
+receive thread: callbacks must be short (push to a queue) and must not block.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import re
+import threading
+import time
+import uuid
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any, Callable
+
+import zenoh
+
+from scc.sil.keys import Keys
+
+_LOG = logging.getLogger(__name__)
+
+Payload = bytes | bytearray | memoryview | str
+"""What :meth:`Bus.put` accepts; ``str`` is sent UTF-8 encoded."""
+
+Callback = Callable[[str, bytes], Any]
+"""Subscriber callback: ``callback(key, payload)``."""
+
+Message = tuple[str, bytes]
+"""One received sample as ``(key, payload)``."""
+
+DEFAULT_CONNECT_TIMEOUT_S = 10.0
+"""How long :func:`open_session` keeps retrying a router that is not up yet."""
+
+
+@dataclass(frozen=True)
+class ZenohEndpoint:
+    """Where and how a SIL process attaches to the Zenoh network.
+
+    Attributes:
+        connect: Zenoh locators to connect to, e.g. ``("tcp/127.0.0.1:7447",)``.
+        mode: Zenoh session mode, ``"client"`` for every SIL process.
+    """
+
+    connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    mode: str = "client"
+
+    def __post_init__(self) -> None:
+        if isinstance(self.connect, str):
+            raise TypeError("ZenohEndpoint.connect must be a tuple of locators, not a str")
+        if not self.connect:
+            raise ValueError("ZenohEndpoint.connect must name at least one locator")
+        for loc in self.connect:
+            if "/" not in loc or loc.startswith("/"):
+                raise ValueError(f"invalid Zenoh locator {loc!r} (expected e.g. tcp/127.0.0.1:7447)")
+        if self.mode not in ("client", "peer"):
+            raise ValueError(f"mode must be 'client' or 'peer', got {self.mode!r}")
+
+    @classmethod
+    def parse(cls, text: str, mode: str = "client") -> ZenohEndpoint:
+        """Build an endpoint from a ``--connect`` argument (comma-separated locators)."""
+        locs = tuple(part.strip() for part in text.split(",") if part.strip())
+        return cls(connect=locs, mode=mode)
+
+    def describe(self) -> str:
+        """The locators as one comma-separated string (for messages)."""
+        return ",".join(self.connect)
+
+
+def zenoh_reason(exc: BaseException) -> str:
+    """A Zenoh error message without the trailing Rust source location."""
+    return re.sub(r"\s*at \S+\.rs:\d+\.?", "", str(exc)).strip() or type(exc).__name__
+
+
+def _base_config(mode: str) -> zenoh.Config:
+    """A config in ``mode`` with every form of discovery switched off."""
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", json.dumps(mode))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("scouting/gossip/enabled", "false")
+    return cfg
+
+
+def client_config(endpoint: ZenohEndpoint, timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S) -> zenoh.Config:
+    """The Zenoh configuration :func:`open_session` uses for ``endpoint``.
+
+    ``timeout_s`` bounds how long opening retries to reach a router that is not
+    listening yet (0 tries exactly once).
+    """
+    cfg = _base_config(endpoint.mode)
+    cfg.insert_json5("connect/endpoints", json.dumps(list(endpoint.connect)))
+    cfg.insert_json5("connect/timeout_ms", str(max(0, int(timeout_s * 1000))))
+    cfg.insert_json5("listen/endpoints", "[]")
+    return cfg
+
+
+def router_config(listen: tuple[str, ...]) -> zenoh.Config:
+    """The Zenoh configuration of the embedded router listening on ``listen``."""
+    if not listen:
+        raise ValueError("a router needs at least one listen endpoint")
+    cfg = _base_config("router")
+    cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    cfg.insert_json5("connect/endpoints", "[]")
+    return cfg
+
+
+def open_session(endpoint: ZenohEndpoint = ZenohEndpoint(),
+                 timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S) -> zenoh.Session:
+    """Open a Zenoh session attached only to ``endpoint.connect``.
+
+    Raises:
+        ConnectionError: if no router answered within ``timeout_s``.
+    """
+    try:
+        return zenoh.open(client_config(endpoint, timeout_s))
+    except zenoh.ZError as exc:
+        raise ConnectionError(f"no Zenoh router at {endpoint.describe()}: {zenoh_reason(exc)}") from exc
+
+
+class Bus:
+    """Publish/subscribe on one Zenoh session, with plain ``(key, bytes)`` messages.
+
+    Puts are reliable and block rather than drop when the transmit queue is
+    full. Subscriber callbacks run on the Zenoh receive thread in arrival order
+    (see the module docstring). Use as a context manager or call :meth:`close`.
+    """
+
+    def __init__(self, session: zenoh.Session, *, owns_session: bool = True) -> None:
+        """Wrap ``session``; :meth:`close` closes it when ``owns_session``."""
+        self._session = session
+        self._owns_session = owns_session
+        self._subscribers: list[zenoh.Subscriber] = []
+        self._lock = threading.Lock()
+        self._closed = False
+
+    @classmethod
+    def connect(cls, endpoint: ZenohEndpoint = ZenohEndpoint(),
+                timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S) -> Bus:
+        """Open a session with :func:`open_session` and wrap it."""
+        return cls(open_session(endpoint, timeout_s))
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The underlying Zenoh session."""
+        return self._session
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` has been called."""
+        return self._closed
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("Bus is closed")
+
+    def put(self, key: str, payload: Payload) -> None:
+        """Publish ``payload`` (bytes, or str sent as UTF-8) on ``key``."""
+        self._check_open()
+        data = payload.encode("utf-8") if isinstance(payload, str) else bytes(payload)
+        self._session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK)
+
+    def put_json(self, key: str, obj: Any) -> None:
+        """Publish ``obj`` as compact UTF-8 JSON on ``key``."""
+        self.put(key, json.dumps(obj, separators=(",", ":"), allow_nan=False))
+
+    def subscribe(self, key: str, callback: Callback) -> zenoh.Subscriber:
+        """Call ``callback(key, payload)`` for every sample matching ``key``.
+
+        ``key`` may be a wildcard expression; the callback receives the concrete
+        key of each sample. Exceptions raised by the callback are logged and
+        swallowed so that they cannot stall the receive thread.
+        """
+        self._check_open()
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                callback(str(sample.key_expr), sample.payload.to_bytes())
+            except Exception:  # noqa: BLE001 - must not propagate into Zenoh
+                _LOG.exception("subscriber callback for %s failed", key)
+
+        handler = zenoh.handlers.Callback(on_sample, indirect=False)
+        sub = self._session.declare_subscriber(key, handler)
+        with self._lock:
+            self._subscribers.append(sub)
+        return sub
+
+    def subscribe_queue(self, key: str, q: queue.Queue[Message] | None = None) -> queue.Queue[Message]:
+        """Queue every sample matching ``key`` as ``(key, payload)``.
+
+        Passing the same ``q`` for several keys merges them into one queue in
+        arrival order (FIFO across keys from one publishing session).
+        """
+        target: queue.Queue[Message] = queue.Queue() if q is None else q
+        self.subscribe(key, lambda k, p: target.put((k, p)))
+        return target
+
+    def close(self) -> None:
+        """Undeclare all subscribers and close the session; idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            subs, self._subscribers = self._subscribers, []
+        for sub in subs:
+            try:
+                sub.undeclare()
+            except zenoh.ZError:
+                pass
+        if self._owns_session:
+            self._session.close()
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+
+def _open_for_probe(endpoint: ZenohEndpoint, deadline: float) -> zenoh.Session:
+    remaining = max(0.0, deadline - time.monotonic())
+    return zenoh.open(client_config(endpoint, min(remaining, 1.0)))
+
+
+def wait_for_router(endpoint: ZenohEndpoint = ZenohEndpoint(), timeout_s: float = 10.0,
+                    keys: Keys = Keys()) -> None:
+    """Return once a router at ``endpoint`` accepts sessions and forwards samples.
+
+    Opens two sessions (a session delivers its own puts to its own subscribers
+    locally, so one would prove nothing), subscribes to a fresh probe key on
+    one and puts on it from the other until the sample comes through.
+
+    Raises:
+        ConnectionError: ``"no Zenoh router at <locators>: <reason>"`` if that
+            did not succeed within ``timeout_s``.
+    """
+    deadline = time.monotonic() + timeout_s
+    probe = keys.probe(uuid.uuid4().hex)
+    last_error = "timed out"
+    while time.monotonic() < deadline:
+        try:
+            listener = Bus(_open_for_probe(endpoint, deadline))
+        except zenoh.ZError as exc:
+            last_error = zenoh_reason(exc)
+            time.sleep(min(0.05, max(0.0, deadline - time.monotonic())))
+            continue
+        with listener:
+            got = listener.subscribe_queue(probe)
+            try:
+                talker = Bus(_open_for_probe(endpoint, deadline))
+            except zenoh.ZError as exc:
+                last_error = zenoh_reason(exc)
+                continue
+            with talker:
+                while time.monotonic() < deadline:
+                    talker.put(probe, b"probe")
+                    try:
+                        got.get(timeout=min(0.1, max(0.001, deadline - time.monotonic())))
+                        return
+                    except queue.Empty:
+                        last_error = "sessions opened but the probe sample was not forwarded"
+    raise ConnectionError(f"no Zenoh router at {endpoint.describe()}: {last_error}")

@@ -1,0 +1,106 @@
+"""Stability prediction (eq. 24-30) and the prediction bookkeeping of eq. (13), (15).
+
+The CC keeps, per UAV_A, the prediction x_bar_t = (A^(c))^dt x^_{t-dt} (eq. 13) and the
+covariance E_t of the prediction error e_t = x_t - x_bar_t. From eq. (25), e_t = C^(dt) eta +
+sum_k A^k w with C^(dt) = -A^dt (the bracket of eq. 28 telescopes), so
+
+    E_t = A^dt R_eta A^dt^T + sum_{k<dt} A^k Q_w A^k^T,   E_{t+1} = A E_t A^T + Q_w (open loop),
+
+and after a successful sensing E = R_eta (dt = 0). The second moments of eq. (29) are then
+
+    Q^(o)_{x,t+1} = m m^T + A E_t A^T + Q_w,
+    Q^(c)_{x,t+1} = m m^T + A^(c) E_t A^(c)T + (BK) R_eta (BK)^T + Q_w,     m = A^(c) x_bar_t,
+
+which tests check term by term against the sums of eq. (29). Note (MODEL_NOTES pitfall 5) that
+they include the predicted-mean term, so scheduling depends on the estimate, not only on dt.
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def _sandwich_into(m, e, tmp, out):
+    """out = M E M^T (6x6). Zero entries of M are skipped: the sums keep their order, so the
+    result is the dense product's, bit for bit, at a third of the cost for A and A^(c)."""
+    for r in range(6):
+        for c in range(6):
+            tmp[r, c] = 0.0
+        for k in range(6):
+            mk = m[r, k]
+            if mk != 0.0:
+                for c in range(6):
+                    tmp[r, c] += mk * e[k, c]
+    for c in range(6):
+        for r in range(6):
+            out[r, c] = 0.0
+        for k in range(6):
+            mk = m[c, k]
+            if mk != 0.0:
+                for r in range(6):
+                    out[r, c] += tmp[r, k] * mk
+
+
+@numba.njit(cache=True)
+def _sandwich_pos(m, e):
+    """(M E M^T)[:2, :2] as (p00, p01, p10, p11) without forming the full product."""
+    y00 = 0.0
+    y01 = 0.0
+    y10 = 0.0
+    y11 = 0.0
+    for k in range(6):
+        ek0 = 0.0
+        ek1 = 0.0
+        for l in range(6):
+            ek0 += e[k, l] * m[0, l]
+            ek1 += e[k, l] * m[1, l]
+        y00 += m[0, k] * ek0
+        y01 += m[0, k] * ek1
+        y10 += m[1, k] * ek0
+        y11 += m[1, k] * ek1
+    return y00, y01, y10, y11
+
+
+@numba.njit(cache=True)
+def predicted_position_moments(a, a_pred, f_cl, q_w, xbar, e, qc, qo):
+    """Q^(c)_dq, Q^(o)_dq at t+1 (eq. 29, 30): the 2x2 position blocks of both second moments.
+
+    `a_pred` is A^(c) (or A for the system without control), `f_cl` = (BK) R_eta (BK)^T.
+    """
+    m0 = 0.0
+    m1 = 0.0
+    for k in range(6):
+        m0 += a_pred[0, k] * xbar[k]
+        m1 += a_pred[1, k] * xbar[k]
+    so = _sandwich_pos(a, e)
+    sc = _sandwich_pos(a_pred, e)
+    mm = (m0 * m0, m0 * m1, m1 * m0, m1 * m1)
+    for i in range(4):
+        r = i // 2
+        c = i % 2
+        qo[r, c] = mm[i] + so[i] + q_w[r, c]
+        qc[r, c] = mm[i] + sc[i] + f_cl[r, c] + q_w[r, c]
+
+
+@numba.njit(cache=True)
+def advance(a, a_pred, q_w, r_eta, closed_loop, xhat, xbar, e, scratch):
+    """One slot of eq. (13) and (15), in place.
+
+    Closed loop (successful sensing): x_bar <- A^(c) x^, E <- A R_eta A^T + Q_w (dt_c <- 1).
+    Open loop: x_bar <- A^(c) x_bar, E <- A E A^T + Q_w (dt_c <- dt_c + 1).
+    `scratch` is caller-owned work space of shape (3, 6, 6).
+    """
+    src = xhat if closed_loop else xbar
+    nxt = scratch[2, 0]
+    for r in range(6):
+        s = 0.0
+        for k in range(6):
+            s += a_pred[r, k] * src[k]
+        nxt[r] = s
+    xbar[:] = nxt
+    base = r_eta if closed_loop else e
+    _sandwich_into(a, base, scratch[0], scratch[1])
+    for r in range(6):
+        for c in range(6):
+            e[r, c] = scratch[1, r, c] + q_w[r, c]

@@ -1,0 +1,94 @@
+"""Named, seeded random streams: one per physical source, shared by the batch engine and the SIL.
+
+A stream's seed is derived from the run seed and its name only (numpy SeedSequence), and every
+stream is consumed by a fixed number of values per slot whatever happens in the slot, so a
+process that owns one stream (a vehicle, the link emulator, the evaluator) draws exactly the
+numbers the batch engine draws for the same slot.
+"""
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+CHUNK_SLOTS = 4096
+
+
+def stream_seed(run_seed: int, name: str) -> np.random.SeedSequence:
+    return np.random.SeedSequence(entropy=int(run_seed), spawn_key=(zlib.crc32(name.encode()),))
+
+
+@dataclass
+class Stream:
+    """`width` values per slot of one distribution ('normal', 'exponential' or 'uniform')."""
+
+    run_seed: int
+    name: str
+    kind: str
+    width: int
+    _gen: np.random.Generator = field(init=False, repr=False)
+    _buf: np.ndarray = field(init=False, repr=False)
+    _pos: int = field(init=False, default=0)
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("normal", "exponential", "uniform"):
+            raise ValueError(f"stream {self.name}: unknown kind {self.kind!r}")
+        self._gen = np.random.Generator(np.random.PCG64(stream_seed(self.run_seed, self.name)))
+        self._buf = np.empty((0, self.width))
+
+    def _draw(self, n: int) -> np.ndarray:
+        size = (n, self.width)
+        if self.kind == "normal":
+            return self._gen.standard_normal(size)
+        if self.kind == "exponential":
+            return self._gen.standard_exponential(size)
+        return self._gen.random(size)
+
+    def take(self, n_slots: int) -> np.ndarray:
+        """The values of the next `n_slots` slots, shape (n_slots, width)."""
+        out = np.empty((n_slots, self.width))
+        done = 0
+        while done < n_slots:
+            if self._pos == len(self._buf):
+                self._buf = self._draw(CHUNK_SLOTS)
+                self._pos = 0
+            k = min(n_slots - done, len(self._buf) - self._pos)
+            out[done:done + k] = self._buf[self._pos:self._pos + k]
+            self._pos += k
+            done += k
+        return out
+
+    def next(self) -> np.ndarray:
+        """The values of the next slot, shape (width,)."""
+        return self.take(1)[0]
+
+
+def process_noise(seed: int, uav: int) -> Stream:
+    """w_j,t = L_w z (eq. 11): 6 standard normals per slot (uav is 1-based)."""
+    return Stream(seed, f"process_noise/uav{uav}", "normal", 6)
+
+
+def sensor_noise(seed: int, uav: int) -> Stream:
+    """3 range errors (eq. 2), 2 velocity and 2 acceleration errors (eq. 8) per slot."""
+    return Stream(seed, f"sensor_noise/uav{uav}", "normal", 7)
+
+
+def fading(seed: int, beacon: int) -> Stream:
+    """Rayleigh |h|^2 ~ Exp(1) of the UAV_B -> BS link, one per slot (beacon is 1-based)."""
+    return Stream(seed, f"fading/beacon{beacon}", "exponential", 1)
+
+
+def transmission(seed: int, uav: int) -> Stream:
+    """One uniform per sensing link k = 0..2 of a UAV_A per slot: delivered iff u < P^(s)."""
+    return Stream(seed, f"transmission/uav{uav}", "uniform", 3)
+
+
+def ue_ranging(seed: int, ue: int, n_serving: int) -> Stream:
+    """The UE's TWR range errors to its serving UAV_A (eq. 16), one per serving UAV_A per slot."""
+    return Stream(seed, f"ue_ranging/ue{ue}", "normal", n_serving)
+
+
+def command_loss(seed: int, uav: int) -> Stream:
+    """One uniform per slot for a lossy CC -> UAV_A command link (SIL faults)."""
+    return Stream(seed, f"command_loss/uav{uav}", "uniform", 1)
