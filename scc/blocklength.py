@@ -24,19 +24,19 @@ def per_link_target(success_rate: float, links: int = 3) -> float:
     return success_rate ** (1.0 / links)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def q_function(x):
     """Q(x) = (2 pi)^-1/2 int_x^inf e^{-z^2/2} dz (below eq. 70)."""
     return 0.5 * math.erfc(x / math.sqrt(2.0))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def dispersion(gamma):
     """V = 1 - (1 + gamma)^-2 (below eq. 71)."""
     return 1.0 - 1.0 / ((1.0 + gamma) * (1.0 + gamma))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def success_probability(theta, gamma, data_bits):
     """P^(s)(theta, gamma) = 1 - Q(f(theta, gamma)) (eq. 70, 71)."""
     if theta <= 0.0:
@@ -48,7 +48,7 @@ def success_probability(theta, gamma, data_bits):
     return 1.0 - q_function(f)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def blocklength(q_inv, gamma, data_bits):
     """theta(P, gamma) of eq. (72) for a target success rate P with q_inv = Q^-1(1 - P), P >= 0.5.
 
@@ -63,7 +63,7 @@ def blocklength(q_inv, gamma, data_bits):
     return data_bits * (b + 2.0 * c + math.sqrt(b * b + 4.0 * c * b)) / (2.0 * c * c)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def allocate(q_inv, gamma, data_bits, cap):
     """Integer symbols for one scheduled link (eq. 52) and whether the per-link cap bound.
 

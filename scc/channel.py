@@ -20,7 +20,7 @@ def mean_snr(tx_power_dbm: float, noise_power_dbm: float, beta0_db: float, dista
     return db_to_linear(tx_power_dbm - noise_power_dbm) * mean_power_gain(beta0_db, distance_m, alpha)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def snr(mean_snr_lin, fading_gain):
     """gamma_{i,t} = (P_t/N_0) |h_{i,t}|^2 (eq. 69), |h|^2 = mean gain x Exp(1) Rayleigh draw."""
     return mean_snr_lin * fading_gain

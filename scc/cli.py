@@ -73,10 +73,14 @@ def cmd_sim(args) -> int:
 
 
 def cmd_sil(args) -> int:
-    from .sil.launch import run_sil
+    from .sil.launch import SilError, run_sil
     sc = _load(args)
-    m = run_sil(args.config, sc, slots=args.slots, seed=args.seed, realtime=args.realtime,
-                out=args.out, overrides=args.set)
+    try:
+        m = run_sil(args.config, sc, slots=args.slots, seed=args.seed, realtime=args.realtime,
+                    out=args.out, overrides=args.set)
+    except SilError as err:
+        print(str(err), file=sys.stderr)
+        return 1
     if args.json:
         print(json.dumps(m))
     else:

@@ -77,7 +77,7 @@ class Plant:
         return cls(a, b, k, a + b @ k, q_w, chol, float(accel_limit))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def step_truth(a, b, l_w, x, u, z, out):
     """x_{t+1} = A x_t + B u_t + w_t with w_t = L_w z (eq. 11); u may be zero (no control)."""
     for r in range(6):
@@ -91,7 +91,7 @@ def step_truth(a, b, l_w, x, u, z, out):
         out[r] = s + w
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def command(k, x, limit, out):
     """u = K x (eq. 12-14), clipped to the vehicle limit and rounded to float32 (MAVLink float)."""
     for r in range(2):

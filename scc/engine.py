@@ -2,8 +2,10 @@
 
 It simulates exactly what the SIL does (true state with process noise, measured ranges and
 sensors, ML estimation, Rayleigh draws, blocklength, success draws) from the named streams of
-:mod:`scc.streams`, calling the per-role slot functions of :mod:`scc.slot`. Random numbers are
-drawn per chunk of slots, so memory stays flat in the number of slots when traces are off.
+:mod:`scc.streams`, calling the per-role slot functions of :mod:`scc.slot` (inlined into one compiled loop).
+Random numbers are drawn per chunk of slots straight into preallocated stream-major buffers
+(one contiguous (chunk, width) block per stream), so memory stays flat in the number of slots
+when traces are off.
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ import numpy as np
 
 from . import streams
 from .config import Scenario
+from .channel import snr
 from .dynamics import step_truth
 from .metrics import Metrics, Totals
 from .scheduling import NONE, SCHEME_CODES
@@ -59,11 +62,26 @@ class RunStreams:
             [streams.ue_ranging(seed, m + 1, n_s) for m in range(world.n_ue)],
         )
 
+    def groups(self) -> tuple[list[streams.Stream], ...]:
+        return self.process, self.sensor, self.fading, self.transmission, self.ue
+
     def take(self, n: int):
+        """The next n slots of every stream, slot-major: (n, n_streams, width) per group."""
         def stack(ss):
             return np.ascontiguousarray(np.stack([s.take(n) for s in ss], axis=1))
         return (stack(self.process), stack(self.sensor), stack(self.fading)[:, :, 0],
                 stack(self.transmission), stack(self.ue))
+
+    def buffers(self, chunk: int) -> tuple[np.ndarray, ...]:
+        """Stream-major buffers for `chunk` slots: (n_streams, chunk, width) per group."""
+        return tuple(np.empty((len(g), chunk, g[0].width)) for g in self.groups())
+
+    def fill(self, bufs: tuple[np.ndarray, ...], n: int) -> tuple[np.ndarray, ...]:
+        """Draw the next n slots of every stream into bufs[g][i, :n] (no intermediate copies)."""
+        for group, buf in zip(self.groups(), bufs):
+            for i, stream in enumerate(group):
+                stream.fill(buf[i, :n])
+        return bufs
 
 
 @dataclass
@@ -84,17 +102,22 @@ def _alloc_traces(n: int, w: World) -> dict[str, np.ndarray]:
     }
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def run_chunk(t0, n, scheme, interval, lam2, a, b, a_pred, k_gain, limit, q_w, l_w, r_eta, f_cl,
-              hps, beacons, triples, served_h, served_sigma2, served_count, mean_snr, q_inv,
-              data_bits, cap, forced_loss, serving, ue_h, ue_s, ue_base, ues, ue_guess, h_v,
-              sigma_d, sigma_v, sigma_a, sigma_r, ml_tol, ml_iter, ils_tol, ils_iter, mse_req,
-              wz, sz, fade, tu, uz, blocked, x, xbar, e,
+              hps, beacons, triples, tri_beacons, served_h, served_sigma2, served_count,
+              mean_snr, q_inv, data_bits, cap, forced_loss, serving, ue_h, ue_s, ue_base, ues,
+              ue_guess, h_v, sigma_d, sigma_v, sigma_a, sigma_r, ml_tol, ml_iter, ils_tol,
+              ils_iter, mse_req, wz, sz, fade, tu, uz, blocked, x, xbar, e,
               n_sched, n_succ, symbols, fail_ue, tot, trace, tr_phi, tr_succ, tr_symbols, tr_kappa,
               tr_gamma, tr_x, tr_u, tr_qc, tr_qo, tr_mse, tr_err):
-    """Slots t0 .. t0+n-1. tot = [max_exp_mse, max_err, cap_hits, sum_err2, err_count]."""
+    """Slots t0 .. t0+n-1. tot = [max_exp_mse, max_err, cap_hits, sum_err2, err_count].
+
+    Random draws are stream-major: wz[j, s] is slot s of UAV_A j's process-noise stream, etc.
+    tri_beacons[j] = beacons[triples[j]].
+    """
     n_a = x.shape[0]
     m_ue = ues.shape[0]
+    n_b = fade.shape[0]
     phi = np.zeros(n_a, np.bool_)
     theta = np.zeros((n_a, 3))
     ps = np.zeros((n_a, 3))
@@ -112,10 +135,14 @@ def run_chunk(t0, n, scheme, interval, lam2, a, b, a_pred, k_gain, limit, q_w, l
     u = np.zeros((n_a, 2))
     x_new = np.zeros(6)
     err = np.zeros(m_ue)
+    gains = np.zeros(n_b)
+    z_ue = np.zeros((m_ue, uz.shape[2]))
     for s in range(n):
         t = t0 + s
+        for i in range(n_b):
+            gains[i] = fade[i, s, 0]
         cc_plan(scheme, t, interval, lam2, a, a_pred, q_w, f_cl, xbar, e, served_h, served_sigma2,
-                served_count, triples, mean_snr, fade[s], q_inv, data_bits, cap, serving, ue_h,
+                served_count, triples, mean_snr, gains, q_inv, data_bits, cap, serving, ue_h,
                 ue_s, ue_base, phi, theta, ps, cap_hit, kap, qc, qo, p_cl, exp_mse)
         for m in range(m_ue):
             if exp_mse[m] > mse_req:
@@ -130,12 +157,12 @@ def run_chunk(t0, n, scheme, interval, lam2, a, b, a_pred, k_gain, limit, q_w, l
                     symbols[j] += theta[j, k]
                     if cap_hit[j, k]:
                         tot[2] += 1
-                link_delivery(ps[j], tu[s, j], blocked[s, j], forced_loss, delivered)
+                link_delivery(ps[j], tu[j, s], blocked[s, j], forced_loss, delivered)
                 success[j] = delivered[0] and delivered[1] and delivered[2]
                 if success[j]:
                     n_succ[j] += 1
-                    vehicle_sense(x[j], hps[j], beacons[triples[j]], sigma_d, sigma_v, sigma_a,
-                                  sz[s, j], ranges[j], kin[j])
+                    vehicle_sense(x[j], hps[j], tri_beacons[j], sigma_d, sigma_v, sigma_a,
+                                  sz[j, s], ranges[j], kin[j])
         cc_close(scheme, success, ranges, kin, beacons, triples, hps, ml_tol, ml_iter, k_gain,
                  limit, a, a_pred, q_w, r_eta, xbar, e, xhat, u)
         if trace:
@@ -151,14 +178,18 @@ def run_chunk(t0, n, scheme, interval, lam2, a, b, a_pred, k_gain, limit, q_w, l
                 for c in range(2):
                     tr_qc[s, j, c] = qc[j, c, c]
                     tr_qo[s, j, c] = qo[j, c, c]
-            for i in range(fade.shape[1]):
-                tr_gamma[s, i] = mean_snr[i] * fade[s, i]
+            for i in range(n_b):
+                tr_gamma[s, i] = snr(mean_snr[i], gains[i])
             for m in range(m_ue):
                 tr_mse[s, m] = exp_mse[m]
         for j in range(n_a):
-            step_truth(a, b, l_w, x[j], u[j], wz[s, j], x_new)
-            x[j, :] = x_new
-        ue_errors(x, hps, ues, serving, ue_guess, h_v, sigma_r, uz[s], ils_tol, ils_iter, err)
+            step_truth(a, b, l_w, x[j], u[j], wz[j, s], x_new)
+            for c in range(6):
+                x[j, c] = x_new[c]
+        for m in range(m_ue):
+            for i in range(z_ue.shape[1]):
+                z_ue[m, i] = uz[m, s, i]
+        ue_errors(x, hps, ues, serving, ue_guess, h_v, sigma_r, z_ue, ils_tol, ils_iter, err)
         for m in range(m_ue):
             if err[m] > tot[1]:
                 tot[1] = err[m]
@@ -195,16 +226,19 @@ def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
     fail_ue = np.zeros(w.n_ue, np.int64)
     tot = np.zeros(5)
     all_traces: list[dict[str, np.ndarray]] = []
+    bufs = rs.buffers(max(1, min(chunk, n_total)))
+    tri_beacons = np.ascontiguousarray(w.beacons[w.triples])
+    dummy = _dummy_traces(w)
     done = 0
     while done < n_total:
         n = min(chunk, n_total - done)
-        wz, sz, fade, tu, uz = rs.take(n)
+        wz, sz, fade, tu, uz = rs.fill(bufs, n)
         blocked = w.blocked_mask(done, n)
-        tr = _alloc_traces(n, w) if traces else _dummy_traces(w)
+        tr = _alloc_traces(n, w) if traces else dummy
         run_chunk(done, n, code, sc.scheme.periodic_interval_slots, sc.scheme.scaling_factor**2,
                   p.a, b_truth, a_pred, p.k, p.accel_limit, p.q_w, p.q_w_chol, w.r_eta, w.f_cl,
-                  w.hps, w.beacons, w.triples, w.served_h, w.served_sigma2, w.served_count,
-                  w.mean_snr, w.q_inv, float(sc.radio.data_bits),
+                  w.hps, w.beacons, w.triples, tri_beacons, w.served_h, w.served_sigma2,
+                  w.served_count, w.mean_snr, w.q_inv, float(sc.radio.data_bits),
                   float(sc.radio.max_blocklength_symbols), sc.faults.forced_loss_rate,
                   w.serving, w.ue_h, w.ue_s, w.ue_base, w.ues, w.ue_guess,
                   sc.geometry.altitude_m, np.sqrt(s.range_variance_m2), s.velocity_std_mps,

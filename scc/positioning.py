@@ -37,25 +37,31 @@ def projected_threshold(mse_req: float, sigma_r2: float, trace_p: float) -> floa
     return threshold(mse_req, sigma_r2, trace_p) / trace_p
 
 
-@numba.njit(cache=True)
+# Hot-path helpers are inlined into their callers (no call overhead, no array-view refcounts).
+_INLINE = dict(cache=True, inline="always", error_model="numpy")
+
+
+@numba.njit(**_INLINE)
 def projected_variance(h, q2):
     """h^T Q h: squared projected length of a UAV_A covariance ellipse on the UE direction (eq. 35)."""
     return (h[0] * (q2[0, 0] * h[0] + q2[0, 1] * h[1])
             + h[1] * (q2[1, 0] * h[0] + q2[1, 1] * h[1]))
 
 
-@numba.njit(cache=True)
-def expected_mse(s, base, d_cl, d_ol, p_cl):
-    """E{MSE_m,t+1} over all 2^(N_A^U) sensing events (eq. 37-39).
+@numba.njit(**_INLINE)
+def serving_weight(s, j):
+    """tr(S diag(e_j) S^T) = |S_:,j|^2: how the j-th serving UAV_A's error enters tr Q_dp (eq. 36)."""
+    return s[0, j] * s[0, j] + s[1, j] * s[1, j]
 
-    s: S(p_m) (2 x n); base = sigma_r^2 tr P(p_m); d_cl[j], d_ol[j] = h^T Q^(c|o) h of the j-th
-    serving UAV_A; p_cl[j] = P^(c)_j (eq. 37). Each event g is a bit pattern (bit j set = CL);
-    its MSE is tr(Q_dp) of eq. (35)-(36), its probability eq. (39).
+
+@numba.njit(**_INLINE)
+def event_sum(base, c_cl, c_ol, p_cl):
+    """E{MSE} = sum over the 2^n events g of P_g MSE_g (eq. 37-39).
+
+    Event g is a bit pattern (bit j set = the j-th serving UAV_A is closed loop); its MSE is
+    base + sum_j c_j with c_j = c_cl[j] or c_ol[j] (eq. 35-36), its probability eq. (39).
     """
-    n = d_cl.shape[0]
-    w = np.empty(n)
-    for j in range(n):
-        w[j] = s[0, j] * s[0, j] + s[1, j] * s[1, j]      # tr(S diag(e_j) S^T)
+    n = c_cl.shape[0]
     total = 0.0
     for g in range(1 << n):
         prob = 1.0
@@ -63,18 +69,40 @@ def expected_mse(s, base, d_cl, d_ol, p_cl):
         for j in range(n):
             if (g >> j) & 1:
                 prob *= p_cl[j]
-                mse += w[j] * d_cl[j]
+                mse += c_cl[j]
             else:
                 prob *= 1.0 - p_cl[j]
-                mse += w[j] * d_ol[j]
+                mse += c_ol[j]
         total += prob * mse
     return total
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
+def expected_mse(s, base, d_cl, d_ol, p_cl):
+    """E{MSE_m,t+1} over all 2^(N_A^U) sensing events (eq. 37-39).
+
+    s: S(p_m) (2 x n); base = sigma_r^2 tr P(p_m); d_cl[j], d_ol[j] = h^T Q^(c|o) h of the j-th
+    serving UAV_A; p_cl[j] = P^(c)_j (eq. 37). See :func:`event_sum`.
+    """
+    n = d_cl.shape[0]
+    c = np.empty((2, n))
+    for j in range(n):
+        w = serving_weight(s, j)
+        c[0, j] = w * d_cl[j]
+        c[1, j] = w * d_ol[j]
+    return event_sum(base, c[0], c[1], p_cl)
+
+
+@numba.njit(**_INLINE)
+def range_report(px, py, qx, qy, h_v, sigma_r, z):
+    """r^ = ||p^3D - q^3D|| + n_r (eq. 16, 17): one UE's TWR range to a UAV_A at (qx, qy)."""
+    dx = px - qx
+    dy = py - qy
+    return np.sqrt(dx * dx + dy * dy + h_v * h_v) + sigma_r * z
+
+
+@numba.njit(**_INLINE)
 def ranging(p, q_true, h_v, sigma_r, z, out):
     """r^_m^j = ||p_m^3D - q_j,t^3D|| + n_r (eq. 16, 17) to the serving UAV_A's true positions."""
     for j in range(q_true.shape[0]):
-        dx = p[0] - q_true[j, 0]
-        dy = p[1] - q_true[j, 1]
-        out[j] = np.sqrt(dx * dx + dy * dy + h_v * h_v) + sigma_r * z[j]
+        out[j] = range_report(p[0], p[1], q_true[j, 0], q_true[j, 1], h_v, sigma_r, z[j])

@@ -10,7 +10,7 @@ PROPOSED, CONTINUOUS, PERIODIC, NONE = 0, 1, 2, 3
 SCHEME_CODES = {"proposed": PROPOSED, "continuous": CONTINUOUS, "periodic": PERIODIC, "none": NONE}
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def kappa(h_served, sigma2_served, lam2, qo):
     """kappa_j = max_m { h^T Q^(o)_dq h - lambda^2 sigma^2_dq,m } over the UEs j serves (eq. 50).
 
@@ -24,7 +24,7 @@ def kappa(h_served, sigma2_served, lam2, qo):
     return best
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def scheduled(scheme, kappa_j, slot, interval):
     """phi_j,t (eq. 51) for the proposed scheme; the benchmark rules otherwise.
 

@@ -22,16 +22,24 @@ def noise_cov(crlb_q: np.ndarray, sigma_v: float, sigma_a: float) -> np.ndarray:
     return block_diag(crlb_q, sigma_v**2 * np.eye(2), sigma_a**2 * np.eye(2))
 
 
-@numba.njit(cache=True)
+# Hot-path helpers are inlined into their callers (no call overhead, no array-view refcounts);
+# error_model="numpy" gives IEEE results instead of Python's ZeroDivisionError checks.
+_INLINE = dict(cache=True, inline="always", error_model="numpy")
+
+
+@numba.njit(**_INLINE)
 def measure_ranges(q, beacons, sigma_d, z, out):
-    """d^_i = ||q^3D - b_i^3D|| + n_d (eq. 2), same altitude; rounded to float32 (MAVLink float)."""
+    """d^_i = ||q^3D - b_i^3D|| + n_d (eq. 2), same altitude; rounded to float32 (MAVLink float).
+
+    q is the true horizontal position (an array or a 2-tuple).
+    """
     for i in range(beacons.shape[0]):
         dx = q[0] - beacons[i, 0]
         dy = q[1] - beacons[i, 1]
         out[i] = np.float64(np.float32(np.sqrt(dx * dx + dy * dy) + sigma_d * z[i]))
 
 
-@numba.njit(cache=True)
+@numba.njit(**_INLINE)
 def measure_kinematics(x, sigma_v, sigma_a, z, out):
     """v^ = v + n_v, a^ = a + n_a (eq. 8), float32; out = [v^_x, v^_y, a^_x, a^_y]."""
     out[0] = np.float64(np.float32(x[2] + sigma_v * z[0]))
@@ -40,18 +48,18 @@ def measure_kinematics(x, sigma_v, sigma_a, z, out):
     out[3] = np.float64(np.float32(x[5] + sigma_a * z[3]))
 
 
-@numba.njit(cache=True)
-def ils_fix(ranges, anchors, dz, guess, tol, max_iter, out):
+@numba.njit(**_INLINE)
+def ils_solve(ranges, points, idx, dz, gx, gy, tol, max_iter):
     """Iterative least squares (eq. 19-23) for a 2-D point from ranges to 3-D anchors.
 
-    Anchors are at horizontal positions `anchors` and a height difference `dz` from the point.
-    Starts at `guess`; stops when the step is below `tol` metres or after `max_iter` steps.
-    Returns the number of iterations used. Used for the ML estimate of UAV_A positions (Gaussian
-    ranges: ML = nonlinear LS) and for the UEs' own positioning.
+    Anchor i is at horizontal position points[idx[i]] and a height difference `dz` from the
+    point (no anchor array is gathered). Starts at (gx, gy); stops when the step is below `tol`
+    metres or after `max_iter` steps. Returns (x, y, iterations used). Used for the ML estimate
+    of UAV_A positions (Gaussian ranges: ML = nonlinear LS) and for the UEs' own positioning.
     """
-    px = guess[0]
-    py = guess[1]
-    n = anchors.shape[0]
+    px = gx
+    py = gy
+    n = idx.shape[0]
     it = 0
     while it < max_iter:
         it += 1
@@ -61,8 +69,8 @@ def ils_fix(ranges, anchors, dz, guess, tol, max_iter, out):
         r0 = 0.0
         r1 = 0.0
         for i in range(n):
-            dx = px - anchors[i, 0]
-            dy = py - anchors[i, 1]
+            dx = px - points[idx[i], 0]
+            dy = py - points[idx[i], 1]
             d = np.sqrt(dx * dx + dy * dy + dz * dz)
             hx = dx / d
             hy = dy / d
@@ -81,19 +89,34 @@ def ils_fix(ranges, anchors, dz, guess, tol, max_iter, out):
         py += sy
         if np.sqrt(sx * sx + sy * sy) < tol:
             break
+    return px, py, it
+
+
+@numba.njit(cache=True, error_model="numpy")
+def ils_fix(ranges, anchors, dz, guess, tol, max_iter, out):
+    """:func:`ils_solve` with anchors given as rows of `anchors`; writes the fix to `out` and
+    returns the number of iterations used."""
+    px, py, it = ils_solve(ranges, anchors, np.arange(anchors.shape[0]), dz, guess[0], guess[1],
+                           tol, max_iter)
     out[0] = px
     out[1] = py
     return it
 
 
-@numba.njit(cache=True)
-def estimate_state(ranges, kin, beacons, hp, tol, max_iter, out):
-    """x^_j = [dq^, v^, a^] (eq. 7, 9): ML position from the measured ranges, minus the HP."""
-    q = np.empty(2)
-    ils_fix(ranges, beacons, 0.0, hp, tol, max_iter, q)
-    out[0] = q[0] - hp[0]
-    out[1] = q[1] - hp[1]
+@numba.njit(**_INLINE)
+def estimate_state_at(ranges, kin, beacons, triple, hp, tol, max_iter, out):
+    """x^_j = [dq^, v^, a^] (eq. 7, 9): ML position from the ranges to beacons[triple], minus
+    the HP (the ML iteration starts at the HP)."""
+    qx, qy, _ = ils_solve(ranges, beacons, triple, 0.0, hp[0], hp[1], tol, max_iter)
+    out[0] = qx - hp[0]
+    out[1] = qy - hp[1]
     out[2] = kin[0]
     out[3] = kin[1]
     out[4] = kin[2]
     out[5] = kin[3]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def estimate_state(ranges, kin, beacons, hp, tol, max_iter, out):
+    """x^_j = [dq^, v^, a^] (eq. 7, 9) with the UAV_A's three beacons given as rows of `beacons`."""
+    estimate_state_at(ranges, kin, beacons, np.arange(beacons.shape[0]), hp, tol, max_iter, out)

@@ -18,74 +18,95 @@ import numpy as np
 from .blocklength import allocate, success_probability
 from .channel import snr
 from .dynamics import command
-from .positioning import expected_mse, projected_variance, ranging
+from .positioning import event_sum, projected_variance, range_report, serving_weight
 from .scheduling import NONE, kappa, scheduled
-from .sensing import estimate_state, ils_fix, measure_kinematics, measure_ranges
+from .sensing import estimate_state_at, ils_solve, measure_kinematics, measure_ranges
 from .stability import advance, predicted_position_moments
 
+# The slot functions are compiled on their own (the SIL calls them one slot at a time) and are
+# inlined into the batch engine's loop; cc_plan is a plain call (numba cannot inline a call with
+# more than 30 arguments, which CPython compiles as f(*args)). Each call allocates at most one
+# small scratch array, and every helper below them is inlined.
+_SLOT = dict(cache=True, inline="always", error_model="numpy")
+_CALLED = dict(cache=True, error_model="numpy")
 
-@numba.njit(cache=True)
+
+@numba.njit(**_SLOT)
+def _allocate_links(j, triples, mean_snr, fading_gain, q_inv, data_bits, cap, theta, ps, cap_hit):
+    """Blocklength (eq. 52, 72) and success probability (eq. 70) of the 3 links of scheduled UAV_A
+    j; returns P^(c)_j, the probability that all three deliver (eq. 37)."""
+    p = 1.0
+    for k in range(3):
+        gamma = snr(mean_snr[triples[j, k]], fading_gain[triples[j, k]])
+        th, hit = allocate(q_inv, gamma, data_bits, cap)
+        theta[j, k] = th
+        cap_hit[j, k] = hit
+        ps[j, k] = success_probability(th, gamma, data_bits)
+        p *= ps[j, k]
+    return p
+
+
+@numba.njit(**_SLOT)
+def _ue_expected_mse(m, serving, ue_h, ue_s, ue_base, qc, qo, p_cl, c):
+    """E{MSE_m,t+1} of UE m (eq. 35-39) from its serving UAV_A's Q^(c|o) and P^(c);
+    `c` is (3, N_A^U) scratch for the per-UAV_A terms."""
+    for i in range(serving.shape[1]):
+        j = serving[m, i]
+        w = serving_weight(ue_s[m], i)
+        c[0, i] = w * projected_variance(ue_h[m, i], qc[j])
+        c[1, i] = w * projected_variance(ue_h[m, i], qo[j])
+        c[2, i] = p_cl[j]
+    return event_sum(ue_base[m], c[0], c[1], c[2])
+
+
+@numba.njit(**_CALLED)
 def cc_plan(scheme, slot, interval, lam2, a, a_pred, q_w, f_cl, xbar, e,
             served_h, served_sigma2, served_count, triples, mean_snr, fading_gain,
             q_inv, data_bits, cap, serving, ue_h, ue_s, ue_base,
             phi, theta, ps, cap_hit, kap, qc, qo, p_cl, exp_mse):
     """The CC's decisions for slot `slot` given the channel gains |h_i,t|^2 it estimated."""
-    n_a = xbar.shape[0]
-    for j in range(n_a):
+    for j in range(xbar.shape[0]):
         predicted_position_moments(a, a_pred, f_cl[j], q_w, xbar[j], e[j], qc[j], qo[j])
         n = served_count[j]
         kap[j] = kappa(served_h[j, :n], served_sigma2[j, :n], lam2, qo[j])
         phi[j] = scheduled(scheme, kap[j], slot, interval)
-        p_cl[j] = 1.0 if phi[j] else 0.0
         for k in range(3):
             theta[j, k] = 0.0
             ps[j, k] = 0.0
             cap_hit[j, k] = False
-            if phi[j]:
-                gamma = snr(mean_snr[triples[j, k]], fading_gain[triples[j, k]])
-                th, hit = allocate(q_inv, gamma, data_bits, cap)
-                theta[j, k] = th
-                cap_hit[j, k] = hit
-                ps[j, k] = success_probability(th, gamma, data_bits)
-                p_cl[j] *= ps[j, k]
-    n_s = serving.shape[1]
-    d_cl = np.empty(n_s)
-    d_ol = np.empty(n_s)
-    pc = np.empty(n_s)
+        p_cl[j] = 0.0
+        if phi[j]:
+            p_cl[j] = _allocate_links(j, triples, mean_snr, fading_gain, q_inv, data_bits, cap,
+                                      theta, ps, cap_hit)
+    c = np.empty((3, serving.shape[1]))
     for m in range(serving.shape[0]):
-        for i in range(n_s):
-            j = serving[m, i]
-            d_cl[i] = projected_variance(ue_h[m, i], qc[j])
-            d_ol[i] = projected_variance(ue_h[m, i], qo[j])
-            pc[i] = p_cl[j]
-        exp_mse[m] = expected_mse(ue_s[m], ue_base[m], d_cl, d_ol, pc)
+        exp_mse[m] = _ue_expected_mse(m, serving, ue_h, ue_s, ue_base, qc, qo, p_cl, c)
 
 
-@numba.njit(cache=True)
+@numba.njit(**_SLOT)
 def link_delivery(ps, uniforms, blocked, forced_loss, out):
     """Sensing link k delivers iff u_k < P^(s)_k (1 - forced loss) and the link is not blocked."""
     for k in range(ps.shape[0]):
         out[k] = (not blocked) and uniforms[k] < ps[k] * (1.0 - forced_loss)
 
 
-@numba.njit(cache=True)
+@numba.njit(**_SLOT)
 def vehicle_sense(x, hp, beacons3, sigma_d, sigma_v, sigma_a, z, ranges, kin):
     """The sensing report of one UAV_A at its true state x (eq. 2, 8), float32-rounded."""
-    q = np.empty(2)
-    q[0] = hp[0] + x[0]
-    q[1] = hp[1] + x[1]
+    q = (hp[0] + x[0], hp[1] + x[1])
     measure_ranges(q, beacons3, sigma_d, z[:3], ranges)
     measure_kinematics(x, sigma_v, sigma_a, z[3:7], kin)
 
 
-@numba.njit(cache=True)
+@numba.njit(**_SLOT)
 def cc_close(scheme, success, ranges, kin, beacons, triples, hps, tol, max_iter, k_gain, limit,
              a, a_pred, q_w, r_eta, xbar, e, xhat, u):
     """Estimate (CL) or predict (OL), command u = K x (eq. 14), then advance (eq. 13, 15)."""
     scratch = np.empty((3, 6, 6))
     for j in range(xbar.shape[0]):
         if success[j]:
-            estimate_state(ranges[j], kin[j], beacons[triples[j]], hps[j], tol, max_iter, xhat[j])
+            estimate_state_at(ranges[j], kin[j], beacons, triples[j], hps[j], tol, max_iter,
+                              xhat[j])
             src = xhat[j]
         else:
             src = xbar[j]
@@ -97,23 +118,16 @@ def cc_close(scheme, success, ranges, kin, beacons, triples, hps, tol, max_iter,
         advance(a, a_pred, q_w, r_eta[j], success[j], xhat[j], xbar[j], e[j], scratch)
 
 
-@numba.njit(cache=True)
+@numba.njit(**_SLOT)
 def ue_errors(x, hps, ues, serving, guess, h_v, sigma_r, z, tol, max_iter, err):
     """Realised ILS errors ||p^_m - p_m|| of every UE (eq. 16-23) at true UAV_A states x."""
-    n_s = serving.shape[1]
-    q_true = np.empty((n_s, 2))
-    anchors = np.empty((n_s, 2))
-    r = np.empty(n_s)
-    p_hat = np.empty(2)
+    r = np.empty(serving.shape[1])
     for m in range(ues.shape[0]):
-        for i in range(n_s):
+        for i in range(serving.shape[1]):
             j = serving[m, i]
-            q_true[i, 0] = hps[j, 0] + x[j, 0]
-            q_true[i, 1] = hps[j, 1] + x[j, 1]
-            anchors[i, 0] = hps[j, 0]
-            anchors[i, 1] = hps[j, 1]
-        ranging(ues[m], q_true, h_v, sigma_r, z[m], r)
-        ils_fix(r, anchors, h_v, guess[m], tol, max_iter, p_hat)
-        dx = p_hat[0] - ues[m, 0]
-        dy = p_hat[1] - ues[m, 1]
+            r[i] = range_report(ues[m, 0], ues[m, 1], hps[j, 0] + x[j, 0], hps[j, 1] + x[j, 1],
+                                h_v, sigma_r, z[m, i])
+        px, py, _ = ils_solve(r, hps, serving[m], h_v, guess[m, 0], guess[m, 1], tol, max_iter)
+        dx = px - ues[m, 0]
+        dy = py - ues[m, 1]
         err[m] = np.sqrt(dx * dx + dy * dy)

@@ -20,7 +20,7 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _sandwich_into(m, e, tmp, out):
     """out = M E M^T (6x6). Zero entries of M are skipped: the sums keep their order, so the
     result is the dense product's, bit for bit, at a third of the cost for A and A^(c)."""
@@ -42,7 +42,7 @@ def _sandwich_into(m, e, tmp, out):
                     out[r, c] += tmp[r, k] * mk
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _sandwich_pos(m, e):
     """(M E M^T)[:2, :2] as (p00, p01, p10, p11) without forming the full product."""
     y00 = 0.0
@@ -62,7 +62,7 @@ def _sandwich_pos(m, e):
     return y00, y01, y10, y11
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def predicted_position_moments(a, a_pred, f_cl, q_w, xbar, e, qc, qo):
     """Q^(c)_dq, Q^(o)_dq at t+1 (eq. 29, 30): the 2x2 position blocks of both second moments.
 
@@ -83,7 +83,7 @@ def predicted_position_moments(a, a_pred, f_cl, q_w, xbar, e, qc, qo):
         qc[r, c] = mm[i] + sc[i] + f_cl[r, c] + q_w[r, c]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def advance(a, a_pred, q_w, r_eta, closed_loop, xhat, xbar, e, scratch):
     """One slot of eq. (13) and (15), in place.
 

@@ -37,13 +37,23 @@ class Stream:
         self._gen = np.random.Generator(np.random.PCG64(stream_seed(self.run_seed, self.name)))
         self._buf = np.empty((0, self.width))
 
-    def _draw(self, n: int) -> np.ndarray:
-        size = (n, self.width)
+    def _draw_into(self, out: np.ndarray) -> None:
+        """Fill `out` (C-contiguous float64, shape (n, width)) with the generator's next values.
+
+        The generator's sequence does not depend on how draws are batched, so drawing n slots
+        here gives the same numbers as n single-slot draws.
+        """
         if self.kind == "normal":
-            return self._gen.standard_normal(size)
-        if self.kind == "exponential":
-            return self._gen.standard_exponential(size)
-        return self._gen.random(size)
+            self._gen.standard_normal(out=out)
+        elif self.kind == "exponential":
+            self._gen.standard_exponential(out=out)
+        else:
+            self._gen.random(out=out)
+
+    def _draw(self, n: int) -> np.ndarray:
+        out = np.empty((n, self.width))
+        self._draw_into(out)
+        return out
 
     def take(self, n_slots: int) -> np.ndarray:
         """The values of the next `n_slots` slots, shape (n_slots, width)."""
@@ -57,6 +67,24 @@ class Stream:
             out[done:done + k] = self._buf[self._pos:self._pos + k]
             self._pos += k
             done += k
+        return out
+
+    def fill(self, out: np.ndarray) -> np.ndarray:
+        """Write the values of the next len(out) slots into `out` and return it.
+
+        `out` must be C-contiguous float64 of shape (n_slots, width). The same numbers as
+        take(n_slots), without the intermediate copies: values still buffered from earlier
+        take()/next() calls come first, the rest is drawn straight into `out`.
+        """
+        if out.shape[1:] != (self.width,) or not out.flags.c_contiguous:
+            raise ValueError(f"stream {self.name}: fill needs a C-contiguous (n, {self.width}) array")
+        n = out.shape[0]
+        k = min(n, len(self._buf) - self._pos)
+        if k:
+            out[:k] = self._buf[self._pos:self._pos + k]
+            self._pos += k
+        if k < n:
+            self._draw_into(out[k:])
         return out
 
     def next(self) -> np.ndarray:

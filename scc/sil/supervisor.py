@@ -159,9 +159,12 @@ class Supervisor:
         self._lock = threading.Lock()
 
     # --- starting ----------------------------------------------------------
-    def start(self, services: Iterable[Service], env: Mapping[str, str] | None = None, *,
-              log_dir: Path, ready_timeout_s: float = 30.0) -> None:
+    def start(self, services: Iterable[Service], env: Mapping[str, str] | None = None,
+              log_dir: Path | str | None = None, *, ready_timeout_s: float = 30.0) -> None:
         """Start ``services`` in order, each in its own process group.
+
+        ``log_dir`` (required) receives one ``<name>.log`` per service, holding
+        its stdout and stderr.
 
         ``env`` is added on top of the supervisor's environment (and
         ``PYTHONUNBUFFERED=1``, so that logs are written as they happen).
@@ -174,6 +177,8 @@ class Supervisor:
             NotReady: a ready line did not appear in time.
             OSError: a command could not be executed.
         """
+        if log_dir is None:
+            raise TypeError("Supervisor.start() needs a log_dir")
         log_dir = Path(log_dir)
         log_dir.mkdir(parents=True, exist_ok=True)
         child_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}

@@ -10,8 +10,12 @@ arriving at a subscribing session in publication order, across keys. Zenoh
 keeps that order on the wire (one reliable link, one priority, blocking
 congestion control), but zenoh-python by default runs each subscriber's
 callback on its own Python thread, which re-orders samples *between*
-subscribers. :class:`Bus` therefore runs callbacks directly on the Zenoh
-receive thread: callbacks must be short (push to a queue) and must not block.
+subscribers. :class:`Bus` instead takes every sample on the Zenoh receive
+thread and only appends it to a queue there (never blocking that thread: a
+receive thread blocked in a put stalls the whole router path). Queues from
+:meth:`Bus.subscribe_queue` are filled directly; callbacks from
+:meth:`Bus.subscribe` run on one dispatcher thread per :class:`Bus`, in
+arrival order across all of its subscriptions, and may block or publish.
 """
 
 from __future__ import annotations
@@ -134,9 +138,12 @@ class Bus:
     """Publish/subscribe on one Zenoh session, with plain ``(key, bytes)`` messages.
 
     Puts are reliable and block rather than drop when the transmit queue is
-    full. Subscriber callbacks run on the Zenoh receive thread in arrival order
-    (see the module docstring). Use as a context manager or call :meth:`close`.
+    full. Received samples keep their arrival order across all subscriptions
+    of the bus (see the module docstring). Use as a context manager or call
+    :meth:`close`.
     """
+
+    _STOP = object()
 
     def __init__(self, session: zenoh.Session, *, owns_session: bool = True) -> None:
         """Wrap ``session``; :meth:`close` closes it when ``owns_session``."""
@@ -145,6 +152,8 @@ class Bus:
         self._subscribers: list[zenoh.Subscriber] = []
         self._lock = threading.Lock()
         self._closed = False
+        self._inbox: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._dispatcher: threading.Thread | None = None
 
     @classmethod
     def connect(cls, endpoint: ZenohEndpoint = ZenohEndpoint(),
@@ -176,49 +185,79 @@ class Bus:
         """Publish ``obj`` as compact UTF-8 JSON on ``key``."""
         self.put(key, json.dumps(obj, separators=(",", ":"), allow_nan=False))
 
-    def subscribe(self, key: str, callback: Callback) -> zenoh.Subscriber:
-        """Call ``callback(key, payload)`` for every sample matching ``key``.
-
-        ``key`` may be a wildcard expression; the callback receives the concrete
-        key of each sample. Exceptions raised by the callback are logged and
-        swallowed so that they cannot stall the receive thread.
-        """
+    def _declare(self, key: str, on_message: Callable[[str, bytes], None]) -> zenoh.Subscriber:
+        """Subscribe with ``on_message`` run on the Zenoh receive thread (must not block)."""
         self._check_open()
 
         def on_sample(sample: zenoh.Sample) -> None:
-            try:
-                callback(str(sample.key_expr), sample.payload.to_bytes())
-            except Exception:  # noqa: BLE001 - must not propagate into Zenoh
-                _LOG.exception("subscriber callback for %s failed", key)
+            on_message(str(sample.key_expr), sample.payload.to_bytes())
 
+        # indirect=False: run on the receive thread, so that samples of all the
+        # subscriptions of this session are handled in arrival order.
         handler = zenoh.handlers.Callback(on_sample, indirect=False)
         sub = self._session.declare_subscriber(key, handler)
         with self._lock:
             self._subscribers.append(sub)
         return sub
 
+    def subscribe(self, key: str, callback: Callback) -> zenoh.Subscriber:
+        """Call ``callback(key, payload)`` for every sample matching ``key``.
+
+        ``key`` may be a wildcard expression; the callback receives the concrete
+        key of each sample. Callbacks run one at a time on the bus's dispatcher
+        thread, in arrival order across all subscriptions; they may block and
+        publish. Exceptions they raise are logged and swallowed.
+        """
+        self._check_open()
+        with self._lock:
+            if self._dispatcher is None:
+                self._dispatcher = threading.Thread(target=self._dispatch, name="bus-dispatch", daemon=True)
+                self._dispatcher.start()
+        inbox = self._inbox
+        return self._declare(key, lambda k, p: inbox.put((callback, k, p)))
+
+    def _dispatch(self) -> None:
+        while True:
+            item = self._inbox.get()
+            if item is self._STOP:
+                return
+            callback, key, data = item
+            try:
+                callback(key, data)
+            except Exception:  # noqa: BLE001 - one bad message must not stop the dispatcher
+                _LOG.exception("subscriber callback for %s failed", key)
+
     def subscribe_queue(self, key: str, q: queue.Queue[Message] | None = None) -> queue.Queue[Message]:
         """Queue every sample matching ``key`` as ``(key, payload)``.
 
-        Passing the same ``q`` for several keys merges them into one queue in
-        arrival order (FIFO across keys from one publishing session).
+        The queue is unbounded and filled on the Zenoh receive thread. Passing
+        the same ``q`` for several keys merges them into one queue in arrival
+        order (FIFO across keys from one publishing session).
         """
         target: queue.Queue[Message] = queue.Queue() if q is None else q
-        self.subscribe(key, lambda k, p: target.put((k, p)))
+        self._declare(key, lambda k, p: target.put((k, p)))
         return target
 
-    def close(self) -> None:
-        """Undeclare all subscribers and close the session; idempotent."""
+    def close(self, timeout_s: float = 5.0) -> None:
+        """Undeclare all subscribers, stop the dispatcher, close the session; idempotent.
+
+        Waits at most ``timeout_s`` for a callback that is still running.
+        """
         with self._lock:
             if self._closed:
                 return
             self._closed = True
             subs, self._subscribers = self._subscribers, []
+            dispatcher = self._dispatcher
         for sub in subs:
             try:
                 sub.undeclare()
             except zenoh.ZError:
                 pass
+        if dispatcher is not None:
+            self._inbox.put(self._STOP)
+            if dispatcher is not threading.current_thread():
+                dispatcher.join(timeout_s)
         if self._owns_session:
             self._session.close()
 

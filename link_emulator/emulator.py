@@ -1,0 +1,153 @@
+"""The radio between the vehicles and the CC.
+
+Per slot it draws the Rayleigh fading of every UAV_B -> BS link (publishing the channel state
+the CC estimates), and each sensing report part that crosses beacon link k of UAV_A j is
+delivered with the finite-blocklength success probability (eq. 70-71) of the blocklength the
+CC allocated to it, unless the link is blocked (scenario or run-time fault) or a forced loss
+hits. Command links (CC -> UAV_A) are perfect unless a loss rate is set. Every frame passed or
+dropped is counted, with the reason.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scc import streams
+from scc.blocklength import success_probability
+from scc.channel import snr
+from scc.sil import mavlink_map as mm
+from scc.slot import link_delivery
+from scc.world import World
+
+
+@dataclass
+class RuntimeFaults:
+    """Faults set through the control key: {"block": {"uav": 4, "slots": 5}}, {"forced_loss_rate": x},
+    {"command_loss_rate": x}, {"latency_ms": x}, {"clear": true}."""
+
+    blocked_until: dict[int, int] = field(default_factory=dict)   # uav (1-based) -> last slot
+    forced_loss_rate: float | None = None
+    command_loss_rate: float | None = None
+    latency_ms: float | None = None
+
+
+class LinkModel:
+    """The state of all links for the current slot; transport-free so that it can be tested."""
+
+    def __init__(self, world: World, seed: int) -> None:
+        self.world = world
+        sc = world.scenario
+        self.fading = [streams.fading(seed, i + 1) for i in range(world.n_beacon)]
+        self.transmission = [streams.transmission(seed, j + 1) for j in range(world.n_uav)]
+        self.command_loss = [streams.command_loss(seed, j + 1) for j in range(world.n_uav)]
+        self.data_bits = float(sc.radio.data_bits)
+        self.slot = -1
+        self.gain = np.zeros(world.n_beacon)
+        self.uniforms = np.zeros((world.n_uav, 3))
+        self.expected: dict[tuple[int, int], float] = {}   # (uav 0-based, k) -> theta
+        self.allocated = False
+        self.handled: set[tuple[int, int]] = set()
+        self.faults = RuntimeFaults()
+        self.counts: Counter = Counter()
+        self.parser = mm.FrameParser()
+
+    # ---- slot -----------------------------------------------------------------------------
+    def start_slot(self, t: int) -> list[float]:
+        if t != self.slot + 1:
+            raise ValueError(f"link emulator: slot {t} after {self.slot}")
+        self.slot = t
+        self.gain = np.array([s.next()[0] for s in self.fading])
+        self.uniforms = np.array([s.next() for s in self.transmission])
+        self.expected, self.handled = {}, set()
+        self.allocated = False
+        return [float(g) for g in self.gain]
+
+    def allocate(self, t: int, links: list) -> None:
+        if t != self.slot:
+            self.counts["alloc_wrong_slot"] += 1
+            return
+        for j, k, theta in links:
+            self.expected[(int(j) - 1, int(k))] = float(theta)
+        self.allocated = True
+
+    def complete(self) -> bool:
+        """Every scheduled report part of the slot was delivered or dropped."""
+        return self.allocated and self.handled >= set(self.expected)
+
+    def blocked(self, j: int) -> bool:
+        return self.world.blocked(j, self.slot) or self.faults.blocked_until.get(j + 1, -1) >= self.slot
+
+    def forced_loss(self) -> float:
+        f = self.faults.forced_loss_rate
+        return self.world.scenario.faults.forced_loss_rate if f is None else f
+
+    # ---- frames ---------------------------------------------------------------------------
+    def sensing_part(self, j: int, k: int, blob: bytes) -> bool:
+        """Deliver (True) or drop one sensing-report part of UAV_A j (0-based) on beacon link k."""
+        msgs = self.parser.feed(blob)
+        if not msgs:
+            self.counts["sense_dropped_malformed"] += 1
+            return False
+        slot_ms = getattr(msgs[0], "time_boot_ms", None)
+        if slot_ms is None:
+            slot_ms = getattr(msgs[0], "time_usec", 0) // 1000
+        slot = int(round(slot_ms / (self.world.scenario.dynamics.slot_s * 1000)))
+        if slot < self.slot:
+            self.counts["sense_dropped_late"] += 1
+            return False
+        if (j, k) not in self.expected or (j, k) in self.handled:
+            self.counts["sense_dropped_unscheduled"] += 1
+            return False
+        self.handled.add((j, k))
+        theta = self.expected[(j, k)]
+        b = self.world.triples[j, k]
+        gamma = snr(self.world.mean_snr[b], self.gain[b])
+        ps = np.array([success_probability(theta, gamma, self.data_bits)])
+        out = np.zeros(1, np.bool_)
+        blocked = self.blocked(j)
+        link_delivery(ps, self.uniforms[j, k:k + 1], blocked, self.forced_loss(), out)
+        if out[0]:
+            self.counts["sense_delivered"] += 1
+            return True
+        reason = "blocked" if blocked else ("fading" if self.uniforms[j, k] >= ps[0] else "forced_loss")
+        self.counts[f"sense_dropped_{reason}"] += 1
+        return False
+
+    def command(self, j: int) -> bool:
+        """Deliver (True) or drop one CC -> UAV_A frame blob of UAV_A j (0-based)."""
+        rate = self.faults.command_loss_rate
+        rate = self.world.scenario.faults.command_loss_rate if rate is None else rate
+        if rate > 0 and self.command_loss[j].next()[0] < rate:
+            self.counts["command_dropped_loss"] += 1
+            return False
+        self.counts["command_delivered"] += 1
+        return True
+
+    def control(self, msg: dict) -> None:
+        """Apply a run-time fault command (see RuntimeFaults)."""
+        if msg.get("clear"):
+            self.faults = RuntimeFaults()
+        if "block" in msg:
+            b = msg["block"]
+            uav, slots = int(b["uav"]), int(b.get("slots", 1))
+            if not 1 <= uav <= self.world.n_uav or slots < 1:
+                raise ValueError(f"block: uav must be 1..{self.world.n_uav}, slots >= 1")
+            self.faults.blocked_until[uav] = self.slot + slots
+        for key in ("forced_loss_rate", "command_loss_rate"):
+            if key in msg:
+                v = float(msg[key])
+                if not 0 <= v <= 1:
+                    raise ValueError(f"{key} must be in [0, 1]")
+                setattr(self.faults, key, v)
+        if "latency_ms" in msg:
+            v = float(msg["latency_ms"])
+            if v < 0:
+                raise ValueError("latency_ms must be >= 0")
+            self.faults.latency_ms = v
+        self.counts["control_applied"] += 1
+
+    def latency_s(self) -> float:
+        v = self.faults.latency_ms
+        return (self.world.scenario.faults.added_latency_ms if v is None else v) / 1000.0

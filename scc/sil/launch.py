@@ -1,0 +1,58 @@
+"""`scc sil`: start the embedded Zenoh router, the link emulator, one vehicle process per
+UAV_A, the evaluator and the CC as separate OS processes; wait for the run; stop everything."""
+from __future__ import annotations
+
+import json
+import socket
+import sys
+from pathlib import Path
+
+import yaml
+
+from ..config import Scenario, scenario_to_dict
+from .graph import CC, process_graph, with_executable
+from .supervisor import ChildDied, Supervisor, SupervisorError
+
+
+class SilError(RuntimeError):
+    pass
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int | None = None,
+            realtime: bool = False, out: str | None = None, overrides: list[str] | None = None,
+            timeout_s: float | None = None) -> dict:
+    """Run the SIL and return the CC's metrics (the same keys as `scc sim`)."""
+    out_dir = Path(out or f"runs/sil-{sc.name}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for stale in ("metrics.json", "ue_eval.json", "ue_errors.npy", "cc.tlog"):
+        (out_dir / stale).unlink(missing_ok=True)
+    resolved = out_dir / "config.yaml"                 # every process reads the same config
+    resolved.write_text(yaml.safe_dump(scenario_to_dict(sc), sort_keys=False))
+    router = f"tcp/127.0.0.1:{free_port()}"
+    uav_ids = list(range(1, sc.n_uav + 1))
+    services = with_executable(process_graph(
+        str(resolved), uav_ids, sc.seed if seed is None else seed, router, str(out_dir),
+        realtime, slots, vehicles_per_process=sc.sil.vehicles_per_process))
+    n = slots or sc.slots
+    budget = timeout_s or (120 + n * (sc.dynamics.slot_s * 1.5 if realtime else 2.0))
+    sup = Supervisor()
+    try:
+        sup.start(services, log_dir=out_dir / "logs")
+        rc = sup.wait(CC, timeout_s=budget)
+    except ChildDied as err:
+        raise SilError(str(err)) from None
+    except SupervisorError as err:
+        raise SilError(f"sil: {err}") from None
+    finally:
+        sup.stop()
+    if rc != 0:
+        log = out_dir / "logs" / f"{CC}.log"
+        last = log.read_text().strip().splitlines()[-1:] if log.exists() else []
+        raise SilError(f"sil: the control centre exited with code {rc}: {' '.join(last)}")
+    return json.loads((out_dir / "metrics.json").read_text())
