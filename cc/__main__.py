@@ -9,10 +9,11 @@ from scc.sil.process import parser, run_main, setup
 from .service import ControlCentre
 
 
-def serve(args) -> None:
+def serve(args):
     ctx = setup("cc", args)
     print("cc ready", file=sys.stderr, flush=True)
     ControlCentre(ctx, Path(args.out)).run(ctx.slots, args.realtime)
+    return ctx
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -68,7 +68,8 @@ class ControlCentre:
         self.tally = Tally(w.n_uav, w.n_ue)
         self.q: queue.Queue = queue.Queue()
         k = ctx.keys
-        for key in (k.cc_rx(), k.link_csi(), k.link_slot_done(), ctx.eval_summary_key()):
+        for key in (k.cc_rx(), k.link_csi(), k.link_slot_done(), ctx.eval_summary_key(),
+                    f"{k.prefix}/uav/*/stats"):
             ctx.bus.subscribe_queue(key, self.q)
         out.mkdir(parents=True, exist_ok=True)
         self.tlog = TlogWriter(out / "cc.tlog")
@@ -80,6 +81,8 @@ class ControlCentre:
         self.csi: dict[int, list] = {}
         self.done_slots: set[int] = set()
         self.link_counts: dict = {}
+        self.vehicle_stats: dict[int, dict] = {}
+        self.records = open(out / "slots.jsonl", "a", buffering=1)   # one complete line per slot
 
     # ---- transport ------------------------------------------------------------------------
     def send(self, j: int, frame: bytes) -> None:
@@ -112,6 +115,8 @@ class ControlCentre:
             self.link_counts = msg.get("counts", {})
         elif key == self.ctx.eval_summary_key():
             self.eval_summary = loads(data, key)
+        elif key.endswith("/stats"):
+            self.vehicle_stats[int(key.split("/")[-2])] = loads(data, key)
 
     def on_frames(self, data: bytes) -> None:
         msgs = self.parser.feed(data)
@@ -208,6 +213,12 @@ class ControlCentre:
         ty.cap_hits += int(cap_hit.sum())
         ty.failures += exp_mse > sc.positioning.mse_req_m2
         ty.max_mse = max(ty.max_mse, float(exp_mse.max()))
+        self.records.write(json.dumps({
+            "slot": t, "scheduled": [int(j) + 1 for j in np.flatnonzero(phi)],
+            "succeeded": [int(j) + 1 for j in np.flatnonzero(success)],
+            "symbols": float(theta.sum()), "max_expected_mse": float(exp_mse.max()),
+            "failing_ues": [int(m) + 1 for m in np.flatnonzero(exp_mse > sc.positioning.mse_req_m2)],
+            "u": u.tolist()}) + "\n")
         return {"phi": phi, "success": success, "blocked": np.array(
                     [w.blocked(j, t) for j in range(na)]),
                 "symbols": theta.sum(axis=1), "kappa": kap, "gamma": w.mean_snr * gain,
@@ -257,6 +268,10 @@ class ControlCentre:
         self.ctx.bus.put_json(self.ctx.keys.clock(), tick(slots, final=True))
         self.pump(self.sc.sil.lockstep_timeout_s, "the evaluator's summary",
                   lambda: self.eval_summary is not None)
+        try:
+            self.pump(5.0, "", lambda: len(self.vehicle_stats) == self.w.n_uav)
+        except ProcessError:
+            pass                                         # an external autopilot may not report
         return self.finish(slots, rows, realtime)
 
     def finish(self, slots: int, rows: list[dict], realtime: bool) -> dict:
@@ -273,6 +288,8 @@ class ControlCentre:
                     "cc_compute_ms_p99": float(np.percentile(cms, 99)) if cms.size else None,
                     "deadline_misses": ty.deadline_misses,
                     "link": self.link_counts,
+                    "vehicles": {str(j): {k: v for k, v in c.items() if v}
+                                 for j, c in sorted(self.vehicle_stats.items())},
                     "rejected": {**ty.rejected, **{f"frame_{k}": v for k, v in self.parser.counters.items() if v},
                                  **{f"report_{k}": v for k, v in self.assembler.rejected.items() if v}}}
         traces = _alloc_traces(slots, self.w)
@@ -288,4 +305,5 @@ class ControlCentre:
         tmp.write_text(json.dumps(m, indent=2) + "\n")
         tmp.replace(self.out / "metrics.json")
         self.tlog.close()
+        self.records.close()
         return m

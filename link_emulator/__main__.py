@@ -9,10 +9,13 @@ import time
 
 from scc.sil.process import ProcessError, get, loads, parser, run_main, setup
 
+from scc.sil import mavlink_map as mm
+
+from .bridge import MavlinkBridge, PartGrouper
 from .emulator import LinkModel
 
 
-def serve(args) -> None:
+def serve(args):
     ctx = setup("link_emulator", args)
     k, bus = ctx.keys, ctx.bus
     model = LinkModel(ctx.world, ctx.seed)
@@ -20,7 +23,22 @@ def serve(args) -> None:
     for key in (k.clock(), k.link_alloc(), k.link_control(), k.uav_tx_all(), k.uav_sense_all(),
                 k.cc_tx_all()):
         bus.subscribe_queue(key, q)
-    print("link_emulator ready", file=sys.stderr, flush=True)
+    bridges = {v.uav: MavlinkBridge(v.uav, v.mavlink, q, f"bridge/{v.uav}")
+               for v in ctx.scenario.sil.vehicles if v.mavlink}
+    groupers = {j: PartGrouper([int(b) + 1 for b in ctx.world.triples[j - 1]]) for j in bridges}
+    parsers = {j: mm.FrameParser() for j in bridges}
+    print(f"link_emulator ready (bridged UAV_A: {sorted(bridges)})", file=sys.stderr, flush=True)
+
+    def from_bridge(j: int, data: bytes) -> None:
+        for msg in parsers[j].feed(data):
+            if msg.get_srcComponent() == mm.SENSING_COMPONENT_ID:
+                part = groupers[j].feed(msg)
+                if part is not None and model.sensing_part(j - 1, part[0], part[1]):
+                    deliver(k.cc_rx(), part[1])
+            else:
+                model.counts["telemetry_passed"] += 1
+                deliver(k.cc_rx(), msg.get_msgbuf())
+        done_if_complete()
 
     def deliver(key: str, data: bytes) -> None:
         lat = model.latency_s()
@@ -40,9 +58,11 @@ def serve(args) -> None:
             if key == k.clock():
                 msg = loads(data, key)
                 bus.put(k.clock_air(), data)             # after every command sent before it
+                for b in bridges.values():
+                    b.tick(msg["slot"], ctx.slot_ms * msg["slot"], msg["final"])
                 if msg["final"]:
                     bus.put_json(k.link_stats(), dict(model.counts))
-                    return
+                    return ctx
                 gains = model.start_slot(msg["slot"])
                 model._done_sent = False
                 bus.put_json(k.link_csi(), {"slot": model.slot, "gain": gains})
@@ -52,10 +72,15 @@ def serve(args) -> None:
                 done_if_complete()
             elif key == k.link_control():
                 model.control(loads(data, key))
+            elif key.startswith("bridge/"):
+                from_bridge(int(key.split("/")[1]), data)
             elif key.startswith(f"{k.prefix}/cc/tx/"):
                 j = k.parse_cc_tx_key(key)
                 if model.command(j - 1):
-                    deliver(k.uav_rx(j), data)
+                    if j in bridges:
+                        bridges[j].write(data)
+                    else:
+                        deliver(k.uav_rx(j), data)
             else:
                 j, kind, idx = k.parse_uav_key(key)
                 if kind == "tx":

@@ -1,20 +1,91 @@
-"""`python -m uav_sim --config CFG --uav 3 [--uav 1,2,3] --connect ROUTER --seed S`
+"""`python -m uav_sim --config CFG --uav 3 [--uav 1,2,3] --connect ROUTER --seed S [--mavlink URL]`
 
-One OS process hosting one (or several) simulated UAV_A on the Zenoh bus: it follows the
-clock, publishes MAVLink telemetry and its truth (evaluation only), answers the CC.
+One OS process hosting one (or several) simulated UAV_A. Each follows the SIL clock and
+publishes its truth (evaluation only) on Zenoh. Its MAVLink side is either Zenoh (the default:
+frames on the vehicle's keys, through the link emulator) or, with `--mavlink`, a real MAVLink
+connection (e.g. `udpout:127.0.0.1:14560`), as an external autopilot would run; the link
+emulator then bridges that endpoint. As in PX4's SITL lockstep, the simulator clock still
+comes from the SIL.
 """
 from __future__ import annotations
 
+import json
 import queue
+import select
 import sys
+import threading
 import time
 
+from pymavlink import mavutil
+
+from scc.sil import mavlink_map as mm
 from scc.sil.process import ProcessError, loads, pack_truth, parser, run_main, setup
 
 from .vehicle import SimVehicle
 
+SETPOINT_WAIT_S = 2.0
 
-def serve(args) -> None:
+
+class ZenohLink:
+    """MAVLink frames on the vehicle's Zenoh keys."""
+
+    def __init__(self, ctx, j: int, q: queue.Queue) -> None:
+        self.ctx, self.j = ctx, j
+        ctx.bus.subscribe_queue(ctx.keys.uav_rx(j), q)
+
+    def send(self, frames: list[bytes]) -> None:
+        for f in frames:
+            self.ctx.bus.put(self.ctx.keys.uav_tx(self.j), f)
+
+    def send_sensing(self, blobs: list[bytes]) -> None:
+        for k, blob in enumerate(blobs):
+            self.ctx.bus.put(self.ctx.keys.uav_sense(self.j, k), blob)
+
+
+class UdpLink:
+    """MAVLink over a pymavlink connection; a reader thread feeds the process queue."""
+
+    def __init__(self, url: str, j: int, q: queue.Queue, rx_key: str, clock_key: str,
+                 slot_ms: int) -> None:
+        try:
+            self.conn = mavutil.mavlink_connection(url, source_system=j, source_component=1)
+        except Exception as err:  # noqa: BLE001 - pymavlink raises many kinds
+            raise ProcessError(f"--mavlink {url}: cannot open: {err}") from None
+        self.q, self.rx_key, self.clock_key, self.slot_ms = q, rx_key, clock_key, slot_ms
+        self.parser = mm.FrameParser()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _route(self, data: bytes) -> None:
+        """SYSTEM_TIME from the CC side is the SIL clock (see link_emulator.bridge); the rest
+        goes to the autopilot as it came (bad frames included: the autopilot counts them)."""
+        msgs = self.parser.feed(data)
+        if msgs and all(m.get_type() == "SYSTEM_TIME" for m in msgs):
+            for m in msgs:
+                tick = {"slot": m.time_boot_ms // self.slot_ms, "final": bool(m.time_unix_usec)}
+                self.q.put((self.clock_key, json.dumps(tick).encode()))
+            return
+        self.q.put((self.rx_key, data))
+
+    def _read(self) -> None:
+        while True:
+            if not select.select([self.conn.port], [], [], 0.5)[0]:
+                continue
+            try:
+                data = self.conn.recv()
+            except OSError:
+                continue
+            if data:
+                self._route(bytes(data))
+
+    def send(self, frames: list[bytes]) -> None:
+        for f in frames:
+            self.conn.write(f)
+
+    def send_sensing(self, blobs: list[bytes]) -> None:
+        self.send(blobs)
+
+
+def serve(args):
     ctx = setup("uav_sim", args)
     try:
         ids = [int(v) for v in args.uav.split(",")]
@@ -23,47 +94,66 @@ def serve(args) -> None:
     for j in ids:
         if not 1 <= j <= ctx.world.n_uav:
             raise ProcessError(f"--uav {j}: the scenario has UAV_A 1..{ctx.world.n_uav}")
-    vehicles = {j: SimVehicle(ctx.world, j, ctx.seed) for j in ids}
+    if args.mavlink and len(ids) != 1:
+        raise ProcessError("--mavlink serves exactly one UAV_A (give a single --uav)")
     k = ctx.keys
     q: queue.Queue = queue.Queue()
-    ctx.bus.subscribe_queue(k.clock_air(), q)
-    for j in ids:
-        ctx.bus.subscribe_queue(k.uav_rx(j), q)
+    if not args.mavlink:                          # a bridged endpoint gets the clock over MAVLink
+        ctx.bus.subscribe_queue(k.clock_air(), q)
+    vehicles = {j: SimVehicle(ctx.world, j, ctx.seed) for j in ids}
+    links = {j: (UdpLink(args.mavlink, j, q, k.uav_rx(j), k.clock_air(), ctx.slot_ms)
+                 if args.mavlink else ZenohLink(ctx, j, q)) for j in ids}
     slot_s = ctx.scenario.dynamics.slot_s
     start = time.monotonic()
     print(f"uav_sim {ids} ready", file=sys.stderr, flush=True)
 
     def now(v: SimVehicle) -> float:
-        return time.monotonic() - start if args.realtime else v.slot * slot_s
+        """Wall time, or in lockstep the SIL time of the latest tick seen (a tick may wait)."""
+        if args.realtime:
+            return time.monotonic() - start
+        return max([v.slot] + [m["slot"] for m, _ in deferred]) * slot_s
 
+    def do_tick(msg: dict) -> bool:
+        t = msg["slot"]
+        for j, v in vehicles.items():
+            v.tick(t, t * slot_s if not args.realtime else now(v))
+            ctx.bus.put(k.truth(j), pack_truth(v.slot, v.x))
+            links[j].send(v.telemetry())
+            links[j].send_sensing(v.serve_requests())
+        if msg["final"]:
+            for j, v in vehicles.items():
+                ctx.bus.put_json(f"{k.prefix}/uav/{j}/stats", v.autopilot.counters)
+        return msg["final"]
+
+    deferred: list = []                          # ticks waiting for the previous setpoint
     idle_since = time.monotonic()
     while True:
+        if deferred:
+            msg, since = deferred[0]
+            waiting = not args.realtime and any(v.awaits_setpoint(msg["slot"]) for v in vehicles.values())
+            if not waiting or time.monotonic() - since > SETPOINT_WAIT_S:
+                deferred.pop(0)
+                if do_tick(msg):
+                    return ctx
+                continue
         try:
-            key, data = q.get(timeout=1.0)
+            key, data = q.get(timeout=0.05 if deferred else 1.0)
         except queue.Empty:                       # before the first tick: 1 Hz heartbeat
-            if time.monotonic() - idle_since > ctx.scenario.sil.lockstep_timeout_s * 10:
-                raise ProcessError("no clock tick from the control centre") from None
-            for j, v in vehicles.items():
-                ctx.bus.put(k.uav_tx(j), v.autopilot.heartbeat())
+            if not deferred:
+                if time.monotonic() - idle_since > ctx.scenario.sil.lockstep_timeout_s * 10:
+                    raise ProcessError("no clock tick from the control centre") from None
+                for j, v in vehicles.items():
+                    links[j].send([v.autopilot.heartbeat()])
             continue
         idle_since = time.monotonic()
         if key == k.clock_air():
-            msg = loads(data, key)
-            for j, v in vehicles.items():
-                v.tick(msg["slot"], msg["slot"] * slot_s if not args.realtime else now(v))
-                ctx.bus.put(k.truth(j), pack_truth(v.slot, v.x))
-                for frame in v.telemetry():
-                    ctx.bus.put(k.uav_tx(j), frame)
-            if msg["final"]:
-                return
+            deferred.append((loads(data, key), time.monotonic()))
             continue
         j = k.parse_uav_key(key)[0]
         v = vehicles[j]
         replies, blobs = v.handle(data, now(v))
-        for frame in replies:
-            ctx.bus.put(k.uav_tx(j), frame)
-        for idx, blob in enumerate(blobs):
-            ctx.bus.put(k.uav_sense(j, idx), blob)
+        links[j].send(replies)
+        links[j].send_sensing(blobs)
 
 
 def main(argv: list[str] | None = None) -> int:

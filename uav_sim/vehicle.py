@@ -33,6 +33,7 @@ class SimVehicle:
         self.kin = np.zeros(4)
         self.beacon_ids = [int(b) + 1 for b in world.triples[self.j]]
         self.applied: list[Command] = []
+        self.requested: set[int] = set()         # slot_ms of sensing requests not served yet
 
     @property
     def slot_s(self) -> float:
@@ -78,11 +79,24 @@ class SimVehicle:
     def handle(self, data: bytes, now_s: float) -> tuple[list[bytes], list[bytes]]:
         """MAVLink in -> (replies on the telemetry link, sensing blobs per beacon link)."""
         replies = self.autopilot.handle(data, now_s) + self.autopilot.outgoing()
-        blobs: list[bytes] = []
-        for slot_ms in self.autopilot.pending_sensing():
-            if slot_ms == self.slot_ms(self.slot):
-                blobs = self.sensing_report()
-        return replies, blobs
+        self.requested.update(self.autopilot.pending_sensing())
+        return replies, self.serve_requests()
+
+    def serve_requests(self) -> list[bytes]:
+        """The sensing report if the current slot was requested (a request that overtook the
+        clock waits for its slot; requests for past slots are dropped)."""
+        now = self.slot_ms(self.slot)
+        blobs = self.sensing_report() if now in self.requested else []
+        self.requested = {ms for ms in self.requested if ms > now}
+        return blobs
+
+    def awaits_setpoint(self, t: int) -> bool:
+        """Lockstep: is the setpoint of slot t-1 still on its way (armed, offboard, t >= 1)?"""
+        ap = self.autopilot
+        if t < 1 or not ap.armed or ap.mode != ap.config.offboard_mode or ap.in_failsafe:
+            return False
+        last = ap.last_setpoint_slot_ms
+        return last is None or last < self.slot_ms(t - 1)
 
     def sensing_report(self) -> list[bytes]:
         return mm.encode_sensing_report(

@@ -13,7 +13,7 @@ from scc.sil.process import get, loads, parser, run_main, setup, unpack_truth
 from .evaluator import UeEvaluator
 
 
-def serve(args) -> None:
+def serve(args):
     ctx = setup("ue_sim", args)
     k = ctx.keys
     ev = UeEvaluator(ctx.world, ctx.seed)
@@ -40,7 +40,7 @@ def serve(args) -> None:
             summary = ev.summary()
             (out / "ue_eval.json").write_text(json.dumps(summary) + "\n")
             ctx.bus.put_json(ctx.eval_summary_key(), summary)
-            return
+            return ctx
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -26,7 +26,7 @@ def free_port() -> int:
 
 def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int | None = None,
             realtime: bool = False, out: str | None = None, overrides: list[str] | None = None,
-            timeout_s: float | None = None) -> dict:
+            timeout_s: float | None = None, router: str | None = None) -> dict:
     """Run the SIL and return the CC's metrics (the same keys as `scc sim`)."""
     out_dir = Path(out or f"runs/sil-{sc.name}")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -34,8 +34,9 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
         (out_dir / stale).unlink(missing_ok=True)
     resolved = out_dir / "config.yaml"                 # every process reads the same config
     resolved.write_text(yaml.safe_dump(scenario_to_dict(sc), sort_keys=False))
-    router = f"tcp/127.0.0.1:{free_port()}"
-    uav_ids = list(range(1, sc.n_uav + 1))
+    router = router or f"tcp/127.0.0.1:{free_port()}"
+    external = {v.uav for v in sc.sil.vehicles if v.mavlink}   # real endpoints: not ours to start
+    uav_ids = [j for j in range(1, sc.n_uav + 1) if j not in external]
     services = with_executable(process_graph(
         str(resolved), uav_ids, sc.seed if seed is None else seed, router, str(out_dir),
         realtime, slots, vehicles_per_process=sc.sil.vehicles_per_process))

@@ -7,6 +7,7 @@ import json
 import queue
 import signal
 import struct
+import time
 import sys
 from dataclasses import dataclass
 from typing import Any
@@ -79,7 +80,10 @@ def setup(name: str, args: argparse.Namespace) -> Context:
 def run_main(name: str, body) -> int:
     """Run `body()`; turn expected failures into one line on stderr and exit code 1/2."""
     try:
-        body()
+        ctx = body()
+        if isinstance(ctx, Context):           # let the last puts leave before the session closes
+            time.sleep(0.3)
+            ctx.bus.close()
         return 0
     except ConfigError as err:
         print(f"{name}: error: {err}", file=sys.stderr)

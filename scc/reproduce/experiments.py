@@ -1,0 +1,309 @@
+"""The experiments of the paper's Sec. V as data, and the functions that run one unit of them.
+
+An :class:`Experiment` is what one result JSON holds (e.g. one point of the MSE_req sweep of
+Fig. 12a–14a). It is made of one or more :class:`Unit` objects, the pieces of work a worker
+runs: a batch-engine run, a chunk of a long run, or a lockstep SIL run. Long sweep runs are split
+into chunks run with consecutive seeds (scenario seed + k): each chunk is an independent run that
+starts at rest at the HPs, and the chunks' counts are summed (the metrics are rates).
+
+Everything here is pure: :func:`plan` returns the experiments for a :class:`Budget`;
+:func:`run_unit` returns a JSON-serialisable dict; :func:`combine_rates` sums chunk counts.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from ..config import load_scenario, scenario_from_dict, scenario_to_dict
+
+BATCH = "batch engine"
+SIL = "SIL (lockstep)"
+
+SWEEP_RMSE_M = tuple(range(2, 13))                     # Fig. 12a-14a: MSE_req = 2^2 .. 12^2 m^2
+SWEEP_SCHEMES = ("proposed", "periodic", "continuous")
+SWEEP_LAMBDA = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)          # Fig. 12b-14b: scaling factor lambda
+SWEEP_P_REQ = (0.70, 0.75, 0.80, 0.85, 0.90, 0.95)      # Fig. 12b-14b: success rate P_req^(c)
+
+# Per-slot trace fields kept for the time-series figures (Fig. 5-7, 9-11).
+SERIES_FIELDS = ("phi", "success", "blocked", "symbols", "qc_diag", "qo_diag", "exp_mse",
+                 "ils_err")
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How long the runs are: the paper uses 10^6 slots per sweep point (Sec. V-D)."""
+
+    sweep_slots: int = 1_000_000
+    chunk_slots: int = 250_000
+    long_slots: int = 100_000          # Fig. 8 bars: the long run beside the 60-slot one
+
+    @classmethod
+    def for_mode(cls, quick: bool) -> "Budget":
+        """Default budget, or the --quick one (10^4-slot sweeps and long runs)."""
+        if quick:
+            return cls(sweep_slots=10_000, chunk_slots=10_000, long_slots=10_000)
+        return cls()
+
+
+@dataclass(frozen=True)
+class Unit:
+    """One piece of work: a batch run (or chunk) or a lockstep SIL run of a resolved scenario."""
+
+    experiment: str
+    index: int
+    config: dict = field(repr=False)   # resolved scenario (scenario_to_dict), slots/seed set
+    scheme: str
+    slots: int
+    seed: int
+    series: bool                        # keep per-slot traces (short runs only)
+    producer: str = BATCH
+    config_path: str = ""               # SIL only: the scenario file it came from
+    sil_out: str = ""                   # SIL only: where the SIL writes logs, traces, tlog
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One entry of Sec. V: a scenario variant under one scheme, run as one or more units."""
+
+    name: str
+    figure: str
+    scenario: str                       # config file stem: paper, low_success, link_blocking
+    overrides: tuple[str, ...]
+    scheme: str
+    slots: int
+    seeds: tuple[int, ...]              # one per unit (chunk)
+    series: bool
+    producer: str = BATCH
+    params: dict = field(default_factory=dict)   # sweep coordinates, e.g. {"rmse_req_m": 4}
+
+    @property
+    def chunk_slots(self) -> int:
+        return self.slots // len(self.seeds)
+
+    def scenario_path(self, configs_dir: Path) -> Path:
+        return Path(configs_dir) / f"{self.scenario}.yaml"
+
+    def resolved_config(self, configs_dir: Path) -> dict:
+        """The fully resolved scenario of this experiment (slots and first seed filled in)."""
+        sc = load_scenario(self.scenario_path(configs_dir), list(self.overrides))
+        data = scenario_to_dict(sc)
+        data["scheme"]["name"] = self.scheme
+        data["slots"] = self.chunk_slots
+        data["seed"] = self.seeds[0]
+        return data
+
+    def units(self, configs_dir: Path, sil_root: Path | None = None) -> list[Unit]:
+        base = self.resolved_config(configs_dir)
+        out = []
+        for k, seed in enumerate(self.seeds):
+            cfg = json.loads(json.dumps(base))
+            cfg["seed"] = seed
+            sil_out = str(Path(sil_root) / self.name) if (sil_root and self.producer == SIL) else ""
+            out.append(Unit(self.name, k, cfg, self.scheme, self.chunk_slots, seed, self.series,
+                            self.producer, str(self.scenario_path(configs_dir)), sil_out))
+        return out
+
+    def spec(self) -> dict:
+        """What identifies the experiment's result (a resumed run reuses it only if equal)."""
+        d = asdict(self)
+        d["overrides"] = list(self.overrides)
+        d["seeds"] = list(self.seeds)
+        return d
+
+    def spec_hash(self) -> str:
+        return hashlib.sha256(json.dumps(self.spec(), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def mse_name(scheme: str, rmse_m: int) -> str:
+    """Name of the Fig. 12a-14a point at MSE_req = rmse_m^2."""
+    return f"fig12a_{scheme}_r{rmse_m:02d}"
+
+
+def lp_name(lam: float, p_req: float) -> str:
+    """Name of the Fig. 12b-14b point at [lambda, P_req^(c)]."""
+    return f"fig12b_lam{round(lam * 100):03d}_p{round(p_req * 100):03d}"
+
+
+def _chunk_seeds(base_seed: int, slots: int, chunk: int) -> tuple[int, ...]:
+    if slots % chunk:
+        raise ValueError(f"{slots} slots do not split into chunks of {chunk}")
+    return tuple(base_seed + k for k in range(slots // chunk))
+
+
+def time_series_experiments(seeds: Mapping[str, int]) -> list[Experiment]:
+    """Fig. 5-7, 9-11: the short runs whose per-slot traces the figures show (scenario seeds)."""
+    s, low, blk = (seeds["paper"],), (seeds["low_success"],), (seeds["link_blocking"],)
+    ex = [
+        Experiment("fig05_conventional", "Fig. 5", "paper", (), "none", 60, s, True),
+        Experiment("fig06_proposed", "Fig. 6, 7b/d/f, 8 (60 s)", "paper", (), "proposed", 60, s,
+                   True),
+        Experiment("fig07_continuous", "Fig. 7a/c/e, 8 (60 s)", "paper", (), "continuous", 60, s,
+                   True),
+        Experiment("fig09_periodic", "Fig. 9a/c, 10a/c", "low_success", (), "periodic", 120, low,
+                   True),
+        Experiment("fig09_proposed", "Fig. 9b/d, 10b/d", "low_success", (), "proposed", 120, low,
+                   True),
+    ]
+    for scheme in ("periodic", "proposed"):
+        ex.append(Experiment(f"fig11_{scheme}_batch", "Fig. 11 (batch check)", "link_blocking",
+                             (), scheme, 120, blk, True, BATCH))
+        ex.append(Experiment(f"fig11_{scheme}_sil", "Fig. 11", "link_blocking", (), scheme, 120,
+                             blk, True, SIL))
+    return ex
+
+
+def long_run_experiments(seed: int, b: Budget) -> list[Experiment]:
+    """Fig. 8: resource bars of the continuous and proposed schemes over a long run."""
+    return [Experiment(f"fig08_long_{scheme}", "Fig. 8 (long run)", "paper", (), scheme,
+                       b.long_slots, (seed,), False) for scheme in ("proposed", "continuous")]
+
+
+def mse_sweep_experiments(seed: int, b: Budget) -> list[Experiment]:
+    """Fig. 12a, 13a, 14a: MSE_req from 2^2 to 12^2 m^2 under three schemes."""
+    seeds = _chunk_seeds(seed, b.sweep_slots, b.chunk_slots)
+    return [Experiment(mse_name(scheme, r), "Fig. 12a-14a", "paper",
+                       (f"positioning.mse_req_m2={r * r}",), scheme, b.sweep_slots, seeds, False,
+                       params={"rmse_req_m": r, "mse_req_m2": r * r})
+            for scheme in SWEEP_SCHEMES for r in SWEEP_RMSE_M]
+
+
+def lambda_p_experiments(seed: int, b: Budget) -> list[Experiment]:
+    """Fig. 12b, 13b, 14b: lambda x P_req^(c) grid, proposed scheme."""
+    seeds = _chunk_seeds(seed, b.sweep_slots, b.chunk_slots)
+    return [Experiment(lp_name(lam, p), "Fig. 12b-14b", "paper", (f"scheme.scaling_factor={lam}", f"scheme.success_rate={p}"),
+                       "proposed", b.sweep_slots, seeds, False,
+                       params={"lambda": lam, "p_req": p})
+            for lam in SWEEP_LAMBDA for p in SWEEP_P_REQ]
+
+
+SCENARIOS = ("paper", "low_success", "link_blocking")
+
+
+def scenario_seeds(configs_dir: Path) -> dict[str, int]:
+    """The seed each shipped scenario file declares (README: how it was chosen)."""
+    return {name: load_scenario(Path(configs_dir) / f"{name}.yaml").seed for name in SCENARIOS}
+
+
+def plan(budget: Budget, seeds: Mapping[str, int]) -> list[Experiment]:
+    """Every experiment of Sec. V, short ones first. Sweeps and long runs use the paper
+    scenario's seed (chunk k of a sweep point: that seed + k)."""
+    s = seeds["paper"]
+    return (time_series_experiments(seeds) + long_run_experiments(s, budget)
+            + mse_sweep_experiments(s, budget) + lambda_p_experiments(s, budget))
+
+
+# ---------------------------------------------------------------- running one unit (workers)
+
+def _series_payload(traces: dict[str, np.ndarray]) -> dict:
+    """The per-slot traces as JSON lists; dev = x[:, :, 0:2] when the truth is available."""
+    out = {k: np.asarray(traces[k]).astype(int if traces[k].dtype == bool else float).tolist()
+           for k in SERIES_FIELDS}
+    if "x" in traces:
+        out["dev"] = np.asarray(traces["x"])[:, :, 0:2].tolist()
+    return out
+
+
+def run_batch_unit(unit: Unit) -> dict:
+    """A batch-engine run of the unit's scenario; traces when unit.series (Fig. 5-11)."""
+    from .. import engine
+    sc = scenario_from_dict(unit.config, unit.experiment)
+    res = engine.run(sc, slots=unit.slots, seed=unit.seed, scheme=unit.scheme,
+                     traces=unit.series)
+    out = {"metrics": res.metrics.data, "serving": res.world.serving.tolist()}
+    if unit.series:
+        out["series"] = _series_payload(res.traces)
+    return out
+
+
+def run_sil_unit(unit: Unit) -> dict:
+    """The same scenario through the SIL processes in lockstep (Fig. 11); traces from the CC."""
+    from ..sil.launch import run_sil
+    from ..world import World
+    sc = scenario_from_dict(unit.config, unit.experiment)
+    metrics = run_sil(unit.config_path, sc, slots=unit.slots, seed=unit.seed, out=unit.sil_out)
+    with np.load(Path(unit.sil_out) / "traces.npz") as tr:
+        traces = {k: tr[k] for k in tr.files}
+    return {"metrics": metrics, "serving": World.build(sc).serving.tolist(),
+            "series": _series_payload(traces), "sil_out": unit.sil_out}
+
+
+def run_unit(unit: Unit) -> dict:
+    """Entry point of a worker (process pool, Dask worker or the SIL thread): the unit's output
+    and the wall time it took there."""
+    t0 = time.perf_counter()
+    out = run_sil_unit(unit) if unit.producer == SIL else run_batch_unit(unit)
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+# ---------------------------------------------------------------- combining chunks
+
+def combine_rates(parts: list[dict], slot_s: float = 1.0) -> dict:
+    """Sum the counts of chunk metrics into one set of rates (schedules, symbols, failures)."""
+    if len(parts) == 1:
+        return dict(parts[0])
+    slots = sum(p["slots"] for p in parts)
+    duration = slots * slot_s
+    n_uav = len(parts[0]["per_uav"])
+    n_ue = len(parts[0]["service_failure_rate_per_ue"])
+    sched = np.zeros(n_uav)
+    succ = np.zeros(n_uav)
+    sym = np.zeros(n_uav)
+    fail = np.zeros(n_ue)
+    err2 = 0.0
+    for p in parts:
+        d = p["slots"] * slot_s
+        sched += [u["schedules"] for u in p["per_uav"]]
+        succ += [u["successes"] for u in p["per_uav"]]
+        sym += [u["symbols_rate"] * d for u in p["per_uav"]]
+        fail += np.rint(np.asarray(p["service_failure_rate_per_ue"]) * p["slots"])
+        err2 += (p["rms_position_error"] or 0.0) ** 2 * p["slots"] * n_ue
+    n_sched = int(sched.sum())
+    out = dict(parts[0])
+    out.update({
+        "slots": slots,
+        "seed": [p["seed"] for p in parts],
+        "scheduling_rate": float((sched / duration).mean()),
+        "symbols_rate": float((sym / duration).mean()),
+        "sensing_success_rate": float(succ.sum() / n_sched) if n_sched else None,
+        "service_failure_rate": float(fail.sum() / (slots * n_ue)),
+        "service_failure_rate_per_ue": (fail / slots).tolist(),
+        "max_expected_mse": max(p["max_expected_mse"] for p in parts),
+        "max_position_error": max(p["max_position_error"] for p in parts),
+        "rms_position_error": float(np.sqrt(err2 / (slots * n_ue))),
+        "blocklength_cap_hits": sum(p["blocklength_cap_hits"] for p in parts),
+        "schedules": n_sched,
+        "successes": int(succ.sum()),
+        "per_uav": [{"uav": j + 1, "scheduling_rate": float(sched[j] / duration),
+                     "symbols_rate": float(sym[j] / duration), "schedules": int(sched[j]),
+                     "successes": int(succ[j])} for j in range(n_uav)],
+    })
+    return out
+
+
+def combine(exp: Experiment, parts: list[dict]) -> dict:
+    """The result of an experiment from its units' outputs (in unit order)."""
+    result = {"metrics": combine_rates([p["metrics"] for p in parts]),
+              "serving": parts[0]["serving"]}
+    if len(parts) > 1:
+        result["chunks"] = [p["metrics"] for p in parts]
+    if exp.series:
+        result["series"] = parts[0]["series"]
+    result["compute_s"] = float(sum(p.get("wall_s", 0.0) for p in parts))
+    if "sil_out" in parts[0]:
+        result["sil_out"] = parts[0]["sil_out"]
+    return result
+
+
+def unit_cost_s(unit: Unit) -> float:
+    """A rough cost in seconds, for the ETA (SIL: ~20 s per 120 slots on 2 cores)."""
+    if unit.producer == SIL:
+        return 0.15 * unit.slots
+    rate = 55_000.0 if unit.scheme == "continuous" else 90_000.0
+    return 0.05 + unit.slots / rate

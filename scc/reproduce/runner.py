@@ -1,0 +1,232 @@
+"""`scc reproduce`: run the experiments of Sec. V over a pool, keep each result as it finishes,
+then draw the figures and write ``report.md``.
+
+Batch units go to the pool (embedded processes, or a Dask cluster with ``--cluster``); SIL units
+(Fig. 11) go to a local thread lane at the same time. ``--resume`` skips the experiments whose
+result JSON is present with the same spec.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import fnmatch
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from .executors import Executor, ThreadLane, make_pool
+from .experiments import (BATCH, SIL, Budget, Experiment, Unit, combine, plan, run_unit,
+                          scenario_seeds, unit_cost_s)
+from .progress import Lane, Progress
+from .store import Store, atomic_write_text
+
+DEFAULT_CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What `scc reproduce` was asked to do (plus knobs for tests and partial runs)."""
+
+    out: Path
+    quick: bool = False
+    workers: int | None = None
+    cluster: str | None = None
+    resume: bool = False
+    only: tuple[str, ...] = ()          # shell patterns over experiment names; () = all
+    configs_dir: Path = DEFAULT_CONFIGS
+    budget: Budget | None = None        # None: Budget.for_mode(quick)
+    outputs: bool = True                # draw figures and write report.md
+
+    @classmethod
+    def from_args(cls, args) -> "RunOptions":
+        return cls(out=Path(getattr(args, "out", None) or "reproduction"),
+                   quick=bool(getattr(args, "quick", False)),
+                   workers=getattr(args, "workers", None),
+                   cluster=getattr(args, "cluster", None),
+                   resume=bool(getattr(args, "resume", False)))
+
+    def resolved_budget(self) -> Budget:
+        return self.budget or Budget.for_mode(self.quick)
+
+
+@dataclass
+class RunSummary:
+    """What happened in one invocation."""
+
+    planned: list[str]
+    skipped: list[str] = field(default_factory=list)
+    finished: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+
+def select(experiments: list[Experiment], patterns: tuple[str, ...]) -> list[Experiment]:
+    if not patterns:
+        return experiments
+    return [e for e in experiments if any(fnmatch.fnmatch(e.name, p) for p in patterns)]
+
+
+def summary_line(metrics: dict) -> str:
+    return (f"{metrics['scheme']}, {metrics['slots']} slots: sched "
+            f"{metrics['scheduling_rate']:.4f}/s, symbols {metrics['symbols_rate']:.1f}/s, "
+            f"failure {metrics['service_failure_rate']:.3e}")
+
+
+def result_record(exp: Experiment, parts: list[dict], config: dict) -> dict:
+    """The JSON written for a finished experiment (with its resolved scenario)."""
+    rec = {"name": exp.name, "figure": exp.figure, "producer": exp.producer,
+           "scenario": exp.scenario, "overrides": list(exp.overrides), "scheme": exp.scheme,
+           "slots": exp.slots, "seeds": list(exp.seeds), "params": exp.params,
+           "spec_hash": exp.spec_hash(),
+           "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "config": config}
+    rec.update(combine(exp, parts))
+    return rec
+
+
+class Scheduler:
+    """Submits units, gathers their outputs per experiment, saves each finished experiment."""
+
+    def __init__(self, experiments: list[Experiment], units: dict[str, list[Unit]], store: Store,
+                 progress: Progress, summary: RunSummary) -> None:
+        self.experiments = {e.name: e for e in experiments}
+        self.units = units
+        self.store = store
+        self.progress = progress
+        self.summary = summary
+        self.parts: dict[str, list[dict | None]] = {n: [None] * len(u) for n, u in units.items()}
+
+    def submit_all(self, pool_factory: Callable[[], Executor]) -> tuple[dict, list[Executor]]:
+        lanes: list[Executor] = []
+        futures: dict[cf.Future, Unit] = {}
+        sil = [u for us in self.units.values() for u in us if u.producer == SIL]
+        batch = [u for us in self.units.values() for u in us if u.producer == BATCH]
+        if sil:
+            lane = ThreadLane()
+            lanes.append(lane)
+            futures.update({lane.submit(run_unit, u): u for u in sil})
+        if batch:
+            pool = pool_factory()
+            lanes.append(pool)
+            futures.update({pool.submit(run_unit, u): u for u in batch})
+        return futures, lanes
+
+    def on_done(self, unit: Unit, fut: cf.Future) -> None:
+        name = unit.experiment
+        self.progress.advance(unit.producer, unit_cost_s(unit))
+        if name in self.summary.failed:
+            return
+        try:
+            out = fut.result()
+        except Exception as err:               # noqa: BLE001 - reported, the others go on
+            self.summary.failed[name] = f"{type(err).__name__}: {err}"
+            self.progress.note(f"FAILED {name} (unit {unit.index}): {type(err).__name__}: {err}")
+            return
+        self.parts[name][unit.index] = out
+        if all(p is not None for p in self.parts[name]):
+            exp = self.experiments[name]
+            rec = result_record(exp, self.parts[name], self.units[name][0].config)
+            self.store.save_result(rec)
+            self.summary.finished.append(name)
+            self.progress.experiment_done(name, summary_line(rec["metrics"]), rec["compute_s"])
+            self.parts[name] = []
+
+    def run(self, pool_factory: Callable[[], Executor]) -> None:
+        futures, lanes = self.submit_all(pool_factory)
+        try:
+            while futures:
+                done, _ = cf.wait(list(futures), return_when=cf.FIRST_COMPLETED)
+                for fut in done:
+                    self.on_done(futures.pop(fut), fut)
+        except BaseException:
+            for lane in lanes:
+                lane.close(cancel=True)
+            raise
+        for lane in lanes:
+            lane.close()
+
+
+def prepare(opts: RunOptions) -> tuple[Store, list[Experiment]]:
+    """The out directory and the experiments to consider (after --only)."""
+    store = Store(Path(opts.out))
+    store.make_dirs()
+    experiments = select(plan(opts.resolved_budget(), scenario_seeds(opts.configs_dir)),
+                         opts.only)
+    return store, experiments
+
+
+def run(opts: RunOptions, stream=None) -> RunSummary:
+    """Run (or resume) the reproduction; returns what was skipped, finished and failed."""
+    t0 = time.monotonic()
+    stream = stream or sys.stderr
+    store, experiments = prepare(opts)
+    summary = RunSummary(planned=[e.name for e in experiments])
+    todo = []
+    for exp in experiments:
+        store.write_config(exp, exp.resolved_config(opts.configs_dir))
+        if opts.resume and store.finished(exp):
+            summary.skipped.append(exp.name)
+        else:
+            todo.append(exp)
+    units = {e.name: e.units(opts.configs_dir, store.sil_dir.resolve()) for e in todo}
+    progress = Progress(lanes=_lanes(opts, units), n_experiments=len(todo), stream=stream)
+    if summary.skipped:
+        progress.note(f"resume: {len(summary.skipped)} of {len(experiments)} experiments already "
+                      f"finished in {store.results_dir}, skipped")
+    where = f"Dask cluster {opts.cluster}" if opts.cluster else \
+        f"{opts.workers or 'all'} local worker(s)"
+    progress.note(f"reproduce: {len(todo)} experiment(s), {sum(map(len, units.values()))} "
+                  f"unit(s) on {where}; results in {store.results_dir}")
+    try:
+        Scheduler(todo, units, store, progress, summary).run(
+            lambda: make_pool(_pool_size(opts, units), opts.cluster))
+    finally:
+        progress.close()
+    summary.wall_s = time.monotonic() - t0
+    if opts.outputs:
+        write_outputs(opts, store, experiments, summary)
+    return summary
+
+
+def _lanes(opts: RunOptions, units: dict[str, list[Unit]]) -> dict[str, Lane]:
+    """The pool lane and the SIL lane with their estimated costs (for the ETA)."""
+    lanes = {BATCH: Lane(0.0, 1 if opts.cluster else _pool_size(opts, units) or 1),
+             SIL: Lane(0.0, 1)}
+    for us in units.values():
+        for u in us:
+            lanes[u.producer].total_cost += unit_cost_s(u)
+    return lanes
+
+
+def _pool_size(opts: RunOptions, units: dict[str, list[Unit]]) -> int | None:
+    n_batch = sum(1 for us in units.values() for u in us if u.producer == BATCH)
+    if opts.workers:
+        return max(1, min(opts.workers, n_batch))
+    import os
+    return max(1, min(os.cpu_count() or 1, n_batch))
+
+
+def write_outputs(opts: RunOptions, store: Store, experiments: list[Experiment],
+                  summary: RunSummary) -> None:
+    """Figures and report.md from every result present (this run's and resumed ones)."""
+    from .figures import draw_all
+    from .report import write_report
+    results = store.load_all(experiments)
+    figures = draw_all(results, store.figures_dir)
+    info = {"quick": opts.quick, "budget": opts.resolved_budget().__dict__,
+            "cluster": opts.cluster, "workers": opts.workers, "resume": opts.resume,
+            "wall_s": summary.wall_s, "skipped": summary.skipped,
+            "finished": summary.finished, "failed": summary.failed}
+    atomic_write_text(store.root / "run.json", json.dumps(info, indent=2) + "\n")
+    write_report(store.root / "report.md", results, experiments, figures, info)
+
+
+def main(args) -> int:
+    """`scc reproduce [--out DIR] [--quick] [--workers K] [--cluster ADDRESS] [--resume]`."""
+    opts = RunOptions.from_args(args)
+    summary = run(opts)
+    print(f"reproduce: {len(summary.finished)} finished, {len(summary.skipped)} resumed, "
+          f"{len(summary.failed)} failed in {summary.wall_s:.1f} s; report: "
+          f"{Path(opts.out) / 'report.md'}", file=sys.stderr)
+    return 1 if summary.failed else 0

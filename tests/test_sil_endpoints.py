@@ -1,0 +1,111 @@
+"""Real autopilot endpoints and bad input in a running SIL."""
+import json
+import queue
+import socket
+import subprocess
+import sys
+import threading
+
+import numpy as np
+import pytest
+import yaml
+
+from scc import engine
+from scc.config import load_scenario, scenario_from_dict, scenario_to_dict
+from scc.sil import mavlink_map as mm
+from scc.sil.keys import Keys
+from scc.sil.launch import free_port, run_sil
+from scc.sil.transport import Bus, ZenohEndpoint
+from tests.conftest import CONFIGS, ROOT
+from tests.test_mavlink import craft_v2_frame
+
+SLOTS = 40
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_udp_vehicle_through_the_bridge(tmp_path):
+    """UAV_A 3 runs as an external autopilot would: its own process, MAVLink over UDP; the
+    link emulator bridges it. The run still reproduces the batch engine exactly."""
+    port = free_udp_port()
+    base = scenario_to_dict(load_scenario(CONFIGS / "paper.yaml"))
+    base["sil"]["vehicles"] = [{"uav": 3, "mavlink": f"udpin:127.0.0.1:{port}"}]
+    sc = scenario_from_dict(base)
+    cfg = tmp_path / "udp.yaml"
+    cfg.write_text(yaml.safe_dump(base))
+    router = f"tcp/127.0.0.1:{free_port()}"
+    vehicle = subprocess.Popen(
+        [sys.executable, "-m", "uav_sim", "--config", str(cfg), "--uav", "3", "--connect", router,
+         "--mavlink", f"udpout:127.0.0.1:{port}"], cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    try:
+        sil = run_sil(str(cfg), sc, slots=SLOTS, out=str(tmp_path / "run"), router=router)
+        assert vehicle.wait(timeout=30) == 0
+    finally:
+        vehicle.kill()
+    batch = engine.run(sc, slots=SLOTS, traces=True)
+    tr = np.load(tmp_path / "run" / "traces.npz")
+    np.testing.assert_array_equal(tr["phi"], batch.traces["phi"])
+    np.testing.assert_array_equal(tr["success"], batch.traces["success"])
+    assert sil["service_failure_rate"] == batch.metrics["service_failure_rate"]
+    assert sil["per_uav"][2]["successes"] == batch.metrics["per_uav"][2]["successes"] > 0
+
+
+def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
+    """Bad CRC, unknown message id, wrong system id, NaN/inf/over-limit accelerations to a
+    vehicle; duplicated and late report parts to the CC: all dropped or denied, counted,
+    no process crashes, and the run is still exactly the batch run."""
+    sc = load_scenario(CONFIGS / "paper.yaml")
+    router = f"tcp/127.0.0.1:{free_port()}"
+    result = {}
+    runner = threading.Thread(target=lambda: result.update(
+        run_sil(str(CONFIGS / "paper.yaml"), sc, slots=SLOTS, out=str(tmp_path), router=router)))
+    runner.start()
+    keys = Keys()
+    bus = Bus.connect(ZenohEndpoint(connect=(router,)), timeout_s=60)
+    clock = bus.subscribe_queue(keys.clock())
+    parts = bus.subscribe_queue(keys.uav_sense_all())
+    cc = mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)
+    good = mm.encode_accel_target(cc, 2, 0, 0.1, 0.1)
+    bad_crc = bytearray(good)
+    bad_crc[-1] ^= 0xFF
+    unknown = craft_v2_frame(60000, b"\x01\x02\x03\x04", crc_extra=0)
+    stranger = mm.make_mav(77, 1)                           # not the CC's system id
+    injected = {
+        "bad_crc": bytes(bad_crc), "unknown_id": bytes(unknown),
+        "wrong_sysid": mm.encode_accel_target(stranger, 2, 0, 0.1, 0.1),
+        "nan": mm.encode_accel_target(cc, 2, 0, float("nan"), 0.0),
+        "inf": mm.encode_accel_target(cc, 2, 0, float("inf"), 0.0),
+        "over": mm.encode_accel_target(cc, 2, 0, 1e6, 0.0),
+    }
+    try:
+        while json.loads(clock.get(timeout=120)[1])["slot"] < 3:
+            pass
+        for frame in injected.values():
+            bus.put(keys.uav_rx(2), frame)
+        replayed = 0
+        while replayed < 6:                                  # duplicates / late parts to the CC
+            key, blob = parts.get(timeout=120)
+            bus.put(keys.cc_rx(), blob)
+            bus.put(keys.cc_rx(), blob)
+            replayed += 1
+        runner.join(timeout=300)
+    finally:
+        bus.close()
+    assert result, "the SIL run did not finish"
+    v2 = result["sil"]["vehicles"]["2"]
+    assert v2.get("bad_crc", 0) >= 1 and v2.get("unknown_id", 0) >= 1
+    assert v2.get("wrong_sysid", 0) >= 1
+    assert v2.get("non_finite", 0) >= 2 and v2.get("over_limit", 0) >= 1
+    rejected = result["sil"]["rejected"]
+    assert rejected.get("report_duplicate", 0) + rejected.get("report_late", 0) >= 6
+    assert rejected.get("statustext", 0) >= 3               # denials were explained
+    batch = engine.run(sc, slots=SLOTS, traces=True)
+    tr = np.load(tmp_path / "traces.npz")
+    np.testing.assert_array_equal(tr["phi"], batch.traces["phi"])
+    np.testing.assert_array_equal(tr["success"], batch.traces["success"])
+    lines = (tmp_path / "slots.jsonl").read_text().splitlines()
+    assert [json.loads(x)["slot"] for x in lines] == list(range(SLOTS))
