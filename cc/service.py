@@ -258,12 +258,12 @@ class ControlCentre:
         dt = self.sc.dynamics.slot_s
         for t in range(slots):
             if realtime:
-                if time.monotonic() > t0 + t * dt + 1e-3:
-                    self.tally.deadline_misses += 1
-                else:
-                    time.sleep(max(0.0, t0 + t * dt - time.monotonic()))
+                time.sleep(max(0.0, t0 + t * dt - time.monotonic()))
             rows.append(self.run_slot(t, realtime, t0))
             if realtime:
+                # missed: the commands of slot t left after the slot was over
+                if time.monotonic() > t0 + (t + 1) * dt:
+                    self.tally.deadline_misses += 1
                 self.hold_until(t0 + (t + 1) * dt, t)
         self.ctx.bus.put_json(self.ctx.keys.clock(), tick(slots, final=True))
         self.pump(self.sc.sil.lockstep_timeout_s, "the evaluator's summary",
