@@ -24,10 +24,16 @@ def hdop(jac: np.ndarray) -> float:
 
 
 def min_hdop_subset(point: np.ndarray, point_h: float, anchors: np.ndarray, anchor_h: float,
-                    size: int) -> tuple[int, ...]:
-    """Indices of the `size` anchors with minimum HDOP at `point` (ties: lowest indices)."""
+                    size: int, candidates: int = 12) -> tuple[int, ...]:
+    """Indices of the `size` anchors with minimum HDOP at `point` (ties: lowest indices).
+
+    Only the `candidates` nearest anchors are searched (all of them in the paper's scenario),
+    which keeps large fleets tractable: C(200, 3) subsets would be 1.3 million.
+    """
+    near = np.sort(np.argsort(np.linalg.norm(anchors - point, axis=1), kind="stable")[:candidates])
     best, best_idx = float("inf"), None
-    for idx in combinations(range(len(anchors)), size):
+    for sub in combinations(range(len(near)), size):
+        idx = tuple(int(near[i]) for i in sub)
         h = hdop(range_jacobian(point, point_h, anchors[list(idx)], anchor_h))
         if h < best - 1e-12:
             best, best_idx = h, idx

@@ -24,9 +24,11 @@ from .sensing import estimate_state_at, ils_solve, measure_kinematics, measure_r
 from .stability import advance, predicted_position_moments
 
 # The slot functions are compiled on their own (the SIL calls them one slot at a time) and are
-# inlined into the batch engine's loop; cc_plan is a plain call (numba cannot inline a call with
-# more than 30 arguments, which CPython compiles as f(*args)). Each call allocates at most one
-# small scratch array, and every helper below them is inlined.
+# called by the batch engine's compiled loop. Every helper below them is inlined. A function
+# that needs a scratch array is a plain call (_CALLED) and keeps its loops in allocation-free
+# code: an allocation inside inlined code stops numba from pruning the reference counting of
+# every array view around it. The others (_SLOT) allocate nothing and are inlined into the loop.
+# (cc_plan could not be inlined anyway: numba cannot inline a call with more than 30 arguments.)
 _SLOT = dict(cache=True, inline="always", error_model="numpy")
 _CALLED = dict(cache=True, error_model="numpy")
 
@@ -102,7 +104,6 @@ def vehicle_sense(x, hp, beacons3, sigma_d, sigma_v, sigma_a, z, ranges, kin):
 def cc_close(scheme, success, ranges, kin, beacons, triples, hps, tol, max_iter, k_gain, limit,
              a, a_pred, q_w, r_eta, xbar, e, xhat, u):
     """Estimate (CL) or predict (OL), command u = K x (eq. 14), then advance (eq. 13, 15)."""
-    scratch = np.empty((3, 6, 6))
     for j in range(xbar.shape[0]):
         if success[j]:
             estimate_state_at(ranges[j], kin[j], beacons, triples[j], hps[j], tol, max_iter,
@@ -115,13 +116,19 @@ def cc_close(scheme, success, ranges, kin, beacons, triples, hps, tol, max_iter,
             u[j, 1] = 0.0
         else:
             command(k_gain, src, limit, u[j])
-        advance(a, a_pred, q_w, r_eta[j], success[j], xhat[j], xbar[j], e[j], scratch)
+        advance(a, a_pred, q_w, r_eta[j], success[j], xhat[j], xbar[j], e[j])
 
 
-@numba.njit(**_SLOT)
+@numba.njit(**_CALLED)
 def ue_errors(x, hps, ues, serving, guess, h_v, sigma_r, z, tol, max_iter, err):
     """Realised ILS errors ||p^_m - p_m|| of every UE (eq. 16-23) at true UAV_A states x."""
-    r = np.empty(serving.shape[1])
+    _ue_fixes(x, hps, ues, serving, guess, h_v, sigma_r, z, tol, max_iter,
+              np.empty(serving.shape[1]), err)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _ue_fixes(x, hps, ues, serving, guess, h_v, sigma_r, z, tol, max_iter, r, err):
+    """The loop of :func:`ue_errors`; `r` is scratch for one UE's N_A^U measured ranges."""
     for m in range(ues.shape[0]):
         for i in range(serving.shape[1]):
             j = serving[m, i]

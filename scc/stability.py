@@ -20,29 +20,78 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _sandwich_into(m, e, tmp, out):
-    """out = M E M^T (6x6). Zero entries of M are skipped: the sums keep their order, so the
-    result is the dense product's, bit for bit, at a third of the cost for A and A^(c)."""
+# Hot-path helpers are inlined into their callers; they allocate nothing (tuples, not scratch).
+_INLINE = dict(cache=True, inline="always", error_model="numpy")
+
+
+@numba.njit(**_INLINE)
+def _dot_row(m, r, v):
+    """(M v)_r, summed in column order."""
+    s = 0.0
+    for k in range(6):
+        s += m[r, k] * v[k]
+    return s
+
+
+@numba.njit(**_INLINE)
+def _mat_vec(m, v):
+    """M v (6x6 times 6) as a 6-tuple, so v may be overwritten by the result."""
+    return (_dot_row(m, 0, v), _dot_row(m, 1, v), _dot_row(m, 2, v),
+            _dot_row(m, 3, v), _dot_row(m, 4, v), _dot_row(m, 5, v))
+
+
+@numba.njit(**_INLINE)
+def _times_row(m, e, r):
+    """Row r of M E as a 6-tuple; zero entries of M are skipped (the sums keep their order)."""
+    t0 = 0.0
+    t1 = 0.0
+    t2 = 0.0
+    t3 = 0.0
+    t4 = 0.0
+    t5 = 0.0
+    for k in range(6):
+        mk = m[r, k]
+        if mk != 0.0:
+            t0 += mk * e[k, 0]
+            t1 += mk * e[k, 1]
+            t2 += mk * e[k, 2]
+            t3 += mk * e[k, 3]
+            t4 += mk * e[k, 4]
+            t5 += mk * e[k, 5]
+    return (t0, t1, t2, t3, t4, t5)
+
+
+@numba.njit(**_INLINE)
+def _sandwich_store(m, e, q, out):
+    """out = M E M^T (+ Q unless q is None), 6x6; `out` may be `e` itself.
+
+    M E is formed completely (as row tuples) before `out` is written. Zero entries of M are
+    skipped: the sums keep their order, so the result is the dense product's, bit for bit, at a
+    third of the cost for A and A^(c).
+    """
+    me = (_times_row(m, e, 0), _times_row(m, e, 1), _times_row(m, e, 2),
+          _times_row(m, e, 3), _times_row(m, e, 4), _times_row(m, e, 5))
     for r in range(6):
+        row = me[r]
         for c in range(6):
-            tmp[r, c] = 0.0
-        for k in range(6):
-            mk = m[r, k]
-            if mk != 0.0:
-                for c in range(6):
-                    tmp[r, c] += mk * e[k, c]
-    for c in range(6):
-        for r in range(6):
-            out[r, c] = 0.0
-        for k in range(6):
-            mk = m[c, k]
-            if mk != 0.0:
-                for r in range(6):
-                    out[r, c] += tmp[r, k] * mk
+            s = 0.0
+            for k in range(6):
+                mk = m[c, k]
+                if mk != 0.0:
+                    s += row[k] * mk
+            if q is None:
+                out[r, c] = s
+            else:
+                out[r, c] = s + q[r, c]
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(**_INLINE)
+def _sandwich_into(m, e, tmp, out):
+    """out = M E M^T (6x6); `tmp` is not needed any more and left untouched."""
+    _sandwich_store(m, e, None, out)
+
+
+@numba.njit(**_INLINE)
 def _sandwich_pos(m, e):
     """(M E M^T)[:2, :2] as (p00, p01, p10, p11) without forming the full product."""
     y00 = 0.0
@@ -62,7 +111,7 @@ def _sandwich_pos(m, e):
     return y00, y01, y10, y11
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(**_INLINE)
 def predicted_position_moments(a, a_pred, f_cl, q_w, xbar, e, qc, qo):
     """Q^(c)_dq, Q^(o)_dq at t+1 (eq. 29, 30): the 2x2 position blocks of both second moments.
 
@@ -83,24 +132,15 @@ def predicted_position_moments(a, a_pred, f_cl, q_w, xbar, e, qc, qo):
         qc[r, c] = mm[i] + sc[i] + f_cl[r, c] + q_w[r, c]
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def advance(a, a_pred, q_w, r_eta, closed_loop, xhat, xbar, e, scratch):
+@numba.njit(**_INLINE)
+def advance(a, a_pred, q_w, r_eta, closed_loop, xhat, xbar, e, scratch=None):
     """One slot of eq. (13) and (15), in place.
 
     Closed loop (successful sensing): x_bar <- A^(c) x^, E <- A R_eta A^T + Q_w (dt_c <- 1).
     Open loop: x_bar <- A^(c) x_bar, E <- A E A^T + Q_w (dt_c <- dt_c + 1).
-    `scratch` is caller-owned work space of shape (3, 6, 6).
+    Allocates nothing; `scratch` is accepted for older callers and not used.
     """
-    src = xhat if closed_loop else xbar
-    nxt = scratch[2, 0]
+    nxt = _mat_vec(a_pred, xhat if closed_loop else xbar)
     for r in range(6):
-        s = 0.0
-        for k in range(6):
-            s += a_pred[r, k] * src[k]
-        nxt[r] = s
-    xbar[:] = nxt
-    base = r_eta if closed_loop else e
-    _sandwich_into(a, base, scratch[0], scratch[1])
-    for r in range(6):
-        for c in range(6):
-            e[r, c] = scratch[1, r, c] + q_w[r, c]
+        xbar[r] = nxt[r]
+    _sandwich_store(a, r_eta if closed_loop else e, q_w, e)

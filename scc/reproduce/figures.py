@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Callable
 
 import matplotlib
+import matplotlib.patches
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -69,7 +70,7 @@ def plot_ue(ax: plt.Axes, res: dict, ue: int = UE, log: bool = False) -> None:
                label=f"√MSE_req = {math.sqrt(req):g} m")
     fail = mse > req
     if fail.any():
-        ax.scatter(t[fail], rmse[fail], color="tab:red", s=12, zorder=5,
+        ax.scatter(t[fail], rmse[fail], color="tab:red", s=7, zorder=5,
                    label="service failure (E[MSE] > MSE_req)")
     if log:
         ax.set_yscale("log")
@@ -81,32 +82,37 @@ def plot_ue(ax: plt.Axes, res: dict, ue: int = UE, log: bool = False) -> None:
 
 
 def plot_schedule(ax: plt.Axes, res: dict, uavs: tuple[int, ...]) -> None:
-    """Sensing scheduling and execution per slot (Fig. 7c/d, 9c/d, 10c/d, 11c/d)."""
+    """Sensing scheduling and execution per slot (Fig. 7c/d, 9c/d, 10c/d, 11c/d): succeeded,
+    failed (fading), failed because the link was blocked, and the blocked periods (grey)."""
     phi = an.series(res, "phi").astype(bool)
     succ = an.series(res, "success").astype(bool)
     blk = an.series(res, "blocked").astype(bool)
     t = an.slot_times(len(phi))
+    size = 22 if len(phi) <= 60 else 13
     for row, uav in enumerate(uavs):
         j = uav - 1
         y = len(uavs) - 1 - row
-        for k in np.flatnonzero(blk[:, j]):
-            ax.axvspan(t[k] - 0.5, t[k] + 0.5, ymin=(y + 0.1) / len(uavs),
-                       ymax=(y + 0.9) / len(uavs), color="0.85", lw=0)
+        spans = [(t[k] - 0.5, 1.0) for k in np.flatnonzero(blk[:, j])]
+        if spans:
+            ax.broken_barh(spans, (y - 0.3, 0.6), color="0.85", lw=0)
         ok = phi[:, j] & succ[:, j]
         lost = phi[:, j] & ~succ[:, j] & ~blk[:, j]
         blocked = phi[:, j] & blk[:, j]
-        ax.scatter(t[ok], np.full(ok.sum(), y), marker="o", color="tab:green", s=22,
-                   label="scheduled, succeeded" if row == 0 else None)
-        ax.scatter(t[lost], np.full(lost.sum(), y), marker="X", color="tab:red", s=36,
-                   label="scheduled, failed (fading)" if row == 0 else None)
-        ax.scatter(t[blocked], np.full(blocked.sum(), y), marker="s", color="k", s=22,
-                   label="scheduled, link blocked" if row == 0 else None)
-    ax.fill_between([], [], color="0.85", label="link blocked")
+        ax.scatter(t[ok], np.full(ok.sum(), y), marker="o", color="tab:green", s=size)
+        ax.scatter(t[lost], np.full(lost.sum(), y), marker="X", color="tab:red", s=1.6 * size)
+        ax.scatter(t[blocked], np.full(blocked.sum(), y), marker="s", color="k", s=size)
+    handles = [
+        plt.Line2D([], [], ls="", marker="o", color="tab:green", label="sensed"),
+        plt.Line2D([], [], ls="", marker="X", color="tab:red", label="failed (fading)"),
+        plt.Line2D([], [], ls="", marker="s", color="k", label="failed (blocked)"),
+        matplotlib.patches.Patch(color="0.85", label="link blocked"),
+    ]
+    ax.legend(handles=handles, fontsize=7, ncol=4, loc="upper left", framealpha=0.9,
+              handletextpad=0.2, columnspacing=0.8)
     ax.set_yticks(range(len(uavs)), [f"UAV_A {u}" for u in reversed(uavs)])
-    ax.set_ylim(-0.6, len(uavs) - 0.4 + 0.5)
-    ax.set_xlim(0, len(phi) + 1)
+    ax.set_ylim(-0.6, len(uavs) - 0.4 + (0.6 if len(uavs) == 1 else 0.5))
+    ax.set_xlim(0, len(phi) + 1.5)
     ax.set_xlabel("time (s)")
-    ax.legend(fontsize=7, ncol=4, loc="upper left", framealpha=0.9)
     ax.grid(axis="x", alpha=0.3)
 
 
@@ -123,7 +129,7 @@ def _bars(ax: plt.Axes, labels: list[str], groups: dict[str, np.ndarray], ylabel
     ax.set_ylabel(ylabel)
     if log:
         ax.set_yscale("log")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper right", ncol=len(groups))
     ax.grid(axis="y", alpha=0.3)
 
 
@@ -131,13 +137,14 @@ def _bars(ax: plt.Axes, labels: list[str], groups: dict[str, np.ndarray], ylabel
 
 def fig_single_system(res: dict, path: Path, title: str, with_schedule: bool) -> Path:
     """Fig. 5 / Fig. 6: one system's UAV_A 7 control error (b) and UE 1 performance (c)."""
-    rows = 3 if with_schedule else 2
-    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.6 * rows), constrained_layout=True)
+    ratios = [1, 0.45, 1] if with_schedule else [1, 1]
+    fig, axes = plt.subplots(len(ratios), 1, figsize=(8, 2.6 * sum(ratios) + 0.4),
+                             constrained_layout=True, gridspec_kw={"height_ratios": ratios})
     plot_deviation(axes[0], res)
     _label(axes[0], "b", f"UAV control error (UAV_A {UAV})")
     if with_schedule:
         plot_schedule(axes[1], res, (UAV,))
-        _label(axes[1], "", f"sensing scheduling and execution (UAV_A {UAV})")
+        _label(axes[1], "b'", f"sensing scheduling and execution (UAV_A {UAV})")
     plot_ue(axes[-1], res)
     _label(axes[-1], "c", f"positioning performance (UE {UE})")
     fig.suptitle(title, fontsize=11)
@@ -164,8 +171,10 @@ def fig_two_schemes(left: dict, right: dict, path: Path, title: str,
                     panels: tuple[str, ...], names: tuple[str, str],
                     uavs: tuple[int, ...] = (UAV,)) -> Path:
     """Two schemes side by side, one row per panel kind ('dev', 'sched', 'ue')."""
-    fig, axes = plt.subplots(len(panels), 2, figsize=(13, 2.7 * len(panels)),
-                             constrained_layout=True, squeeze=False)
+    ratios = [(0.45 if len(uavs) == 1 else 0.8) if k == "sched" else 1 for k in panels]
+    fig, axes = plt.subplots(len(panels), 2, figsize=(13, 2.8 * sum(ratios) + 0.4),
+                             constrained_layout=True, squeeze=False,
+                             gridspec_kw={"height_ratios": ratios})
     letters = iter("abcdefgh")
     for row, kind in enumerate(panels):
         for col, res in enumerate((left, right)):
@@ -219,6 +228,8 @@ def fig08(r: dict, out: Path) -> Path | None:
         uavs = [str(u["uav"]) for u in prop["metrics"]["per_uav"]]
         _bars(axes[row, 0], uavs, {"continuous": cs, "proposed": ps}, "schedules / s",
               fmt="%.2f")
+        axes[row, 0].set_ylim(0, 1.3 * cs.max())
+        axes[row, 1].set_ylim(0, 1.3 * cy.max())
         axes[row, 0].set_xlabel("UAV_A")
         _label(axes[row, 0], "a", f"scheduling per UAV_A ({label}, {n})")
         _bars(axes[row, 1], uavs, {"continuous": cy, "proposed": py}, "symbols / s", fmt="%.0f")
@@ -238,9 +249,9 @@ def fig08(r: dict, out: Path) -> Path | None:
                       fontsize=8)
         ax.set_ylabel("schedules / UAV_A / s")
         ax2.set_ylabel("symbols / UAV_A / s")
-        ax.set_ylim(0, 1.15 * c_s)
-        ax2.set_ylim(0, 1.15 * c_y)
-        ax.legend(fontsize=7, loc="upper left")
+        ax.set_ylim(0, 1.3 * c_s)
+        ax2.set_ylim(0, 1.3 * c_y)
+        ax.legend(fontsize=7, loc="upper right", ncol=2)
         red_s, red_y = 1 - p_s / c_s, 1 - p_y / c_y
         _label(ax, "c", f"overall: -{100 * red_s:.1f} % sched., -{100 * red_y:.1f} % symbols")
     fig.suptitle("Fig. 8 - resource consumption, continuous vs proposed [batch engine]",
@@ -320,7 +331,8 @@ def _heatmap(fig: plt.Figure, ax: plt.Axes, grid: np.ndarray, label: str, log: b
         floor = pos.min() / 2 if pos.size else 1e-7
         data = np.ma.masked_invalid(np.where(grid > 0, grid, floor))
         norm = LogNorm(vmin=floor, vmax=max(float(np.nanmax(grid)), floor * 10))
-    im = ax.imshow(data, origin="lower", cmap="viridis", norm=norm, aspect="auto")
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="0.9")
+    im = ax.imshow(data, origin="lower", cmap=cmap, norm=norm, aspect="auto")
     fig.colorbar(im, ax=ax, label=label)
     ax.set_xticks(range(len(SWEEP_P_REQ)), [f"{p:.2f}" for p in SWEEP_P_REQ])
     ax.set_yticks(range(len(SWEEP_LAMBDA)), [f"{v:.1f}" for v in SWEEP_LAMBDA])
@@ -347,18 +359,27 @@ def fig_sweep(r: dict, out: Path, fig_name: str) -> Path | None:
     slots = sorted({res["slots"] for name, res in r.items() if name.startswith("fig12")})
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.2), constrained_layout=True,
                                  gridspec_kw={"width_ratios": [1.1, 1]})
+    markers = {"proposed": "o", "periodic": "s", "continuous": "^"}
+    floor = 0.5 / (max(slots) * 15) if slots else 1e-7     # half of one UE-slot in a run
     for scheme, vals in curves.items():
-        v = np.where(vals > 0, vals, np.nan) if log else vals
-        ax.plot(SWEEP_RMSE_M, v, marker="o", color=COLORS[scheme], label=scheme)
+        v = np.where(vals > 0, vals, floor) if log else vals
+        ax.plot(SWEEP_RMSE_M, v, marker=markers[scheme], color=COLORS[scheme], label=scheme,
+                ms=5, alpha=0.9)
+        if log:
+            zero = vals == 0
+            ax.scatter(np.asarray(SWEEP_RMSE_M)[zero], v[zero], marker=markers[scheme], s=40,
+                       facecolors="w", edgecolors=COLORS[scheme], zorder=5)
     if log:
         ax.set_yscale("log")
+        ax.axhline(floor, color="0.5", ls=":", lw=0.8)
+        ax.text(SWEEP_RMSE_M[-1], floor * 1.4, "no failure in the run (open markers)",
+                ha="right", fontsize=7, color="0.4")
     ax.set_xlabel("required RMSE √MSE_req (m)")
     ax.set_ylabel(label)
     ax.set_xticks(SWEEP_RMSE_M)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    note = " (zero values not drawn)" if log else ""
-    _label(ax, "a", f"{label} vs required RMSE{note}")
+    _label(ax, "a", f"{label} vs required RMSE")
     _heatmap(fig, bx, grid, label, log)
     _label(bx, "b", f"proposed: {label}")
     fig.suptitle(f"Fig. {fig_name[3:]} - {', '.join(f'{s:,}' for s in slots)} slots per point "
