@@ -2,9 +2,9 @@
 
     python bench/bench_sil.py [--config configs/paper.yaml] [--slots 300] [--runs 3]
 
-Each run starts the whole process graph; the start-up (process launch, imports, compiled-code
-cache load, vehicle discovery, arming) is measured by a run of 1 slot and subtracted. Prints
-the median over runs.
+Each run starts the whole process graph; the rate is measured inside the run, over the CC's slot
+loop (first tick to last command), so start-up (process launch, imports, compiled-code load,
+vehicle discovery, arming) is reported apart. Prints the median over runs.
 """
 from __future__ import annotations
 
@@ -17,12 +17,13 @@ from scc.config import load_scenario
 from scc.sil.launch import run_sil
 
 
-def timed(cfg: str, slots: int) -> float:
+def timed(cfg: str, slots: int) -> tuple[float, float]:
+    """(wall time of the whole run, wall time of the slot loop)."""
     sc = load_scenario(cfg)
     with tempfile.TemporaryDirectory() as out:
         t = time.perf_counter()
-        run_sil(cfg, sc, slots=slots, out=out)
-        return time.perf_counter() - t
+        m = run_sil(cfg, sc, slots=slots, out=out)
+        return time.perf_counter() - t, m["sil"]["slot_loop_s"]
 
 
 def main() -> None:
@@ -31,12 +32,12 @@ def main() -> None:
     ap.add_argument("--slots", type=int, default=300)
     ap.add_argument("--runs", type=int, default=3)
     a = ap.parse_args()
-    starts = [timed(a.config, 1) for _ in range(a.runs)]
-    fulls = [timed(a.config, a.slots) for _ in range(a.runs)]
-    s, f = statistics.median(starts), statistics.median(fulls)
-    rate = (a.slots - 1) / (f - s)
-    print(f"{a.config}: start-up {s:.2f} s (median of {a.runs}); {a.slots} slots in {f:.2f} s; "
-          f"lockstep {rate:.1f} slots/s end to end after start-up")
+    runs = [timed(a.config, a.slots) for _ in range(a.runs)]
+    walls = [w for w, _ in runs]
+    rates = [a.slots / loop for _, loop in runs]
+    print(f"{a.config}, {a.slots} slots, {a.runs} runs: lockstep {statistics.median(rates):.1f} "
+          f"slots/s end to end (median; runs: {', '.join(f'{r:.1f}' for r in rates)}); "
+          f"whole run incl. start-up {statistics.median(walls):.1f} s (median)")
 
 
 if __name__ == "__main__":

@@ -265,6 +265,7 @@ class ControlCentre:
                 if time.monotonic() > t0 + (t + 1) * dt:
                     self.tally.deadline_misses += 1
                 self.hold_until(t0 + (t + 1) * dt, t)
+        self.loop_s = time.monotonic() - t0
         self.ctx.bus.put_json(self.ctx.keys.clock(), tick(slots, final=True))
         self.pump(self.sc.sil.lockstep_timeout_s, "the evaluator's summary",
                   lambda: self.eval_summary is not None)
@@ -287,6 +288,7 @@ class ControlCentre:
                     "cc_compute_ms_median": float(np.median(cms)) if cms.size else None,
                     "cc_compute_ms_p99": float(np.percentile(cms, 99)) if cms.size else None,
                     "deadline_misses": ty.deadline_misses,
+                    "slot_loop_s": self.loop_s,
                     "link": self.link_counts,
                     "vehicles": {str(j): {k: v for k, v in c.items() if v}
                                  for j, c in sorted(self.vehicle_stats.items())},

@@ -49,6 +49,39 @@ def measure_kinematics(x, sigma_v, sigma_a, z, out):
 
 
 @numba.njit(**_INLINE)
+def _gauss_newton_step(ranges, points, idx, dz, px, py):
+    """One Gauss-Newton step of eq. (21)-(23) at (px, py): solves (H^T H) s = H^T (r - d(p)).
+
+    Returns (solvable, s_x, s_y); solvable is False (and s = 0) when H^T H is singular.
+    """
+    g00 = 0.0
+    g01 = 0.0
+    g11 = 0.0
+    r0 = 0.0
+    r1 = 0.0
+    for i in range(idx.shape[0]):
+        dx = px - points[idx[i], 0]
+        dy = py - points[idx[i], 1]
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        hx = dx / d
+        hy = dy / d
+        res = ranges[i] - d
+        g00 += hx * hx
+        g01 += hx * hy
+        g11 += hy * hy
+        r0 += hx * res
+        r1 += hy * res
+    det = g00 * g11 - g01 * g01
+    solvable = det != 0.0
+    sx = 0.0
+    sy = 0.0
+    if solvable:
+        sx = (g11 * r0 - g01 * r1) / det
+        sy = (g00 * r1 - g01 * r0) / det
+    return solvable, sx, sy
+
+
+@numba.njit(**_INLINE)
 def ils_solve(ranges, points, idx, dz, gx, gy, tol, max_iter):
     """Iterative least squares (eq. 19-23) for a 2-D point from ranges to 3-D anchors.
 
@@ -59,36 +92,17 @@ def ils_solve(ranges, points, idx, dz, gx, gy, tol, max_iter):
     """
     px = gx
     py = gy
-    n = idx.shape[0]
     it = 0
-    while it < max_iter:
+    going = it < max_iter
+    while going:                # one exit, so numba can drop the array reference counting
         it += 1
-        g00 = 0.0
-        g01 = 0.0
-        g11 = 0.0
-        r0 = 0.0
-        r1 = 0.0
-        for i in range(n):
-            dx = px - points[idx[i], 0]
-            dy = py - points[idx[i], 1]
-            d = np.sqrt(dx * dx + dy * dy + dz * dz)
-            hx = dx / d
-            hy = dy / d
-            res = ranges[i] - d
-            g00 += hx * hx
-            g01 += hx * hy
-            g11 += hy * hy
-            r0 += hx * res
-            r1 += hy * res
-        det = g00 * g11 - g01 * g01
-        if det == 0.0:
-            break
-        sx = (g11 * r0 - g01 * r1) / det
-        sy = (g00 * r1 - g01 * r0) / det
-        px += sx
-        py += sy
-        if np.sqrt(sx * sx + sy * sy) < tol:
-            break
+        solvable, sx, sy = _gauss_newton_step(ranges, points, idx, dz, px, py)
+        if not solvable:        # singular normal equations: stop where we are
+            going = False
+        else:
+            px += sx
+            py += sy
+            going = not (np.sqrt(sx * sx + sy * sy) < tol) and it < max_iter
     return px, py, it
 
 

@@ -101,6 +101,16 @@ def vehicle_sense(x, hp, beacons3, sigma_d, sigma_v, sigma_a, z, ranges, kin):
 
 
 @numba.njit(**_SLOT)
+def _command(scheme, k_gain, x, limit, out):
+    """u = K x (eq. 14) from the estimate or prediction x; zero for the system without control."""
+    if scheme == NONE:
+        out[0] = 0.0
+        out[1] = 0.0
+    else:
+        command(k_gain, x, limit, out)
+
+
+@numba.njit(**_SLOT)
 def cc_close(scheme, success, ranges, kin, beacons, triples, hps, tol, max_iter, k_gain, limit,
              a, a_pred, q_w, r_eta, xbar, e, xhat, u):
     """Estimate (CL) or predict (OL), command u = K x (eq. 14), then advance (eq. 13, 15)."""
@@ -108,14 +118,9 @@ def cc_close(scheme, success, ranges, kin, beacons, triples, hps, tol, max_iter,
         if success[j]:
             estimate_state_at(ranges[j], kin[j], beacons, triples[j], hps[j], tol, max_iter,
                               xhat[j])
-            src = xhat[j]
+            _command(scheme, k_gain, xhat[j], limit, u[j])
         else:
-            src = xbar[j]
-        if scheme == NONE:
-            u[j, 0] = 0.0
-            u[j, 1] = 0.0
-        else:
-            command(k_gain, src, limit, u[j])
+            _command(scheme, k_gain, xbar[j], limit, u[j])
         advance(a, a_pred, q_w, r_eta[j], success[j], xhat[j], xbar[j], e[j])
 
 

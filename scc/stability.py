@@ -140,7 +140,13 @@ def advance(a, a_pred, q_w, r_eta, closed_loop, xhat, xbar, e, scratch=None):
     Open loop: x_bar <- A^(c) x_bar, E <- A E A^T + Q_w (dt_c <- dt_c + 1).
     Allocates nothing; `scratch` is accepted for older callers and not used.
     """
-    nxt = _mat_vec(a_pred, xhat if closed_loop else xbar)
+    # Each branch passes its own arrays: choosing an array with a conditional expression would
+    # make numba reference-count the choice.
+    if closed_loop:
+        nxt = _mat_vec(a_pred, xhat)
+        _sandwich_store(a, r_eta, q_w, e)
+    else:
+        nxt = _mat_vec(a_pred, xbar)
+        _sandwich_store(a, e, q_w, e)
     for r in range(6):
         xbar[r] = nxt[r]
-    _sandwich_store(a, r_eta if closed_loop else e, q_w, e)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
@@ -110,11 +110,10 @@ class Experiment:
         return out
 
     def spec(self) -> dict:
-        """What identifies the experiment's result (a resumed run reuses it only if equal)."""
-        d = asdict(self)
-        d["overrides"] = list(self.overrides)
-        d["seeds"] = list(self.seeds)
-        return d
+        """What identifies the computation (a resumed run reuses a result only if equal)."""
+        return {"scenario": self.scenario, "overrides": list(self.overrides),
+                "scheme": self.scheme, "slots": self.slots, "seeds": list(self.seeds),
+                "series": self.series, "producer": self.producer}
 
     def spec_hash(self) -> str:
         return hashlib.sha256(json.dumps(self.spec(), sort_keys=True).encode()).hexdigest()[:16]

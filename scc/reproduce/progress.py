@@ -4,9 +4,10 @@ On a terminal: one tqdm bar for the whole run (weighted by the units' estimated 
 above it, one line per finished experiment with the overall ETA. Elsewhere (CI logs, pipes): no
 bar, the same line per finished experiment.
 
-The ETA knows that work runs in parallel lanes (the pool, the SIL thread): each lane's remaining
-cost is scaled by the speed that lane has shown so far (or, before its first unit finishes, by
-its nominal speed: cost in seconds over its workers), and the ETA is the slowest lane's.
+The ETA knows that work runs in parallel lanes (the pool, the SIL thread). Per lane it is the
+remaining estimated cost, times the ratio of measured to estimated time of the finished units
+(units estimated under 0.5 s are left out of that ratio: their time is mostly start-up), over
+the lane's workers; the overall ETA is the slowest lane's.
 """
 from __future__ import annotations
 
@@ -30,12 +31,19 @@ class Lane:
     total_cost: float
     workers: int = 1
     done_cost: float = 0.0
+    measured_s: float = 0.0          # wall time of the finished units counted in the ratio
+    measured_cost: float = 0.0       # their estimated cost
 
-    def eta_s(self, elapsed: float) -> float:
+    def add(self, cost: float, wall_s: float | None) -> None:
+        self.done_cost += cost
+        if wall_s is not None and cost >= 0.5:
+            self.measured_s += wall_s
+            self.measured_cost += cost
+
+    def eta_s(self) -> float:
         remaining = max(0.0, self.total_cost - self.done_cost)
-        if self.done_cost > 0:
-            return elapsed * remaining / self.done_cost
-        return remaining / max(1, self.workers)
+        ratio = self.measured_s / self.measured_cost if self.measured_cost > 0 else 1.0
+        return remaining * ratio / max(1, self.workers)
 
 
 @dataclass
@@ -67,8 +75,7 @@ class Progress:
 
     def eta_s(self) -> float:
         """Remaining time: the slowest lane's."""
-        elapsed = time.monotonic() - self.t0
-        return max((lane.eta_s(elapsed) for lane in self.lanes.values()), default=0.0)
+        return max((lane.eta_s() for lane in self.lanes.values()), default=0.0)
 
     def _write(self, line: str) -> None:
         if self._bar is not None:
@@ -80,9 +87,9 @@ class Progress:
         """A free-form line (start, resume, failures)."""
         self._write(line)
 
-    def advance(self, lane: str, cost: float) -> None:
-        """A unit (chunk) of `lane` finished."""
-        self.lanes[lane].done_cost += cost
+    def advance(self, lane: str, cost: float, wall_s: float | None = None) -> None:
+        """A unit (chunk) of `lane` finished (estimated `cost`, measured `wall_s`)."""
+        self.lanes[lane].add(cost, wall_s)
         if self._bar is not None:
             self._bar.update(round(cost, 1))
 

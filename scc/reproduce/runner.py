@@ -109,19 +109,22 @@ class Scheduler:
         if batch:
             pool = pool_factory()
             lanes.append(pool)
+            if BATCH in self.progress.lanes:
+                self.progress.lanes[BATCH].workers = pool.workers
             futures.update({pool.submit(run_unit, u): u for u in batch})
         return futures, lanes
 
     def on_done(self, unit: Unit, fut: cf.Future) -> None:
         name = unit.experiment
-        self.progress.advance(unit.producer, unit_cost_s(unit))
-        if name in self.summary.failed:
-            return
         try:
             out = fut.result()
         except Exception as err:               # noqa: BLE001 - reported, the others go on
+            self.progress.advance(unit.producer, unit_cost_s(unit))
             self.summary.failed[name] = f"{type(err).__name__}: {err}"
             self.progress.note(f"FAILED {name} (unit {unit.index}): {type(err).__name__}: {err}")
+            return
+        self.progress.advance(unit.producer, unit_cost_s(unit), out.get("wall_s"))
+        if name in self.summary.failed:
             return
         self.parts[name][unit.index] = out
         if all(p is not None for p in self.parts[name]):
@@ -191,15 +194,14 @@ def run(opts: RunOptions, stream=None) -> RunSummary:
 
 def _lanes(opts: RunOptions, units: dict[str, list[Unit]]) -> dict[str, Lane]:
     """The pool lane and the SIL lane with their estimated costs (for the ETA)."""
-    lanes = {BATCH: Lane(0.0, 1 if opts.cluster else _pool_size(opts, units) or 1),
-             SIL: Lane(0.0, 1)}
+    lanes = {BATCH: Lane(0.0, _pool_size(opts, units)), SIL: Lane(0.0, 1)}
     for us in units.values():
         for u in us:
             lanes[u.producer].total_cost += unit_cost_s(u)
     return lanes
 
 
-def _pool_size(opts: RunOptions, units: dict[str, list[Unit]]) -> int | None:
+def _pool_size(opts: RunOptions, units: dict[str, list[Unit]]) -> int:
     n_batch = sum(1 for us in units.values() for u in us if u.producer == BATCH)
     if opts.workers:
         return max(1, min(opts.workers, n_batch))
