@@ -16,10 +16,8 @@ from types import FrameType
 
 import zenoh
 
+from scc.sil.transport import ROUTER_READY_PREFIX as READY_PREFIX
 from scc.sil.transport import router_config, zenoh_reason
-
-READY_PREFIX = "zenoh router listening on "
-"""Start of the line printed on stderr once the router accepts sessions."""
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 

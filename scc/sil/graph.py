@@ -19,8 +19,8 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
-from link_emulator.router import READY_PREFIX
 from scc.sil.supervisor import Service
+from scc.sil.transport import ROUTER_READY_PREFIX
 
 PYTHON = "python"
 """``argv[0]`` of every service in the graph (the launcher substitutes ``sys.executable``)."""
@@ -88,7 +88,7 @@ def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, 
     services: list[Service] = []
     if with_router:
         services.append(Service(ROUTER, (PYTHON, "-m", "link_emulator.router", "--listen", router),
-                                ready_line=READY_PREFIX, persistent=True))
+                                ready_line=ROUTER_READY_PREFIX, persistent=True))
     services.append(Service(LINK_EMULATOR, (PYTHON, "-m", "link_emulator", *common, *slot_args, *rt_args)))
     for start in range(0, len(ids), vehicles_per_process):
         group = ids[start:start + vehicles_per_process]

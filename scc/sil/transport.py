@@ -46,6 +46,9 @@ Callback = Callable[[str, bytes], Any]
 Message = tuple[str, bytes]
 """One received sample as ``(key, payload)``."""
 
+ROUTER_READY_PREFIX = "zenoh router listening on "
+"""What the embedded router prints on stderr once it listens (the launcher waits for it)."""
+
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
 """How long :func:`open_session` keeps retrying a router that is not up yet."""
 

@@ -1,0 +1,215 @@
+"""`scc reproduce --quick`: the paper's qualitative claims (Sec. V) hold in what it produces,
+the outputs exist, --resume skips finished experiments, and the same sweep code path runs on a
+Dask cluster. Never pixels: the assertions read results/*.json and report.md."""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scc.config import load_scenario
+from scc.reproduce import analysis as an
+from scc.reproduce.experiments import (SWEEP_RMSE_M, Budget, Unit, combine_rates, lp_name,
+                                       mse_name, plan, run_unit, scenario_seeds)
+from scc.reproduce.runner import DEFAULT_CONFIGS, RunOptions, main, run
+from scc.reproduce.store import Store
+
+HEADLINE_PAPER_VALUES = ["86.1 %", "82.7 %", "76.2–96.3 %", "71.5 %", "99.7 %", "83.1 %",
+                         "82.6 %", "< 1.435e-4", "0.1307 /s", "0.2633 /s", "156.7² m²",
+                         "164.2 m", "7.717² m²", "12.44 m", "1.847² m²", "3.023 m", "8.537 m",
+                         "18.47² / 12.01² m²"]
+FIGURES = [f"fig{n:02d}.png" for n in range(5, 15)]
+CLUSTER_SIZE = 20   # UE-slot failures come in episodes (one excursion, several slots and UEs)
+
+
+def _args(out: Path, **kw) -> argparse.Namespace:
+    base = {"out": str(out), "quick": True, "workers": 2, "cluster": None, "resume": False}
+    base.update(kw)
+    return argparse.Namespace(**base)
+
+
+def _main_captured(args: argparse.Namespace) -> tuple[int, str]:
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        rc = main(args)
+    return rc, err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    """One --quick reproduction (10^4-slot sweeps, SIL for Fig. 11) shared by the tests."""
+    out = tmp_path_factory.mktemp("reproduce") / "out"
+    rc, log = _main_captured(_args(out))
+    store = Store(out)
+    exps = plan(Budget.for_mode(True), scenario_seeds(DEFAULT_CONFIGS))
+    return {"rc": rc, "log": log, "out": out, "results": store.load_all(exps), "plan": exps}
+
+
+def _metric(results: dict, name: str, key: str) -> float:
+    return results[name]["metrics"][key]
+
+
+def _slack(a: float, b: float, slots: int, n_ue: int = 15) -> float:
+    """3 sigma of a difference of two failure rates counted in episodes of ~CLUSTER_SIZE."""
+    return 3 * math.sqrt(CLUSTER_SIZE * (a + b) / (slots * n_ue)) + 1.0 / (slots * n_ue)
+
+
+def test_quick_run_finishes_every_experiment(quick):
+    assert quick["rc"] == 0, quick["log"]
+    assert set(quick["results"]) == {e.name for e in quick["plan"]}
+    finished = [ln for ln in quick["log"].splitlines() if ln.startswith("[")]
+    assert len(finished) == len(quick["plan"])              # one progress line per experiment
+    assert "ETA" in finished[0]
+
+
+def test_figures_report_and_configs_exist(quick):
+    out = quick["out"]
+    for name in FIGURES:
+        assert (out / "figures" / name).stat().st_size > 10_000, name
+    report = (out / "report.md").read_text()
+    for value in HEADLINE_PAPER_VALUES:
+        assert value in report, value
+    assert "| Fig. 11 | [fig11.png](figures/fig11.png) | SIL (lockstep)" in report
+    assert "the SIL and the batch engine agree" in report
+    for exp in quick["plan"]:
+        sc = load_scenario(out / "configs" / f"{exp.name}.yaml")      # resolved, loadable
+        assert sc.slots == exp.slots and sc.seed == exp.seeds[0]
+
+
+def test_conventional_system_exceeds_requirement_within_20_s(quick):
+    """Sec. V-A, Fig. 5c: without sensing and control UE 1's E[MSE] breaks MSE_req early."""
+    res = quick["results"]["fig05_conventional"]
+    req = res["config"]["positioning"]["mse_req_m2"]
+    t = an.first_exceed_s(an.series(res, "exp_mse")[:, 0], req)
+    assert t is not None and t <= 20
+    prop = quick["results"]["fig06_proposed"]
+    assert an.series(prop, "exp_mse")[:, 0].max() <= req        # Fig. 6c: the proposed meets it
+
+
+def test_failure_rate_falls_as_mse_req_grows_and_beats_periodic(quick):
+    """Fig. 12a: proposed failure rate non-increasing in MSE_req (within slack), <= periodic."""
+    r = quick["results"]
+    f = [_metric(r, mse_name("proposed", m), "service_failure_rate") for m in SWEEP_RMSE_M]
+    per = [_metric(r, mse_name("periodic", m), "service_failure_rate") for m in SWEEP_RMSE_M]
+    slots = r[mse_name("proposed", 2)]["slots"]
+    for a, b in zip(f, f[1:]):
+        assert b <= a + _slack(a, b, slots), f
+    assert f[-1] < f[0] / 10
+    for ours, theirs in zip(f, per):
+        assert ours <= theirs
+
+
+def test_scheduling_falls_as_mse_req_grows_and_stays_below_continuous(quick):
+    """Fig. 13a: proposed scheduling falls with MSE_req; never above the continuous scheme."""
+    r = quick["results"]
+    s = [_metric(r, mse_name("proposed", m), "scheduling_rate") for m in SWEEP_RMSE_M]
+    cont = [_metric(r, mse_name("continuous", m), "scheduling_rate") for m in SWEEP_RMSE_M]
+    for a, b in zip(s, s[1:]):
+        assert b <= a + 0.01, s
+    assert s[-1] < 0.5 * s[0]
+    for ours, theirs in zip(s, cont):
+        assert ours <= theirs + 1e-12
+
+
+def test_lambda_and_p_req_corners(quick):
+    """Fig. 13b: scheduling falls as lambda and P_req grow; Fig. 12b: failures grow with lambda
+    and fall with P_req."""
+    r = quick["results"]
+    assert (_metric(r, lp_name(0.5, 0.70), "scheduling_rate")
+            > _metric(r, lp_name(1.0, 0.95), "scheduling_rate"))
+    assert (_metric(r, lp_name(0.5, 0.95), "service_failure_rate")
+            < _metric(r, lp_name(1.0, 0.70), "service_failure_rate"))
+
+
+def test_link_blocking_through_the_sil(quick):
+    """Fig. 11e (SIL in lockstep): proposed mean per-UE failure rate <= periodic's / 3, and the
+    SIL agrees with the batch engine on schedule, outcomes, E[MSE] and failure rates."""
+    r = quick["results"]
+    per, prop = r["fig11_periodic_sil"], r["fig11_proposed_sil"]
+    assert per["producer"] == prop["producer"] == "SIL (lockstep)"
+    assert (np.mean(prop["metrics"]["service_failure_rate_per_ue"])
+            <= np.mean(per["metrics"]["service_failure_rate_per_ue"]) / 3)
+    for scheme in ("periodic", "proposed"):
+        ag = an.sil_agreement(r[f"fig11_{scheme}_batch"], r[f"fig11_{scheme}_sil"])
+        assert ag.agrees, ag
+        assert (Path(r[f"fig11_{scheme}_sil"]["sil_out"]) / "traces.npz").exists()
+
+
+def test_resume_skips_finished_experiments(quick):
+    """--resume reruns nothing when every result is present, and only the missing one after
+    a result is lost (as after an interrupted run)."""
+    out = quick["out"]
+    results = out / "results"
+    before = {p.name: p.stat().st_mtime_ns for p in results.glob("*.json")}
+    rc, log = _main_captured(_args(out, resume=True))
+    assert rc == 0
+    n = len(quick["plan"])
+    assert f"resume: {n} of {n} experiments already finished" in log
+    assert {p.name: p.stat().st_mtime_ns for p in results.glob("*.json")} == before
+    (results / "fig05_conventional.json").unlink()
+    rc, log = _main_captured(_args(out, resume=True))
+    assert rc == 0
+    assert f"resume: {n - 1} of {n} experiments already finished" in log
+    assert "fig05_conventional:" in log
+    after = {p.name: p.stat().st_mtime_ns for p in results.glob("*.json")}
+    assert set(after) == set(before)
+    assert all(after[k] == v for k, v in before.items() if k != "fig05_conventional.json")
+
+
+def test_combine_rates_sums_chunk_counts():
+    base = {"scheme": "proposed", "scenario": "paper", "max_expected_mse": 1.0,
+            "max_position_error": 2.0, "blocklength_cap_hits": 1, "sensing_success_rate": 1.0}
+
+    def part(slots, sched, sym_rate, fail, rms, seed):
+        return dict(base, slots=slots, seed=seed, rms_position_error=rms,
+                    service_failure_rate_per_ue=[fail, 0.0],
+                    per_uav=[{"uav": 1, "schedules": sched, "successes": sched,
+                              "symbols_rate": sym_rate, "scheduling_rate": sched / slots}])
+    c = combine_rates([part(100, 10, 30.0, 0.1, 1.0, 2), part(300, 60, 50.0, 0.0, 3.0, 3)])
+    assert c["slots"] == 400 and c["seed"] == [2, 3]
+    assert c["scheduling_rate"] == pytest.approx(70 / 400)
+    assert c["symbols_rate"] == pytest.approx((30 * 100 + 50 * 300) / 400)
+    assert c["service_failure_rate_per_ue"] == pytest.approx([10 / 400, 0.0])
+    assert c["service_failure_rate"] == pytest.approx(10 / 800)
+    assert c["rms_position_error"] == pytest.approx(math.sqrt((100 + 9 * 300) / 400))
+    assert c["blocklength_cap_hits"] == 2
+
+
+def test_tiny_sweep_on_a_local_dask_cluster(tmp_path):
+    """The sweep units run on Dask workers through the same code path, chunked, and give the
+    same numbers as running the units here."""
+    from dask.distributed import LocalCluster
+    budget = Budget(sweep_slots=2000, chunk_slots=1000, long_slots=1000)
+    only = ("fig12a_proposed_r10", "fig12b_lam100_p095")
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        opts = RunOptions(out=tmp_path, cluster=cluster.scheduler_address, only=only,
+                          budget=budget, outputs=False)
+        err = io.StringIO()
+        summary = run(opts, stream=err)
+    assert summary.failed == {} and sorted(summary.finished) == sorted(only), err.getvalue()
+    assert "Dask cluster" in err.getvalue()
+    store = Store(tmp_path)
+    exps = [e for e in plan(budget, scenario_seeds(DEFAULT_CONFIGS)) if e.name in only]
+    for exp in exps:
+        res = store.load_result(exp.name)
+        assert res["seeds"] == [2, 3] and len(res["chunks"]) == 2
+        here: list[Unit] = exp.units(DEFAULT_CONFIGS)
+        local = combine_rates([run_unit(u)["metrics"] for u in here])
+        for key in ("scheduling_rate", "symbols_rate", "service_failure_rate", "schedules"):
+            assert res["metrics"][key] == pytest.approx(local[key], rel=1e-12), key
+
+
+def test_default_budget_is_the_papers():
+    """Sec. V-D: 10^6 slots per sweep point by default, 10^4 with --quick."""
+    assert Budget.for_mode(False).sweep_slots == 10**6
+    assert Budget.for_mode(True).sweep_slots == 10**4
+    exps = plan(Budget.for_mode(False), scenario_seeds(DEFAULT_CONFIGS))
+    sweeps = [e for e in exps if e.name.startswith("fig12")]
+    assert len(sweeps) == 11 * 3 + 36
+    assert all(e.slots == 10**6 for e in sweeps)
