@@ -109,3 +109,31 @@ def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
     np.testing.assert_array_equal(tr["success"], batch.traces["success"])
     lines = (tmp_path / "slots.jsonl").read_text().splitlines()
     assert [json.loads(x)["slot"] for x in lines] == list(range(SLOTS))
+
+
+def test_run_time_fault_blocks_a_uav(tmp_path):
+    """A fault command on the control key blocks UAV_A 2's sensing links from then on: its
+    reports are dropped as blocked, counted, and the CC keeps scheduling it (eq. 50-51)."""
+    sc = load_scenario(CONFIGS / "paper.yaml")
+    router = f"tcp/127.0.0.1:{free_port()}"
+    result = {}
+    runner = threading.Thread(target=lambda: result.update(
+        run_sil(str(CONFIGS / "paper.yaml"), sc, slots=SLOTS, out=str(tmp_path), router=router)))
+    runner.start()
+    keys = Keys()
+    bus = Bus.connect(ZenohEndpoint(connect=(router,)), timeout_s=60)
+    clock = bus.subscribe_queue(keys.clock())
+    try:
+        while json.loads(clock.get(timeout=120)[1])["slot"] < 2:
+            pass
+        bus.put_json(keys.link_control(), {"block": {"uav": 2, "slots": 1000}})
+        bus.put_json(keys.link_control(), {"block": {"uav": 99}})          # bad: counted, ignored
+        runner.join(timeout=300)
+    finally:
+        bus.close()
+    assert result
+    tr = np.load(tmp_path / "traces.npz")
+    assert tr["phi"][5:, 1].sum() > 0 and not tr["success"][5:, 1].any()
+    link = result["sil"]["link"]
+    assert link["sense_dropped_blocked"] >= 3 * tr["phi"][5:, 1].sum()
+    assert link["bad_input"] >= 1 and link["control_applied"] >= 1
