@@ -4,14 +4,16 @@
 - :class:`LocalPool` an embedded process pool (default: one worker per core);
 - :class:`DaskPool` a Dask distributed cluster (``--cluster ADDRESS``); its futures are bridged
   to ``concurrent.futures.Future`` so that ``concurrent.futures.wait`` sees them all;
-- :class:`ThreadLane` one local thread, for the SIL runs (they start their own OS processes
-  and must run on this machine, whatever the cluster).
+- a one-process :class:`LocalPool` for the SIL runs (they start their own OS processes and
+  must run on this machine, whatever the cluster). Running the SIL launcher in the main thread
+  of its own process lets its supervisor stop the SIL processes on SIGINT/SIGTERM.
 """
 from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing
 import os
+import time
 from typing import Any, Callable, Protocol
 
 
@@ -36,8 +38,23 @@ class LocalPool:
     def submit(self, fn: Callable[..., Any], *args: Any) -> cf.Future:
         return self._pool.submit(fn, *args)
 
-    def close(self, cancel: bool = False) -> None:
-        self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
+    def close(self, cancel: bool = False, grace_s: float = 8.0) -> None:
+        """Wait for the workers. With `cancel`: drop queued units, give running ones `grace_s`
+        to end (a terminal's Ctrl-C reaches them too), then SIGTERM, then SIGKILL."""
+        if not cancel:
+            self._pool.shutdown(wait=True)
+            return
+        workers = list(getattr(self._pool, "_processes", {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        deadline = time.monotonic() + grace_s
+        for proc in workers:
+            proc.join(timeout=max(0.0, deadline - time.monotonic()))
+        for proc in workers:
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(timeout=grace_s)
+            if proc.is_alive():
+                proc.kill()
 
 
 class DaskPool:
@@ -71,21 +88,6 @@ class DaskPool:
                 fut.cancel()
         self._live.clear()
         self._client.close()
-
-
-class ThreadLane:
-    """One worker thread in this process (the SIL launcher supervises its own processes)."""
-
-    workers = 1
-
-    def __init__(self) -> None:
-        self._pool = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix="sil")
-
-    def submit(self, fn: Callable[..., Any], *args: Any) -> cf.Future:
-        return self._pool.submit(fn, *args)
-
-    def close(self, cancel: bool = False) -> None:
-        self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
 
 
 def make_pool(workers: int | None, cluster: str | None) -> Executor:

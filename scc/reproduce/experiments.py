@@ -6,13 +6,16 @@ runs: a batch-engine run, a chunk of a long run, or a lockstep SIL run. Long swe
 into chunks run with consecutive seeds (scenario seed + k): each chunk is an independent run that
 starts at rest at the HPs, and the chunks' counts are summed (the metrics are rates).
 
-Everything here is pure: :func:`plan` returns the experiments for a :class:`Budget`;
-:func:`run_unit` returns a JSON-serialisable dict; :func:`combine_rates` sums chunk counts.
+:func:`plan` is pure (the experiments for a :class:`Budget`); :func:`run_unit` is what a worker
+calls and returns a JSON-serialisable dict, the same for the same unit (all randomness comes from
+the unit's seed); :func:`combine_rates` sums chunk counts.
 """
 from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +24,7 @@ from typing import Mapping
 import numpy as np
 
 from ..config import load_scenario, scenario_from_dict, scenario_to_dict
+from .signals import sigterm_as_interrupt
 
 BATCH = "batch engine"
 SIL = "SIL (lockstep)"
@@ -175,7 +179,8 @@ def mse_sweep_experiments(seed: int, b: Budget) -> list[Experiment]:
 def lambda_p_experiments(seed: int, b: Budget) -> list[Experiment]:
     """Fig. 12b, 13b, 14b: lambda x P_req^(c) grid, proposed scheme."""
     seeds = _chunk_seeds(seed, b.sweep_slots, b.chunk_slots)
-    return [Experiment(lp_name(lam, p), "Fig. 12b-14b", "paper", (f"scheme.scaling_factor={lam}", f"scheme.success_rate={p}"),
+    return [Experiment(lp_name(lam, p), "Fig. 12b-14b", "paper",
+                       (f"scheme.scaling_factor={lam}", f"scheme.success_rate={p}"),
                        "proposed", b.sweep_slots, seeds, False,
                        params={"lambda": lam, "p_req": p})
             for lam in SWEEP_LAMBDA for p in SWEEP_P_REQ]
@@ -225,7 +230,14 @@ def run_sil_unit(unit: Unit) -> dict:
     from ..sil.launch import run_sil
     from ..world import World
     sc = scenario_from_dict(unit.config, unit.experiment)
-    metrics = run_sil(unit.config_path, sc, slots=unit.slots, seed=unit.seed, out=unit.sil_out)
+    try:
+        with sigterm_as_interrupt():      # a cancelled run stops the SIL processes it started
+            metrics = run_sil(unit.config_path, sc, slots=unit.slots, seed=unit.seed,
+                              out=unit.sil_out)
+    except KeyboardInterrupt:
+        if multiprocessing.parent_process() is not None:
+            os._exit(130)                 # a pool worker: take no further (queued) SIL unit
+        raise
     with np.load(Path(unit.sil_out) / "traces.npz") as tr:
         traces = {k: tr[k] for k in tr.files}
     return {"metrics": metrics, "serving": World.build(sc).serving.tolist(),

@@ -51,7 +51,7 @@ def plot_deviation(ax: plt.Axes, res: dict, uav: int = UAV) -> None:
     ax.axhline(0, color="0.6", lw=0.6)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(f"UAV_A {uav} deviation (m)")
-    ax.set_xlim(0, len(dev))
+    ax.set_xlim(0, len(dev) + 1.5)
     ax.legend(fontsize=7, ncol=4, loc="upper left")
     ax.grid(alpha=0.3)
 
@@ -289,7 +289,8 @@ def fig11(r: dict, out: Path) -> Path | None:
     for col, (res, name) in enumerate(((per, "periodic"), (prop, "proposed"))):
         ax = fig.add_subplot(grid[0, col])
         plot_ue(ax, res)
-        ax.set_ylim(0, 25)
+        peak = max(np.sqrt(an.series(x, "exp_mse")[:, UE - 1]).max() for x in (per, prop))
+        ax.set_ylim(0, max(15.0, 1.3 * peak))
         _label(ax, next(letters), f"{name}: positioning performance (UE {UE})")
     for col, (res, name) in enumerate(((per, "periodic"), (prop, "proposed"))):
         ax = fig.add_subplot(grid[1, col])
@@ -382,8 +383,8 @@ def fig_sweep(r: dict, out: Path, fig_name: str) -> Path | None:
     _label(ax, "a", f"{label} vs required RMSE")
     _heatmap(fig, bx, grid, label, log)
     _label(bx, "b", f"proposed: {label}")
-    fig.suptitle(f"Fig. {fig_name[3:]} - {', '.join(f'{s:,}' for s in slots)} slots per point "
-                 f"[batch engine]", fontsize=11)
+    fig.suptitle(f"Fig. {int(fig_name[3:])} - {label}, {', '.join(f'{s:,}' for s in slots)} "
+                 f"slots per point [batch engine]", fontsize=11)
     return _save(fig, out / f"{fig_name}.png")
 
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import analysis as an
-from .experiments import SIL, SWEEP_LAMBDA, SWEEP_P_REQ, lp_name, mse_name
+from .experiments import SWEEP_LAMBDA, SWEEP_P_REQ, lp_name, mse_name
 
 UE = 1           # the UE the paper's Fig. 5c-7f, 10, 11 show
 UAV = 7          # the UAV_A the paper's Fig. 5b-7d, 9 show
@@ -75,6 +75,7 @@ def conventional_rows(r: dict[str, dict]) -> list[Row]:
     t_err = an.first_exceed_s(err, math.sqrt(req))
     s = an.ue_stats(res, UE)
     dev = np.abs(an.deviation(res, UAV))
+    dev_all = np.abs(an.series(res, "dev")).max()
     return [
         Row("Fig. 5c", "conventional: first time E[MSE] of UE 1 > MSE_req", "10 s",
             "never" if t_mse is None else f"{t_mse:.0f} s",
@@ -88,8 +89,10 @@ def conventional_rows(r: dict[str, dict]) -> list[Row]:
         Row("Fig. 5c", "conventional: ILS error of UE 1 at 60 s", "164.2 m",
             f"{s['final_err']:.1f} m", _rel(s["final_err"], 164.2), _src(res),
             "one random realisation"),
-        Row("Fig. 5b", "conventional: max |deviation| of UAV_A 7 after 40 s", "hundreds of m",
-            f"{dev[40:].max():.1f} m", "", _src(res)),
+        Row("Fig. 5b", "conventional: max |deviation| after 40 s, UAV_A 7 / any UAV_A",
+            "hundreds of m", f"{dev[40:].max():.1f} m / {dev_all:.1f} m", "", _src(res),
+            "the ±3σ envelope of UAV_A 7 reaches "
+            f"±{an.uav_stats(res, UAV)['max_envelope']:.0f} m"),
     ]
 
 
@@ -186,10 +189,11 @@ def low_success_rows(r: dict[str, dict]) -> list[Row]:
             f"±{an.uav_stats(prop, UAV)['max_envelope']:.2f} m",
             _rel(an.uav_stats(prop, UAV)["max_envelope"], 19.33), src),
         Row("Fig. 9c", "periodic: failed sensings of UAV_A 7", "29 s, 43 s, 57 s",
-            ", ".join(f"{t} s" for t in pf) or "none", "", src, "fading draws differ from the paper's"),
+            ", ".join(f"{t} s" for t in pf) or "none", "", src,
+            "the fading draws are not the paper's"),
         Row("Fig. 9d", "proposed: failed sensings of UAV_A 7 (re-sensed next slot)",
-            "57 s, 72 s (both)", ", ".join(f"{t} s" for t in qf) or "none"
-            + "", f"{len(followed)} of {len(qf)} re-sensed next slot", src),
+            "57 s, 72 s (both)", ", ".join(f"{t} s" for t in qf) or "none",
+            f"{len(followed)} of {len(qf)} re-sensed next slot", src),
         Row("Fig. 10a/b", "UE 1 slots with E[MSE] > MSE_req, periodic / proposed",
             "several / 0", f"{n_fail['periodic']} / {n_fail['proposed']}", "", src),
     ]
@@ -268,10 +272,16 @@ def lambda_p_rows(r: dict[str, dict]) -> list[Row]:
     if all(c is not None for c in corner):
         worst = max(corner, key=lambda c: c["metrics"]["service_failure_rate"])
         f = worst["metrics"]["service_failure_rate"]
+        holds = [lam for lam in SWEEP_LAMBDA if all(
+            r[lp_name(x, p)]["metrics"]["service_failure_rate"] < 1.435e-4
+            for x in SWEEP_LAMBDA if x <= lam + 1e-9 for p in SWEEP_P_REQ if p >= 0.80 - 1e-9
+            if lp_name(x, p) in r)]
         rows.append(Row("Fig. 12b", "max failure rate over λ ≤ 0.8, P_req ≥ 0.80",
                         "< 1.435e-4", f"{f:.3e} (at λ={worst['params']['lambda']}, "
                         f"P={worst['params']['p_req']})",
-                        "holds" if f < 1.435e-4 else "does not hold", _src(corner)))
+                        "holds" if f < 1.435e-4 else "does not hold", _src(corner),
+                        f"< 1.435e-4 for P_req ≥ 0.80 holds up to λ = {max(holds)}" if holds
+                        else "no λ row meets it"))
     else:
         rows.append(_missing("Fig. 12b", "max failure rate over λ ≤ 0.8, P_req ≥ 0.80",
                              "< 1.435e-4"))
@@ -294,6 +304,3 @@ def headline_rows(results: dict[str, dict]) -> list[Row]:
             + resource_rows(results) + low_success_rows(results) + blocking_rows(results)
             + mse_sweep_rows(results) + lambda_p_rows(results))
 
-
-def produced_by_sil(results: dict[str, dict]) -> bool:
-    return any(r["producer"] == SIL for r in results.values())

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from . import analysis as an
 from .experiments import (SIL, SWEEP_LAMBDA, SWEEP_P_REQ, SWEEP_RMSE_M, SWEEP_SCHEMES,
                           Experiment, lp_name, mse_name)
@@ -60,7 +62,7 @@ def figures_section(results: dict[str, dict], figures: dict[str, Path | None],
             prod = (f"{SIL} (bars and traces); the batch engine's per-UE rates are drawn as "
                     "ticks on (e)")
         shown = f"[{path.name}]({path.relative_to(root)})" if path else "not drawn (missing)"
-        rows.append([name.replace("fig", "Fig. "), shown, prod, ", ".join(src[:4])
+        rows.append([f"Fig. {int(name[3:])}", shown, prod, ", ".join(src[:4])
                      + (" ..." if len(src) > 4 else "")])
     return ("## Figures and what produced them\n\n"
             + table(["figure", "file", "produced by", "from experiments"], rows) + "\n")
@@ -74,7 +76,8 @@ def sil_section(results: dict[str, dict]) -> str:
             lines.append(f"- {scheme}: not run")
             continue
         ag = an.sil_agreement(b, s)
-        lines.append(f"- {scheme}: {'the SIL and the batch engine agree' if ag.agrees else 'DIFFER'}"
+        verdict = "the SIL and the batch engine agree" if ag.agrees else "DIFFER"
+        lines.append(f"- {scheme}: {verdict}"
                      f": same schedule {ag.same_schedule}, same sensing outcomes "
                      f"{ag.same_outcomes}, max |ΔE[MSE]| {ag.max_abs_exp_mse_diff:.2e} m², "
                      f"max |Δ failure rate| over UEs {ag.max_abs_failure_rate_diff:.2e}. SIL "
@@ -140,39 +143,75 @@ def notes_section(results: dict[str, dict]) -> str:
         "Time-series figures are single random realisations (scenario seed); the paper's are "
         "others, so individual maxima (e.g. the max ILS error) are not expected to match.",
         "The ±3σ envelope uses the predicted second moment (eq. 29) of the mode actually "
-        "taken in the previous slot (closed loop after a successful sensing, else open loop).",
+        "taken in the previous slot (closed loop after a successful sensing, else open loop). "
+        "Being a second moment it includes the square of the predicted mean (MODEL_NOTES "
+        "pitfall 5), so it does not shrink to the sensing noise right after a sensing.",
+        "Every UAV_B→BS link has the same mean SNR in our channel model (each BS 1 km from "
+        "its UAV_B), so the per-UAV_A symbol counts of Fig. 8b differ only through fading and "
+        "scheduling; this is why our per-UAV_A symbols reductions span a narrower range than "
+        "the paper's 67.5–90.9 %.",
         "UE 1 is served by UAV_A 4, 6 and 7 as in the paper (UE placement seed chosen for it); "
         "the UEs' positions otherwise differ from the paper's, which are not given.",
         "The panels (a) of Fig. 5 and 6 (maps of the system status) are not drawn.",
     ]
-    r2 = results.get(mse_name("continuous", 2))
-    if r2 is not None and r2["metrics"]["service_failure_rate"] > 0.01:
+    row = [results[lp_name(0.8, p)]["metrics"]["service_failure_rate"]
+           for p in SWEEP_P_REQ if p >= 0.80 - 1e-9 and lp_name(0.8, p) in results]
+    if row and max(row) >= 1.435e-4:
         notes.append(
-            f"At MSE_req = 2² m² even continuous sensing fails "
-            f"{r2['metrics']['service_failure_rate']:.1%} of UE-slots in our model (some UEs' "
-            "error floor σ_r² tr P plus the closed-loop term exceeds 4 m²), so the proposed "
-            "scheme, which then senses every slot, fails as often, and its reduction against "
-            "the periodic scheme at 2² is bounded by that floor.")
+            f"Fig. 12b: at λ = 0.8 (the paper's default) and P_req ≥ 0.80 our failure rate is "
+            f"{min(row):.1e}–{max(row):.1e}, above the paper's 1.435e-4 bound; the table says "
+            "up to which λ the bound holds in our runs.")
+    r2 = results.get(mse_name("continuous", 2))
+    cont = results.get("fig07_continuous")
+    if r2 is not None and r2["metrics"]["service_failure_rate"] > 0.01:
+        typical = ""
+        if cont is not None:
+            mse = an.series(cont, "exp_mse")
+            typical = (f" (E[MSE] over all UEs and slots of the 60-s continuous run: median "
+                       f"{float(np.sqrt(np.median(mse))):.2f}² m², minimum "
+                       f"{float(np.sqrt(mse.min())):.2f}² m²)")
+        notes.append(
+            "Our closed-loop positioning MSE is larger than the paper's: with continuous "
+            f"sensing it sits near 2² m²{typical}, against the paper's maximum of 1.847² m² "
+            "for UE 1 (Fig. 7e); the continuous UAV_A 7 envelope is likewise wider (see the "
+            f"table). So at MSE_req = 2² m² even continuous sensing fails "
+            f"{r2['metrics']['service_failure_rate']:.1%} of UE-slots, the proposed scheme "
+            "(which then senses every slot) fails as often, and its reduction against the "
+            "periodic scheme at 2² (Fig. 12a) is bounded by that.")
     return "## Notes on differences\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
 
 
+def invocations_section(history: list[dict]) -> str:
+    rows = []
+    for k, h in enumerate(history, 1):
+        mode = "--quick" if h.get("quick") else "default"
+        where = f"Dask {h['cluster']}" if h.get("cluster") else \
+            f"local pool ({h.get('workers') or 'one worker per core'})"
+        flags = (" --resume" if h.get("resume") else "") + \
+            (" (interrupted)" if h.get("interrupted") else "")
+        rows.append([str(k), h.get("at", ""), mode + flags, where, f"{h.get('wall_s', 0):.1f} s",
+                     str(h.get("finished", 0)), str(h.get("skipped", 0)),
+                     ", ".join(h.get("failed", {})) or "none"])
+    return ("## Invocations\n\nTime is the experiments' wall time of each call (figures and report "
+            "take a few seconds more).\n\n"
+            + table(["#", "at", "mode", "where", "time", "run", "resumed", "failed"], rows)
+            + "\n")
+
+
 def write_report(path: Path, results: dict[str, dict], experiments: list[Experiment],
-                 figures: dict[str, Path | None], info: dict) -> Path:
-    """Write report.md from the results present."""
+                 figures: dict[str, Path | None], history: list[dict]) -> Path:
+    """Write report.md from the results present and the invocation history (run.json)."""
     root = Path(path).parent
-    mode = "--quick (10^4-slot sweeps)" if info.get("quick") else "default (10^6-slot sweeps)"
-    where = f"Dask cluster {info['cluster']}" if info.get("cluster") else \
-        f"embedded process pool ({info.get('workers') or 'one worker per core'})"
-    head = (f"# Reproduction of Sec. V\n\nMode: {mode}; ran on the {where}; this invocation took "
-            f"{info.get('wall_s', float('nan')):.1f} s ({len(info.get('finished', []))} "
-            f"experiments run, {len(info.get('skipped', []))} resumed from earlier results"
-            + (f", {len(info['failed'])} FAILED: {', '.join(info['failed'])}"
-               if info.get("failed") else "") + ").\n\n"
-            "Every number below is computed from `results/*.json`; the paper's values are quoted "
-            "from its Sec. V. Differences are reported as they are.\n")
+    last = history[-1] if history else {}
+    mode = "--quick (10^4-slot sweeps)" if last.get("quick") else "default (10^6-slot sweeps)"
+    missing = [e.name for e in experiments if e.name not in results]
+    head = (f"# Reproduction of Sec. V\n\nMode: {mode}. {len(results)} of {len(experiments)} "
+            "experiments have results" + (f"; missing: {', '.join(missing)}" if missing else "")
+            + ".\n\nEvery number below is computed from `results/*.json`; the paper's values are "
+            "quoted from its Sec. V. Differences are reported as they are.\n")
     parts = [head, headline_section(headline_rows(results)), figures_section(results, figures,
              root), sil_section(results), mse_sweep_section(results),
              lambda_p_section(results), seeds_section(results, experiments),
-             notes_section(results)]
+             notes_section(results), invocations_section(history)]
     atomic_write_text(Path(path), "\n".join(parts))
     return Path(path)

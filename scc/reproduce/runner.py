@@ -2,24 +2,28 @@
 then draw the figures and write ``report.md``.
 
 Batch units go to the pool (embedded processes, or a Dask cluster with ``--cluster``); SIL units
-(Fig. 11) go to a local thread lane at the same time. ``--resume`` skips the experiments whose
-result JSON is present with the same spec.
+(Fig. 11) go at the same time to a local one-process lane (the SIL starts its own processes on
+this machine). ``--resume`` skips the experiments whose result JSON is present with the same
+spec. Workers are spawned, so a script calling :func:`run` must guard its entry point with
+``if __name__ == "__main__":`` (the ``scc`` console script does).
 """
 from __future__ import annotations
 
 import concurrent.futures as cf
 import fnmatch
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from .executors import Executor, ThreadLane, make_pool
+from .executors import Executor, LocalPool, make_pool
 from .experiments import (BATCH, SIL, Budget, Experiment, Unit, combine, plan, run_unit,
                           scenario_seeds, unit_cost_s)
 from .progress import Lane, Progress
+from .signals import sigterm_as_interrupt
 from .store import Store, atomic_write_text
 
 DEFAULT_CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -103,7 +107,7 @@ class Scheduler:
         sil = [u for us in self.units.values() for u in us if u.producer == SIL]
         batch = [u for us in self.units.values() for u in us if u.producer == BATCH]
         if sil:
-            lane = ThreadLane()
+            lane = LocalPool(1)
             lanes.append(lane)
             futures.update({lane.submit(run_unit, u): u for u in sil})
         if batch:
@@ -178,12 +182,16 @@ def run(opts: RunOptions, stream=None) -> RunSummary:
         progress.note(f"resume: {len(summary.skipped)} of {len(experiments)} experiments already "
                       f"finished in {store.results_dir}, skipped")
     where = f"Dask cluster {opts.cluster}" if opts.cluster else \
-        f"{opts.workers or 'all'} local worker(s)"
+        f"{_pool_size(opts, units)} local worker(s)"
     progress.note(f"reproduce: {len(todo)} experiment(s), {sum(map(len, units.values()))} "
                   f"unit(s) on {where}; results in {store.results_dir}")
     try:
         Scheduler(todo, units, store, progress, summary).run(
             lambda: make_pool(_pool_size(opts, units), opts.cluster))
+    except KeyboardInterrupt:
+        summary.wall_s = time.monotonic() - t0
+        record_invocation(store, dict(invocation_record(opts, summary), interrupted=True))
+        raise
     finally:
         progress.close()
     summary.wall_s = time.monotonic() - t0
@@ -203,10 +211,30 @@ def _lanes(opts: RunOptions, units: dict[str, list[Unit]]) -> dict[str, Lane]:
 
 def _pool_size(opts: RunOptions, units: dict[str, list[Unit]]) -> int:
     n_batch = sum(1 for us in units.values() for u in us if u.producer == BATCH)
-    if opts.workers:
-        return max(1, min(opts.workers, n_batch))
-    import os
-    return max(1, min(os.cpu_count() or 1, n_batch))
+    return max(1, min(opts.workers or os.cpu_count() or 1, n_batch))
+
+
+def invocation_record(opts: RunOptions, summary: RunSummary) -> dict:
+    """What one call did (appended to run.json, so a resumed run keeps the earlier ones)."""
+    return {"at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "quick": opts.quick,
+            "budget": opts.resolved_budget().__dict__, "cluster": opts.cluster,
+            "workers": opts.workers, "resume": opts.resume, "only": list(opts.only),
+            "wall_s": round(summary.wall_s, 1), "finished": len(summary.finished),
+            "skipped": len(summary.skipped), "failed": summary.failed}
+
+
+def record_invocation(store: Store, rec: dict) -> list[dict]:
+    """Append `rec` to run.json's history (a fresh, non-resumed run starts a new history)."""
+    path = store.root / "run.json"
+    history: list[dict] = []
+    if rec["resume"] and path.exists():
+        try:
+            history = json.loads(path.read_text()).get("invocations", [])
+        except json.JSONDecodeError:
+            history = []
+    history.append(rec)
+    atomic_write_text(path, json.dumps({"invocations": history}, indent=2) + "\n")
+    return history
 
 
 def write_outputs(opts: RunOptions, store: Store, experiments: list[Experiment],
@@ -214,20 +242,17 @@ def write_outputs(opts: RunOptions, store: Store, experiments: list[Experiment],
     """Figures and report.md from every result present (this run's and resumed ones)."""
     from .figures import draw_all
     from .report import write_report
+    history = record_invocation(store, invocation_record(opts, summary))
     results = store.load_all(experiments)
     figures = draw_all(results, store.figures_dir)
-    info = {"quick": opts.quick, "budget": opts.resolved_budget().__dict__,
-            "cluster": opts.cluster, "workers": opts.workers, "resume": opts.resume,
-            "wall_s": summary.wall_s, "skipped": summary.skipped,
-            "finished": summary.finished, "failed": summary.failed}
-    atomic_write_text(store.root / "run.json", json.dumps(info, indent=2) + "\n")
-    write_report(store.root / "report.md", results, experiments, figures, info)
+    write_report(store.root / "report.md", results, experiments, figures, history)
 
 
 def main(args) -> int:
     """`scc reproduce [--out DIR] [--quick] [--workers K] [--cluster ADDRESS] [--resume]`."""
     opts = RunOptions.from_args(args)
-    summary = run(opts)
+    with sigterm_as_interrupt():
+        summary = run(opts)
     print(f"reproduce: {len(summary.finished)} finished, {len(summary.skipped)} resumed, "
           f"{len(summary.failed)} failed in {summary.wall_s:.1f} s; report: "
           f"{Path(opts.out) / 'report.md'}", file=sys.stderr)
