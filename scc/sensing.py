@@ -82,28 +82,84 @@ def _gauss_newton_step(ranges, points, idx, dz, px, py):
 
 
 @numba.njit(**_INLINE)
+def _step_bound(tol):
+    """The smallest v with sqrt(v) >= tol: since sqrt is correctly rounded and monotone,
+    sqrt(v) < tol holds exactly when v < _step_bound(tol) (for every v >= 0, inf and nan), so
+    the stopping test needs no square root."""
+    if tol <= 0.0:
+        return 0.0                  # sqrt(v) < tol never holds (nor does v < 0)
+    v = tol * tol                   # within an ulp or two of the bound (nan stays nan)
+    while v > 0.0 and np.sqrt(v) >= tol:
+        v = np.nextafter(v, -np.inf)
+    while not (np.sqrt(v) >= tol) and v < np.inf:
+        v = np.nextafter(v, np.inf)
+    return v
+
+
+@numba.njit(**_INLINE)
+def _ils_iteration(ranges, points, idx, dz, px, py, it, step_bound, max_iter):
+    """One iteration of the ILS of eq. (19)-(23): returns (x, y, iterations, continue?).
+
+    It stops (continue? = False) when the step is below `tol` metres (|s|^2 < step_bound =
+    _step_bound(tol)), after `max_iter` steps, or when the normal equations are singular (the
+    point is then left where it was).
+    """
+    it += 1
+    solvable, sx, sy = _gauss_newton_step(ranges, points, idx, dz, px, py)
+    going = False
+    if solvable:
+        px += sx
+        py += sy
+        going = not (sx * sx + sy * sy < step_bound) and it < max_iter
+    return px, py, it, going
+
+
+@numba.njit(**_INLINE)
 def ils_solve(ranges, points, idx, dz, gx, gy, tol, max_iter):
     """Iterative least squares (eq. 19-23) for a 2-D point from ranges to 3-D anchors.
 
     Anchor i is at horizontal position points[idx[i]] and a height difference `dz` from the
-    point (no anchor array is gathered). Starts at (gx, gy); stops when the step is below `tol`
-    metres or after `max_iter` steps. Returns (x, y, iterations used). Used for the ML estimate
-    of UAV_A positions (Gaussian ranges: ML = nonlinear LS) and for the UEs' own positioning.
+    point (no anchor array is gathered). Starts at (gx, gy); see :func:`_ils_iteration` for
+    when it stops. Returns (x, y, iterations used). Used for the ML estimate of UAV_A positions
+    (Gaussian ranges: ML = nonlinear LS) and, through :func:`ils_solve_many`, for the UEs.
     """
     px = gx
     py = gy
     it = 0
+    step_bound = _step_bound(tol)
     going = it < max_iter
     while going:                # one exit, so numba can drop the array reference counting
-        it += 1
-        solvable, sx, sy = _gauss_newton_step(ranges, points, idx, dz, px, py)
-        if not solvable:        # singular normal equations: stop where we are
-            going = False
-        else:
-            px += sx
-            py += sy
-            going = not (np.sqrt(sx * sx + sy * sy) < tol) and it < max_iter
+        px, py, it, going = _ils_iteration(ranges, points, idx, dz, px, py, it, step_bound,
+                                           max_iter)
     return px, py, it
+
+
+@numba.njit(**_INLINE)
+def ils_solve_many(ranges, points, idx, dz, guess, tol, max_iter, fix, iterations, going):
+    """:func:`ils_solve` for the n points of rows ranges[m], idx[m], guess[m] at once.
+
+    Every point does exactly the iterations ils_solve would do; they are only interleaved (one
+    iteration of every unfinished point per round), so the long dependency chains of different
+    points (square roots, divisions) overlap. Writes fix (n, 2) and iterations (n,); `going`
+    (n,) is work space.
+    """
+    n = ranges.shape[0]
+    step_bound = _step_bound(tol)
+    active = 0
+    for m in range(n):
+        fix[m, 0] = guess[m, 0]
+        fix[m, 1] = guess[m, 1]
+        iterations[m] = 0
+        going[m] = 0 < max_iter
+        active += going[m]
+    while active > 0:
+        active = 0
+        for m in range(n):
+            if going[m]:
+                fix[m, 0], fix[m, 1], iterations[m], going[m] = _ils_iteration(
+                    ranges[m], points, idx[m], dz, fix[m, 0], fix[m, 1], iterations[m],
+                    step_bound, max_iter)
+                active += going[m]
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -20,15 +20,17 @@ from .channel import snr
 from .dynamics import command
 from .positioning import event_sum, projected_variance, range_report, serving_weight
 from .scheduling import NONE, kappa, scheduled
-from .sensing import estimate_state_at, ils_solve, measure_kinematics, measure_ranges
-from .stability import advance, predicted_position_moments
+from .sensing import estimate_state_at, ils_solve_many, measure_kinematics, measure_ranges
+from .stability import predicted_position_moments, propagate, restart
 
 # The slot functions are compiled on their own (the SIL calls them one slot at a time) and are
-# called by the batch engine's compiled loop. Every helper below them is inlined. A function
-# that needs a scratch array is a plain call (_CALLED) and keeps its loops in allocation-free
-# code: an allocation inside inlined code stops numba from pruning the reference counting of
-# every array view around it. The others (_SLOT) allocate nothing and are inlined into the loop.
-# (cc_plan could not be inlined anyway: numba cannot inline a call with more than 30 arguments.)
+# called by the batch engine's compiled loop; every helper below them is inlined. Those that
+# allocate nothing (_SLOT) are inlined into the engine's loop too. cc_plan and ue_errors need
+# small scratch arrays and are plain calls (_CALLED): an allocation can raise, and code that can
+# raise inside the loop would stop numba from pruning the reference counting of the array views
+# around it. (cc_plan could not be inlined anyway: numba cannot inline a call with more than 30
+# arguments.) The same holds for if/else branches that pass different arrays to the same
+# inlined helper, and for tuples indexed at run time, so the helpers avoid both.
 _SLOT = dict(cache=True, inline="always", error_model="numpy")
 _CALLED = dict(cache=True, error_model="numpy")
 
@@ -102,44 +104,48 @@ def vehicle_sense(x, hp, beacons3, sigma_d, sigma_v, sigma_a, z, ranges, kin):
 
 @numba.njit(**_SLOT)
 def _command(scheme, k_gain, x, limit, out):
-    """u = K x (eq. 14) from the estimate or prediction x; zero for the system without control."""
+    """u = K x (eq. 14) from the estimate or prediction x; zero for the system without control.
+
+    (No if/else around the inlined call: see the note on array reference counting above.)
+    """
+    command(k_gain, x, limit, out)
     if scheme == NONE:
         out[0] = 0.0
         out[1] = 0.0
-    else:
-        command(k_gain, x, limit, out)
 
 
 @numba.njit(**_SLOT)
 def cc_close(scheme, success, ranges, kin, beacons, triples, hps, tol, max_iter, k_gain, limit,
              a, a_pred, q_w, r_eta, xbar, e, xhat, u):
-    """Estimate (CL) or predict (OL), command u = K x (eq. 14), then advance (eq. 13, 15)."""
+    """Estimate (CL) or predict (OL), command u = K x (eq. 14), then advance (eq. 13, 15).
+
+    This is :func:`scc.stability.advance` with the command issued between its two steps: after
+    a success the prediction restarts from the estimate, so x_bar is the state the command uses.
+    """
     for j in range(xbar.shape[0]):
         if success[j]:
             estimate_state_at(ranges[j], kin[j], beacons, triples[j], hps[j], tol, max_iter,
                               xhat[j])
-            _command(scheme, k_gain, xhat[j], limit, u[j])
-        else:
-            _command(scheme, k_gain, xbar[j], limit, u[j])
-        advance(a, a_pred, q_w, r_eta[j], success[j], xhat[j], xbar[j], e[j])
+            restart(xhat[j], r_eta[j], xbar[j], e[j])
+        _command(scheme, k_gain, xbar[j], limit, u[j])
+        propagate(a, a_pred, q_w, xbar[j], e[j])
 
 
 @numba.njit(**_CALLED)
 def ue_errors(x, hps, ues, serving, guess, h_v, sigma_r, z, tol, max_iter, err):
     """Realised ILS errors ||p^_m - p_m|| of every UE (eq. 16-23) at true UAV_A states x."""
-    _ue_fixes(x, hps, ues, serving, guess, h_v, sigma_r, z, tol, max_iter,
-              np.empty(serving.shape[1]), err)
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _ue_fixes(x, hps, ues, serving, guess, h_v, sigma_r, z, tol, max_iter, r, err):
-    """The loop of :func:`ue_errors`; `r` is scratch for one UE's N_A^U measured ranges."""
+    m_ue, n_s = serving.shape
+    r = np.empty((m_ue, n_s))
+    fix = np.empty((m_ue, 2))
+    iterations = np.empty(m_ue, np.int64)
+    going = np.empty(m_ue, np.bool_)
     for m in range(ues.shape[0]):
         for i in range(serving.shape[1]):
             j = serving[m, i]
-            r[i] = range_report(ues[m, 0], ues[m, 1], hps[j, 0] + x[j, 0], hps[j, 1] + x[j, 1],
-                                h_v, sigma_r, z[m, i])
-        px, py, _ = ils_solve(r, hps, serving[m], h_v, guess[m, 0], guess[m, 1], tol, max_iter)
-        dx = px - ues[m, 0]
-        dy = py - ues[m, 1]
+            r[m, i] = range_report(ues[m, 0], ues[m, 1], hps[j, 0] + x[j, 0],
+                                   hps[j, 1] + x[j, 1], h_v, sigma_r, z[m, i])
+    ils_solve_many(r, hps, serving, h_v, guess, tol, max_iter, fix, iterations, going)
+    for m in range(ues.shape[0]):
+        dx = fix[m, 0] - ues[m, 0]
+        dy = fix[m, 1] - ues[m, 1]
         err[m] = np.sqrt(dx * dx + dy * dy)

@@ -62,27 +62,54 @@ def _times_row(m, e, r):
 
 
 @numba.njit(**_INLINE)
+def _column_terms(acc, rows, k, mk):
+    """acc_r + rows_r[k] mk for the six rows r: the k-th terms of column c of (M E) M^T, with
+    mk = M[c, k]. Nothing is added when mk is zero."""
+    if mk == 0.0:
+        return acc
+    return (acc[0] + rows[0][k] * mk, acc[1] + rows[1][k] * mk, acc[2] + rows[2][k] * mk,
+            acc[3] + rows[3][k] * mk, acc[4] + rows[4][k] * mk, acc[5] + rows[5][k] * mk)
+
+
+@numba.njit(**_INLINE)
+def _store_column(col, q, c, out):
+    """out[:, c] = col (+ q[:, c] unless q is None)."""
+    if q is None:
+        out[0, c] = col[0]
+        out[1, c] = col[1]
+        out[2, c] = col[2]
+        out[3, c] = col[3]
+        out[4, c] = col[4]
+        out[5, c] = col[5]
+    else:
+        out[0, c] = col[0] + q[0, c]
+        out[1, c] = col[1] + q[1, c]
+        out[2, c] = col[2] + q[2, c]
+        out[3, c] = col[3] + q[3, c]
+        out[4, c] = col[4] + q[4, c]
+        out[5, c] = col[5] + q[5, c]
+
+
+@numba.njit(**_INLINE)
 def _sandwich_store(m, e, q, out):
     """out = M E M^T (+ Q unless q is None), 6x6; `out` may be `e` itself.
 
     M E is formed completely (as row tuples) before `out` is written. Zero entries of M are
     skipped: the sums keep their order, so the result is the dense product's, bit for bit, at a
-    third of the cost for A and A^(c).
+    third of the cost for A and A^(c). (Tuples are only indexed by constants: a run-time index
+    into a tuple can raise, and a possible exception stops numba from pruning reference counts.)
     """
-    me = (_times_row(m, e, 0), _times_row(m, e, 1), _times_row(m, e, 2),
-          _times_row(m, e, 3), _times_row(m, e, 4), _times_row(m, e, 5))
-    for r in range(6):
-        row = me[r]
-        for c in range(6):
-            s = 0.0
-            for k in range(6):
-                mk = m[c, k]
-                if mk != 0.0:
-                    s += row[k] * mk
-            if q is None:
-                out[r, c] = s
-            else:
-                out[r, c] = s + q[r, c]
+    rows = (_times_row(m, e, 0), _times_row(m, e, 1), _times_row(m, e, 2),
+            _times_row(m, e, 3), _times_row(m, e, 4), _times_row(m, e, 5))
+    zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for c in range(6):
+        col = _column_terms(zero, rows, 0, m[c, 0])
+        col = _column_terms(col, rows, 1, m[c, 1])
+        col = _column_terms(col, rows, 2, m[c, 2])
+        col = _column_terms(col, rows, 3, m[c, 3])
+        col = _column_terms(col, rows, 4, m[c, 4])
+        col = _column_terms(col, rows, 5, m[c, 5])
+        _store_column(col, q, c, out)
 
 
 @numba.njit(**_INLINE)
@@ -112,6 +139,14 @@ def _sandwich_pos(m, e):
 
 
 @numba.njit(**_INLINE)
+def _store_moments(qo, qc, r, c, mm, so, sc, q_w, f_cl):
+    """Entry (r, c) of Q^(o) = m m^T + A E A^T + Q_w and Q^(c) = m m^T + A^(c) E A^(c)T + F + Q_w
+    (eq. 29), F = (BK) R_eta (BK)^T."""
+    qo[r, c] = mm + so + q_w[r, c]
+    qc[r, c] = mm + sc + f_cl[r, c] + q_w[r, c]
+
+
+@numba.njit(**_INLINE)
 def predicted_position_moments(a, a_pred, f_cl, q_w, xbar, e, qc, qo):
     """Q^(c)_dq, Q^(o)_dq at t+1 (eq. 29, 30): the 2x2 position blocks of both second moments.
 
@@ -122,14 +157,35 @@ def predicted_position_moments(a, a_pred, f_cl, q_w, xbar, e, qc, qo):
     for k in range(6):
         m0 += a_pred[0, k] * xbar[k]
         m1 += a_pred[1, k] * xbar[k]
-    so = _sandwich_pos(a, e)
-    sc = _sandwich_pos(a_pred, e)
-    mm = (m0 * m0, m0 * m1, m1 * m0, m1 * m1)
-    for i in range(4):
-        r = i // 2
-        c = i % 2
-        qo[r, c] = mm[i] + so[i] + q_w[r, c]
-        qc[r, c] = mm[i] + sc[i] + f_cl[r, c] + q_w[r, c]
+    o00, o01, o10, o11 = _sandwich_pos(a, e)
+    c00, c01, c10, c11 = _sandwich_pos(a_pred, e)
+    _store_moments(qo, qc, 0, 0, m0 * m0, o00, c00, q_w, f_cl)
+    _store_moments(qo, qc, 0, 1, m0 * m1, o01, c01, q_w, f_cl)
+    _store_moments(qo, qc, 1, 0, m1 * m0, o10, c10, q_w, f_cl)
+    _store_moments(qo, qc, 1, 1, m1 * m1, o11, c11, q_w, f_cl)
+
+
+@numba.njit(**_INLINE)
+def restart(xhat, r_eta, xbar, e):
+    """After a successful sensing the prediction restarts from the estimate (dt_c = 0):
+    x_bar <- x^, E <- R_eta (the estimation error covariance, eq. 10)."""
+    for r in range(6):
+        xbar[r] = xhat[r]
+        for c in range(6):
+            e[r, c] = r_eta[r, c]
+
+
+@numba.njit(**_INLINE)
+def propagate(a, a_pred, q_w, xbar, e):
+    """One slot of prediction: x_bar <- A^(c) x_bar (eq. 13), E <- A E A^T + Q_w (eq. 15)."""
+    x0, x1, x2, x3, x4, x5 = _mat_vec(a_pred, xbar)
+    xbar[0] = x0
+    xbar[1] = x1
+    xbar[2] = x2
+    xbar[3] = x3
+    xbar[4] = x4
+    xbar[5] = x5
+    _sandwich_store(a, e, q_w, e)
 
 
 @numba.njit(**_INLINE)
@@ -140,13 +196,6 @@ def advance(a, a_pred, q_w, r_eta, closed_loop, xhat, xbar, e, scratch=None):
     Open loop: x_bar <- A^(c) x_bar, E <- A E A^T + Q_w (dt_c <- dt_c + 1).
     Allocates nothing; `scratch` is accepted for older callers and not used.
     """
-    # Each branch passes its own arrays: choosing an array with a conditional expression would
-    # make numba reference-count the choice.
     if closed_loop:
-        nxt = _mat_vec(a_pred, xhat)
-        _sandwich_store(a, r_eta, q_w, e)
-    else:
-        nxt = _mat_vec(a_pred, xbar)
-        _sandwich_store(a, e, q_w, e)
-    for r in range(6):
-        xbar[r] = nxt[r]
+        restart(xhat, r_eta, xbar, e)
+    propagate(a, a_pred, q_w, xbar, e)
