@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scc.engine import CcState, _alloc_traces
+from scc.engine import CcState, alloc_traces
 from scc.metrics import Metrics, Totals
 from scc.scheduling import NONE, SCHEME_CODES
 from scc.sil import mavlink_map as mm
@@ -294,7 +294,7 @@ class ControlCentre:
                                  for j, c in sorted(self.vehicle_stats.items())},
                     "rejected": {**ty.rejected, **{f"frame_{k}": v for k, v in self.parser.counters.items() if v},
                                  **{f"report_{k}": v for k, v in self.assembler.rejected.items() if v}}}
-        traces = _alloc_traces(slots, self.w)
+        traces = alloc_traces(slots, self.w)
         for i, r in enumerate(rows):
             for key, v in r.items():
                 traces[key][i] = v

@@ -91,7 +91,7 @@ class Result:
     world: World | None = field(default=None, repr=False)
 
 
-def _alloc_traces(n: int, w: World) -> dict[str, np.ndarray]:
+def alloc_traces(n: int, w: World) -> dict[str, np.ndarray]:
     na, m, nb = w.n_uav, w.n_ue, w.n_beacon
     return {
         "phi": np.zeros((n, na), np.bool_), "success": np.zeros((n, na), np.bool_),
@@ -200,7 +200,7 @@ def run_chunk(t0, n, scheme, interval, lam2, a, b, a_pred, k_gain, limit, q_w, l
 
 
 def _dummy_traces(w: World) -> dict[str, np.ndarray]:
-    return _alloc_traces(1, w)
+    return alloc_traces(1, w)
 
 
 def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
@@ -234,7 +234,7 @@ def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
         n = min(chunk, n_total - done)
         wz, sz, fade, tu, uz = rs.fill(bufs, n)
         blocked = w.blocked_mask(done, n)
-        tr = _alloc_traces(n, w) if traces else dummy
+        tr = alloc_traces(n, w) if traces else dummy
         run_chunk(done, n, code, sc.scheme.periodic_interval_slots, sc.scheme.scaling_factor**2,
                   p.a, b_truth, a_pred, p.k, p.accel_limit, p.q_w, p.q_w_chol, w.r_eta, w.f_cl,
                   w.hps, w.beacons, w.triples, tri_beacons, w.served_h, w.served_sigma2,
