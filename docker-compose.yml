@@ -12,7 +12,7 @@ services:
   link-emulator:
     build: .
     image: scc-uav-positioning:latest
-    command: ["python", "-m", "link_emulator", "--config", "configs/paper.yaml", "--connect", "tcp/router:7447", "--seed", "1"]
+    command: ["python", "-m", "link_emulator", "--config", "configs/paper.yaml", "--connect", "tcp/router:7447", "--seed", "2"]
     environment:
       PYTHONUNBUFFERED: "1"
     volumes:
@@ -24,7 +24,7 @@ services:
   uav-1:
     build: .
     image: scc-uav-positioning:latest
-    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "1", "--connect", "tcp/router:7447", "--seed", "1"]
+    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "1", "--connect", "tcp/router:7447", "--seed", "2"]
     environment:
       PYTHONUNBUFFERED: "1"
     volumes:
@@ -36,7 +36,7 @@ services:
   uav-2:
     build: .
     image: scc-uav-positioning:latest
-    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "2", "--connect", "tcp/router:7447", "--seed", "1"]
+    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "2", "--connect", "tcp/router:7447", "--seed", "2"]
     environment:
       PYTHONUNBUFFERED: "1"
     volumes:
@@ -48,7 +48,7 @@ services:
   uav-3:
     build: .
     image: scc-uav-positioning:latest
-    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "3", "--connect", "tcp/router:7447", "--seed", "1"]
+    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "3", "--connect", "tcp/router:7447", "--seed", "2"]
     environment:
       PYTHONUNBUFFERED: "1"
     volumes:
@@ -60,7 +60,7 @@ services:
   uav-4:
     build: .
     image: scc-uav-positioning:latest
-    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "4", "--connect", "tcp/router:7447", "--seed", "1"]
+    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "4", "--connect", "tcp/router:7447", "--seed", "2"]
     environment:
       PYTHONUNBUFFERED: "1"
     volumes:
@@ -72,7 +72,7 @@ services:
   uav-5:
     build: .
     image: scc-uav-positioning:latest
-    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "5", "--connect", "tcp/router:7447", "--seed", "1"]
+    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "5", "--connect", "tcp/router:7447", "--seed", "2"]
     environment:
       PYTHONUNBUFFERED: "1"
     volumes:
@@ -84,7 +84,7 @@ services:
   uav-6:
     build: .
     image: scc-uav-positioning:latest
-    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "6", "--connect", "tcp/router:7447", "--seed", "1"]
+    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "6", "--connect", "tcp/router:7447", "--seed", "2"]
     environment:
       PYTHONUNBUFFERED: "1"
     volumes:
@@ -96,7 +96,7 @@ services:
   uav-7:
     build: .
     image: scc-uav-positioning:latest
-    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "7", "--connect", "tcp/router:7447", "--seed", "1"]
+    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "7", "--connect", "tcp/router:7447", "--seed", "2"]
     environment:
       PYTHONUNBUFFERED: "1"
     volumes:
@@ -108,7 +108,7 @@ services:
   uav-8:
     build: .
     image: scc-uav-positioning:latest
-    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "8", "--connect", "tcp/router:7447", "--seed", "1"]
+    command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "8", "--connect", "tcp/router:7447", "--seed", "2"]
     environment:
       PYTHONUNBUFFERED: "1"
     volumes:
@@ -120,7 +120,7 @@ services:
   evaluator:
     build: .
     image: scc-uav-positioning:latest
-    command: ["python", "-m", "ue_sim", "--config", "configs/paper.yaml", "--connect", "tcp/router:7447", "--seed", "1", "--out", "/runs/paper"]
+    command: ["python", "-m", "ue_sim", "--config", "configs/paper.yaml", "--connect", "tcp/router:7447", "--seed", "2", "--out", "/runs/paper"]
     environment:
       PYTHONUNBUFFERED: "1"
     volumes:
@@ -132,7 +132,7 @@ services:
   cc:
     build: .
     image: scc-uav-positioning:latest
-    command: ["python", "-m", "cc", "--config", "configs/paper.yaml", "--connect", "tcp/router:7447", "--seed", "1", "--out", "/runs/paper"]
+    command: ["python", "-m", "cc", "--config", "configs/paper.yaml", "--connect", "tcp/router:7447", "--seed", "2", "--out", "/runs/paper"]
     environment:
       PYTHONUNBUFFERED: "1"
     volumes:

@@ -35,7 +35,8 @@ COMPOSE_IMAGE = "scc-uav-positioning:latest"
 ZENOHD_IMAGE = "eclipse/zenoh:1.10.2"
 ZENOHD_COMMAND = ("--listen", "tcp/0.0.0.0:7447", "--no-multicast-scouting")
 COMPOSE_ROUTER = "tcp/router:7447"
-COMPOSE_SEED = 1
+COMPOSE_SEED = 2
+"""The seed of configs/paper.yaml: the compose run is the scenario as shipped."""
 
 
 def uav_service_name(uav_ids: Sequence[int]) -> str:
