@@ -28,6 +28,17 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+def paper_run_in_background(tmp_path):
+    """Start a lockstep SIL run of paper.yaml in a thread; return it and a bus on its router."""
+    sc = load_scenario(CONFIGS / "paper.yaml")
+    router = f"tcp/127.0.0.1:{free_port()}"
+    result: dict = {}
+    runner = threading.Thread(target=lambda: result.update(
+        run_sil(str(CONFIGS / "paper.yaml"), sc, slots=SLOTS, out=str(tmp_path), router=router)))
+    runner.start()
+    return sc, runner, result, Bus.connect(ZenohEndpoint(connect=(router,)), timeout_s=60)
+
+
 def test_udp_vehicle_through_the_bridge(tmp_path):
     """UAV_A 3 runs as an external autopilot would: its own process, MAVLink over UDP; the
     link emulator bridges it. The run still reproduces the batch engine exactly."""
@@ -58,14 +69,8 @@ def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
     """Bad CRC, unknown message id, wrong system id, NaN/inf/over-limit accelerations to a
     vehicle; duplicated and late report parts to the CC: all dropped or denied, counted,
     no process crashes, and the run is still exactly the batch run."""
-    sc = load_scenario(CONFIGS / "paper.yaml")
-    router = f"tcp/127.0.0.1:{free_port()}"
-    result = {}
-    runner = threading.Thread(target=lambda: result.update(
-        run_sil(str(CONFIGS / "paper.yaml"), sc, slots=SLOTS, out=str(tmp_path), router=router)))
-    runner.start()
+    sc, runner, result, bus = paper_run_in_background(tmp_path)
     keys = Keys()
-    bus = Bus.connect(ZenohEndpoint(connect=(router,)), timeout_s=60)
     clock = bus.subscribe_queue(keys.clock())
     parts = bus.subscribe_queue(keys.uav_sense_all())
     cc = mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)
@@ -114,14 +119,8 @@ def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
 def test_run_time_fault_blocks_a_uav(tmp_path):
     """A fault command on the control key blocks UAV_A 2's sensing links from then on: its
     reports are dropped as blocked, counted, and the CC keeps scheduling it (eq. 50-51)."""
-    sc = load_scenario(CONFIGS / "paper.yaml")
-    router = f"tcp/127.0.0.1:{free_port()}"
-    result = {}
-    runner = threading.Thread(target=lambda: result.update(
-        run_sil(str(CONFIGS / "paper.yaml"), sc, slots=SLOTS, out=str(tmp_path), router=router)))
-    runner.start()
+    sc, runner, result, bus = paper_run_in_background(tmp_path)
     keys = Keys()
-    bus = Bus.connect(ZenohEndpoint(connect=(router,)), timeout_s=60)
     clock = bus.subscribe_queue(keys.clock())
     try:
         while json.loads(clock.get(timeout=120)[1])["slot"] < 2:
