@@ -20,7 +20,7 @@ from scc.engine import CcState, alloc_traces
 from scc.metrics import Metrics, Totals
 from scc.scheduling import NONE, SCHEME_CODES
 from scc.sil import mavlink_map as mm
-from scc.sil.process import Context, ProcessError, get, loads, tick
+from scc.sil.process import Context, ProcessError, loads, tick
 from scc.slot import cc_close, cc_plan
 
 from .tlog import TlogWriter

@@ -1,11 +1,9 @@
 """`python -m link_emulator --config CFG --connect ROUTER --seed S [--slots N] [--realtime]`"""
 from __future__ import annotations
 
-import json
 import queue
 import sys
 import threading
-import time
 
 from scc.sil.process import ProcessError, get, loads, parser, run_main, setup
 
@@ -48,8 +46,7 @@ def serve(args):
             bus.put(key, data)
 
     def done_if_complete() -> None:
-        if model.slot >= 0 and model.complete() and not getattr(model, "_done_sent", False):
-            model._done_sent = True
+        if model.report_done():
             bus.put_json(k.link_slot_done(), {"slot": model.slot, "counts": dict(model.counts)})
 
     while True:
@@ -64,7 +61,6 @@ def serve(args):
                     bus.put_json(k.link_stats(), dict(model.counts))
                     return ctx
                 gains = model.start_slot(msg["slot"])
-                model._done_sent = False
                 bus.put_json(k.link_csi(), {"slot": model.slot, "gain": gains})
             elif key == k.link_alloc():
                 msg = loads(data, key)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import queue
 import select
 import threading
-import time
 
 from pymavlink import mavutil
 
@@ -21,37 +20,30 @@ from scc.sil import mavlink_map as mm
 class PartGrouper:
     """Collects the frames of one UAV_A's sensing report into per-link blobs."""
 
-    LINK0 = {"NAMED_VALUE_FLOAT", "LOCAL_POSITION_NED", "HIGHRES_IMU"}
+    NEEDS = ({"range", "velocity", "acceleration"}, {"range"}, {"range"})   # per link k
 
     def __init__(self, beacon_ids: list[int]) -> None:
         self.beacon_ids = beacon_ids
-        self.parts: dict[tuple[int, int], dict[str, bytes]] = {}   # (slot_ms, k) -> type -> frame
+        self.parts: dict[tuple[int, int], dict[str, bytes]] = {}   # (slot_ms, k) -> kind -> frame
 
-    def link_of(self, msg) -> int | None:
-        if msg.get_type() == "NAMED_VALUE_FLOAT":
-            b = mm.parse_range_name(msg.name)
-            return self.beacon_ids.index(b) if b in self.beacon_ids else None
-        if msg.get_type() in ("LOCAL_POSITION_NED", "HIGHRES_IMU"):
+    def link_of(self, part: mm.SensingPart) -> int | None:
+        if part.kind != "range":
             return 0
-        return None
+        return self.beacon_ids.index(part.beacon_id) if part.beacon_id in self.beacon_ids else None
 
     def feed(self, msg) -> tuple[int, bytes] | None:
         """Add one frame; return (k, blob) once link k's part is complete."""
-        k = self.link_of(msg)
+        part = mm.decode_sensing_part(msg)
+        k = None if part is None else self.link_of(part)
         if k is None:
             return None
-        slot_ms = getattr(msg, "time_boot_ms", None)
-        if slot_ms is None:
-            slot_ms = msg.time_usec // 1000
-        got = self.parts.setdefault((slot_ms, k), {})
-        got[msg.get_type()] = msg.get_msgbuf()
-        need = self.LINK0 if k == 0 else {"NAMED_VALUE_FLOAT"}
-        if set(got) >= need:
-            del self.parts[(slot_ms, k)]
-            self.parts = {key: v for key, v in self.parts.items() if key[0] >= slot_ms}
-            order = ["NAMED_VALUE_FLOAT", "LOCAL_POSITION_NED", "HIGHRES_IMU"]
-            return k, b"".join(got[t] for t in order if t in got)
-        return None
+        got = self.parts.setdefault((part.slot_ms, k), {})
+        got[part.kind] = msg.get_msgbuf()
+        if set(got) < self.NEEDS[k]:
+            return None
+        del self.parts[(part.slot_ms, k)]
+        self.parts = {key: v for key, v in self.parts.items() if key[0] >= part.slot_ms}
+        return k, b"".join(got[kind] for kind in ("range", "velocity", "acceleration") if kind in got)
 
 
 class MavlinkBridge:

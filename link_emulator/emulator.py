@@ -48,6 +48,7 @@ class LinkModel:
         self.uniforms = np.zeros((world.n_uav, 3))
         self.expected: dict[tuple[int, int], float] = {}   # (uav 0-based, k) -> theta
         self.allocated = False
+        self.done_reported = False
         self.handled: set[tuple[int, int]] = set()
         self.faults = RuntimeFaults()
         self.counts: Counter = Counter()
@@ -62,6 +63,7 @@ class LinkModel:
         self.uniforms = np.array([s.next() for s in self.transmission])
         self.expected, self.handled = {}, set()
         self.allocated = False
+        self.done_reported = False
         return [float(g) for g in self.gain]
 
     def allocate(self, t: int, links: list) -> None:
@@ -76,6 +78,13 @@ class LinkModel:
         """Every scheduled report part of the slot was delivered or dropped."""
         return self.allocated and self.handled >= set(self.expected)
 
+    def report_done(self) -> bool:
+        """True once per slot, when the slot is complete: time to publish slot_done."""
+        if self.slot < 0 or self.done_reported or not self.complete():
+            return False
+        self.done_reported = True
+        return True
+
     def blocked(self, j: int) -> bool:
         return self.world.blocked(j, self.slot) or self.faults.blocked_until.get(j + 1, -1) >= self.slot
 
@@ -87,13 +96,11 @@ class LinkModel:
     def sensing_part(self, j: int, k: int, blob: bytes) -> bool:
         """Deliver (True) or drop one sensing-report part of UAV_A j (0-based) on beacon link k."""
         msgs = self.parser.feed(blob)
-        if not msgs:
+        part = mm.decode_sensing_part(msgs[0]) if msgs else None
+        if part is None:
             self.counts["sense_dropped_malformed"] += 1
             return False
-        slot_ms = getattr(msgs[0], "time_boot_ms", None)
-        if slot_ms is None:
-            slot_ms = getattr(msgs[0], "time_usec", 0) // 1000
-        slot = int(round(slot_ms / (self.world.scenario.dynamics.slot_s * 1000)))
+        slot = int(round(part.slot_ms / (self.world.scenario.dynamics.slot_s * 1000)))
         if slot < self.slot:
             self.counts["sense_dropped_late"] += 1
             return False

@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 
 import numba
-import numpy as np
 from scipy.stats import norm
 
 LN2 = math.log(2.0)

@@ -17,7 +17,6 @@ they include the predicted-mean term, so scheduling depends on the estimate, not
 from __future__ import annotations
 
 import numba
-import numpy as np
 
 
 # Hot-path helpers are inlined into their callers; they allocate nothing (tuples, not scratch).
@@ -189,12 +188,12 @@ def propagate(a, a_pred, q_w, xbar, e):
 
 
 @numba.njit(**_INLINE)
-def advance(a, a_pred, q_w, r_eta, closed_loop, xhat, xbar, e, scratch=None):
+def advance(a, a_pred, q_w, r_eta, closed_loop, xhat, xbar, e):
     """One slot of eq. (13) and (15), in place.
 
     Closed loop (successful sensing): x_bar <- A^(c) x^, E <- A R_eta A^T + Q_w (dt_c <- 1).
     Open loop: x_bar <- A^(c) x_bar, E <- A E A^T + Q_w (dt_c <- dt_c + 1).
-    Allocates nothing; `scratch` is accepted for older callers and not used.
+    Allocates nothing.
     """
     if closed_loop:
         restart(xhat, r_eta, xbar, e)

@@ -83,14 +83,11 @@ class World:
 
     def blocked(self, j: int, t: int) -> bool:
         """Are the sensing links of UAV_A j (0-based) blocked in slot t (faults.blocked_links)?"""
-        now = self.slot_time_s(t)
-        return any(b.uav == j + 1 and b.from_s <= now <= b.to_s
-                   for b in self.scenario.faults.blocked_links)
+        return bool(self.blocked_mask(t, 1)[0, j])
 
     def blocked_mask(self, t0: int, n: int) -> np.ndarray:
         out = np.zeros((n, self.n_uav), dtype=np.bool_)
-        dt = self.scenario.dynamics.slot_s
-        times = (np.arange(t0, t0 + n) + 1) * dt
+        times = self.slot_time_s(np.arange(t0, t0 + n))
         for b in self.scenario.faults.blocked_links:
             out[(times >= b.from_s) & (times <= b.to_s), b.uav - 1] = True
         return out

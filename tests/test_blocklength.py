@@ -1,7 +1,6 @@
 """Finite blocklength (eq. 52, 70-72) and the channel (eq. 69)."""
 import math
 
-import numpy as np
 import pytest
 from scipy.stats import norm
 

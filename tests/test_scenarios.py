@@ -1,6 +1,5 @@
 """The paper's qualitative results on the seeded scenarios (Sec. V-A to V-C)."""
 import numpy as np
-import pytest
 
 from scc import engine
 from scc.config import load_scenario

@@ -1,6 +1,5 @@
 """State sensing (eq. 2-10) and anchor selection by minimum HDOP."""
 import numpy as np
-import pytest
 
 from scc.geometry import hdop, min_hdop_subset, range_jacobian
 from scc.sensing import crlb, estimate_state, ils_fix, measure_kinematics, measure_ranges, noise_cov

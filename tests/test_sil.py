@@ -2,7 +2,6 @@
 
 In lockstep, a run reproduces `scc sim` with the same seed exactly: schedule, sensing outcomes,
 summary metrics (MSE values to 1e-9)."""
-import json
 
 import numpy as np
 import pytest

@@ -1,13 +1,11 @@
 """Real autopilot endpoints and bad input in a running SIL."""
 import json
-import queue
 import socket
 import subprocess
 import sys
 import threading
 
 import numpy as np
-import pytest
 import yaml
 
 from scc import engine

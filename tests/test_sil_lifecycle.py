@@ -6,7 +6,6 @@ import subprocess
 import sys
 import time
 
-import numpy as np
 from pymavlink import mavutil
 
 from tests.conftest import ROOT

@@ -23,10 +23,10 @@ def eq29(p, r_eta, xhat, dt_c):
 def test_recursion_equals_eq29(paper_world, dt_c):
     w, p = paper_world, paper_world.plant
     r_eta, xhat = w.r_eta[3], np.array([3.0, -2.0, 0.4, 0.1, 0.02, -0.01])
-    xbar, e, scratch = np.zeros(6), np.zeros((6, 6)), np.empty((3, 6, 6))
-    advance(p.a, p.a_cl, p.q_w, r_eta, True, xhat, xbar, e, scratch)     # success at t - dt_c
+    xbar, e = np.zeros(6), np.zeros((6, 6))
+    advance(p.a, p.a_cl, p.q_w, r_eta, True, xhat, xbar, e)     # success at t - dt_c
     for _ in range(dt_c - 1):
-        advance(p.a, p.a_cl, p.q_w, r_eta, False, xhat, xbar, e, scratch)
+        advance(p.a, p.a_cl, p.q_w, r_eta, False, xhat, xbar, e)
     qc2, qo2 = np.empty((2, 2)), np.empty((2, 2))
     predicted_position_moments(p.a, p.a_cl, w.f_cl[3], p.q_w, xbar, e, qc2, qo2)
     qc, qo = eq29(p, r_eta, xhat, dt_c)
