@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import json
 import socket
-import sys
 from pathlib import Path
 
 import yaml
 
 from ..config import Scenario, scenario_to_dict
+from ..world import World
 from .graph import CC, process_graph, with_executable
+from .process import warm_up
 from .supervisor import ChildDied, Supervisor, SupervisorError
 
 
@@ -42,6 +43,7 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
         realtime, slots, vehicles_per_process=sc.sil.vehicles_per_process))
     n = slots or sc.slots
     budget = timeout_s or (120 + n * (sc.dynamics.slot_s * 1.5 if realtime else 2.0))
+    warm_up(World.build(sc))          # compile once here: the children then load the cache
     sup = Supervisor()
     try:
         sup.start(services, log_dir=out_dir / "logs")
