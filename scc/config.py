@@ -40,6 +40,13 @@ class Geometry(_Strict):
     ue_count: int = Field(15, ge=1)
     ue_square_side_m: float = Field(1000.0, gt=0, description="UEs uniform in this square")
     ue_seed: int = Field(19, ge=0, description="fixed seed of the UE placement draw")
+    origin_lat_deg: float = Field(
+        -35.363261, ge=-89.0, le=89.0,
+        description="geodetic latitude of the scenario origin (x = y = 0); default: ArduPilot "
+                    "SITL's home (CMAC, Canberra)")
+    origin_lon_deg: float = Field(149.165230, ge=-180.0, le=180.0,
+                                  description="geodetic longitude of the scenario origin")
+    origin_alt_m: float = Field(584.0, description="ground altitude AMSL at the origin (home)")
 
     @field_validator("hovering_points_m")
     @classmethod
@@ -139,13 +146,18 @@ class Vehicle(_Strict):
     """One UAV_A endpoint in the SIL: simulated by default, or a real MAVLink connection."""
 
     uav: int = Field(ge=1)
-    mavlink: str | None = Field(None, description="e.g. 'udpout:127.0.0.1:14550'; None = simulated")
+    mavlink: str | None = Field(None, description="e.g. 'udpin:0.0.0.0:14550'; None = simulated")
+    sysid: int | None = Field(None, ge=1, le=254,
+                              description="the endpoint's own MAVLink system id (default: learnt "
+                                          "from its HEARTBEAT; simulated vehicles: see sil.md)")
 
 
 class Sil(_Strict):
     key_prefix: str = "scc"
     router_listen: str = "tcp/127.0.0.1:7447"
-    command_rate_hz: float = Field(4.0, ge=2.0, description="acceleration targets streamed at this rate")
+    autopilot: Literal["ardupilot", "px4"] = Field(
+        "ardupilot", description="flavour of the simulated vehicles' autopilot")
+    command_rate_hz: float = Field(10.0, ge=2.0, description="acceleration targets streamed at this rate")
     report_deadline_fraction: float = Field(0.5, gt=0, lt=1, description="of a slot, real-time mode")
     lockstep_timeout_s: float = Field(20.0, gt=0)
     failsafe_timeout_s: float = Field(3.0, gt=0)

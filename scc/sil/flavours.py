@@ -1,0 +1,140 @@
+"""Autopilot flavours: how ArduCopter and PX4 name, number and switch their flight modes.
+
+Both the simulated vehicles (``uav_sim``) and the control centre (``cc``) use this module, so
+the vehicle encodes a mode exactly as the CC (and MAVSDK, MAVProxy, QGroundControl) decode it.
+The tables are pymavlink's own (``mavutil.mode_mapping_acm`` for ArduCopter,
+``mavutil.px4_map`` for PX4), not a copy: if pymavlink decodes a HEARTBEAT differently from
+what we send, we are wrong.
+
+ArduCopter (MAV_AUTOPILOT_ARDUPILOTMEGA)
+    ``custom_mode`` is the COPTER_MODE number (GUIDED 4, LOITER 5, LAND 9, BRAKE 17, ...);
+    HEARTBEAT ``base_mode`` carries CUSTOM_MODE_ENABLED (plus SAFETY_ARMED when armed).
+    DO_SET_MODE: param1 = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 = the mode number
+    (https://ardupilot.org/copter/docs/flight-modes.html).
+
+PX4 (MAV_AUTOPILOT_PX4)
+    ``custom_mode`` packs ``main_mode << 16 | sub_mode << 24`` (px4_custom_mode.h): OFFBOARD is
+    main 6, AUTO.LOITER main 4 sub 3, POSCTL main 3, ... DO_SET_MODE: param1 = base mode flags,
+    param2 = main mode, param3 = sub mode
+    (https://docs.px4.io/main/en/flight_modes/ and mavutil.set_mode_px4).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+FlavourName = Literal["ardupilot", "px4"]
+FLAVOURS: tuple[FlavourName, ...] = ("ardupilot", "px4")
+
+_PX4_MAIN_SHIFT, _PX4_SUB_SHIFT = 16, 24
+
+
+@dataclass(frozen=True)
+class ModeCommand:
+    """The three DO_SET_MODE params (and SET_MODE fields) that select one flight mode."""
+
+    base_mode: int
+    main: int
+    sub: int = 0
+
+
+@dataclass(frozen=True)
+class Flavour:
+    """One autopilot flavour: identity, mode tables and the modes the SIL uses.
+
+    Attributes:
+        name: ``"ardupilot"`` or ``"px4"``.
+        autopilot: the HEARTBEAT ``autopilot`` field (MAV_AUTOPILOT).
+        mission_mode: where external setpoints are followed (GUIDED / OFFBOARD).
+        hold_mode: where the vehicle holds its position (LOITER / AUTO.LOITER).
+        brake_mode: where it stops (BRAKE; PX4 has none: AUTO.LOITER brakes to a hold).
+        land_mode: LAND / AUTO.LAND.
+        takeoff_mode: the mode MAV_CMD_NAV_TAKEOFF runs in (GUIDED / AUTO.TAKEOFF).
+    """
+
+    name: FlavourName
+    autopilot: int
+    mission_mode: str
+    hold_mode: str
+    brake_mode: str
+    land_mode: str
+    takeoff_mode: str
+
+    # --- names <-> numbers -----------------------------------------------------------------
+    def mode_names(self) -> tuple[str, ...]:
+        """Every mode name this flavour knows (pymavlink's spelling)."""
+        if self.name == "px4":
+            return tuple(mavutil.px4_map)
+        return tuple(mavutil.mode_mapping_acm.values())
+
+    def command(self, name: str) -> ModeCommand:
+        """The DO_SET_MODE params for mode ``name``; ValueError for an unknown name."""
+        if self.name == "px4":
+            if name not in mavutil.px4_map:
+                raise ValueError(f"px4 has no flight mode {name!r}")
+            base, main, sub = mavutil.px4_map[name]
+            return ModeCommand(base, main, sub)
+        number = {v: k for k, v in mavutil.mode_mapping_acm.items()}.get(name)
+        if number is None:
+            raise ValueError(f"ardupilot (ArduCopter) has no flight mode {name!r}")
+        return ModeCommand(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number)
+
+    def custom_mode(self, name: str) -> int:
+        """The HEARTBEAT ``custom_mode`` of mode ``name``."""
+        cmd = self.command(name)
+        if self.name == "px4":
+            return (cmd.main << _PX4_MAIN_SHIFT) | (cmd.sub << _PX4_SUB_SHIFT)
+        return cmd.main
+
+    def base_mode(self, name: str, armed: bool) -> int:
+        """The HEARTBEAT ``base_mode`` of mode ``name`` (with SAFETY_ARMED when armed)."""
+        flags = self.command(name).base_mode
+        if self.name == "ardupilot":
+            flags = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if armed:
+            flags |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+        return flags
+
+    def name_of(self, custom_mode: int, base_mode: int = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) -> str:
+        """Mode name of a HEARTBEAT's fields, decoded by pymavlink (``Mode(n)`` if unknown)."""
+        hb = mavlink2.MAVLink_heartbeat_message(
+            mavlink2.MAV_TYPE_QUADROTOR, self.autopilot, base_mode, custom_mode, 0, 3)
+        return mavutil.mode_string_v10(hb)
+
+    def name_of_command(self, param1: float, param2: float, param3: float) -> str | None:
+        """The mode a DO_SET_MODE (or SET_MODE) selects, None if it selects no known mode."""
+        if not all(float(p).is_integer() and p >= 0 for p in (param1, param2, param3)):
+            return None
+        base, main, sub = int(param1), int(param2), int(param3)
+        if not base & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return None
+        if self.name == "px4":
+            for name, (_, m, s) in mavutil.px4_map.items():
+                if m == main and (s == sub or (main != mavutil.PX4_CUSTOM_MAIN_MODE_AUTO and sub == 0)):
+                    return name
+            return None
+        return mavutil.mode_mapping_acm.get(main)
+
+
+ARDUPILOT = Flavour("ardupilot", mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA, mission_mode="GUIDED",
+                    hold_mode="LOITER", brake_mode="BRAKE", land_mode="LAND", takeoff_mode="GUIDED")
+PX4 = Flavour("px4", mavlink2.MAV_AUTOPILOT_PX4, mission_mode="OFFBOARD", hold_mode="LOITER",
+              brake_mode="LOITER", land_mode="LAND", takeoff_mode="TAKEOFF")
+_BY_NAME = {f.name: f for f in (ARDUPILOT, PX4)}
+_BY_AUTOPILOT = {f.autopilot: f for f in (ARDUPILOT, PX4)}
+
+
+def flavour(name: str) -> Flavour:
+    """The flavour called ``name`` (``ardupilot`` or ``px4``)."""
+    try:
+        return _BY_NAME[name]
+    except KeyError:
+        raise ValueError(f"unknown autopilot flavour {name!r}; choose one of {list(FLAVOURS)}") from None
+
+
+def of_heartbeat(msg: mavlink2.MAVLink_message) -> Flavour | None:
+    """The flavour a vehicle's HEARTBEAT announces (its ``autopilot`` field), None otherwise."""
+    return _BY_AUTOPILOT.get(getattr(msg, "autopilot", None))
