@@ -1,6 +1,9 @@
 """`python -m uav_sim --config CFG --uav 3 [--uav 1,2,3] --connect ROUTER --seed S [--mavlink URL]`
 
-One OS process hosting one (or several) simulated UAV_A. Each follows the SIL clock and
+Without ``--connect``: one standalone, free-running vehicle on a MAVLink connection
+(:mod:`uav_sim.standalone`), what a GCS or the CC connects to.
+
+With ``--connect``: one OS process hosting one (or several) simulated UAV_A. Each follows the SIL clock and
 publishes its truth (evaluation only) on Zenoh. Its MAVLink side is either Zenoh (the default:
 frames on the vehicle's keys, through the link emulator) or, with `--mavlink`, a real MAVLink
 connection (e.g. `udpout:127.0.0.1:14560`), as an external autopilot would run; the link
@@ -24,6 +27,48 @@ from scc.sil.process import ProcessError, loads, pack_truth, parser, run_main, s
 from .vehicle import SimVehicle
 
 SETPOINT_WAIT_S = 2.0
+
+
+class LegacySensing:
+    """The sensing report of one UAV_A, served where the CC requests it today (REQUEST_MESSAGE
+    251 to the autopilot's component). Stand-in until the ranging payload (uav_sim/payload.py,
+    component 158) takes this over; it only reads the truth and the sensor stream."""
+
+    def __init__(self, world, v: SimVehicle, seed: int) -> None:
+        from scc import streams
+        self.world, self.v = world, v
+        self.sensor = streams.sensor_noise(seed, v.uav)
+        self.mav = mm.make_mav(v.sysid, mm.SENSING_COMPONENT_ID)
+        self.parser = mm.FrameParser()
+        self.beacon_ids = [int(b) + 1 for b in world.triples[v.j]]
+        self.requested: set[int] = set()
+        import numpy as np
+        self.ranges, self.kin = np.zeros(3), np.zeros(4)
+
+    def sense(self) -> None:
+        """Measure the slot the vehicle just moved to (one sensor draw per slot)."""
+        import numpy as np
+        from scc.slot import vehicle_sense
+        s = self.world.scenario.sensing
+        vehicle_sense(self.v.x, self.world.hps[self.v.j], self.world.beacons_of(self.v.j),
+                      np.sqrt(s.range_variance_m2), s.velocity_std_mps, s.acceleration_std_mps2,
+                      self.sensor.next(), self.ranges, self.kin)
+
+    def requests(self, data: bytes) -> None:
+        for msg in self.parser.feed(data):
+            slot_ms = mm.decode_sensing_request(msg)
+            if slot_ms is not None:
+                self.requested.add(slot_ms)
+
+    def serve(self) -> list[bytes]:
+        now = self.v.slot_ms(self.v.slot)
+        blobs = []
+        if now in self.requested:
+            blobs = mm.encode_sensing_report(self.mav, now, self.beacon_ids, list(self.ranges),
+                                             (self.kin[0], self.kin[1]), (self.kin[2], self.kin[3]),
+                                             self.world.scenario.geometry.altitude_m)
+        self.requested = {ms for ms in self.requested if ms > now}
+        return blobs
 
 
 class ZenohLink:
@@ -101,25 +146,22 @@ def serve(args):
     if not args.mavlink:                          # a bridged endpoint gets the clock over MAVLink
         ctx.bus.subscribe_queue(k.clock_air(), q)
     vehicles = {j: SimVehicle(ctx.world, j, ctx.seed) for j in ids}
+    sensing = {j: LegacySensing(ctx.world, v, ctx.seed) for j, v in vehicles.items()}
     links = {j: (UdpLink(args.mavlink, j, q, k.uav_rx(j), k.clock_air(), ctx.slot_ms)
                  if args.mavlink else ZenohLink(ctx, j, q)) for j in ids}
     slot_s = ctx.scenario.dynamics.slot_s
-    start = time.monotonic()
     print(f"uav_sim {ids} ready", file=sys.stderr, flush=True)
-
-    def now(v: SimVehicle) -> float:
-        """Wall time, or in lockstep the SIL time of the latest tick seen (a tick may wait)."""
-        if args.realtime:
-            return time.monotonic() - start
-        return max([v.slot] + [m["slot"] for m, _ in deferred]) * slot_s
 
     def do_tick(msg: dict) -> bool:
         t = msg["slot"]
         for j, v in vehicles.items():
-            v.tick(t, t * slot_s if not args.realtime else now(v))
+            moved = t > v.slot
+            links[j].send(v.tick(t, t * slot_s))
+            if moved:
+                sensing[j].sense()
             ctx.bus.put(k.truth(j), pack_truth(v.slot, v.x))
-            links[j].send(v.telemetry())
-            links[j].send_sensing(v.serve_requests())
+            links[j].send(v.poll(time.monotonic()))
+            links[j].send_sensing(sensing[j].serve())
         if msg["final"]:
             for j, v in vehicles.items():
                 ctx.bus.put_json(f"{k.prefix}/uav/{j}/stats", v.autopilot.counters)
@@ -136,27 +178,29 @@ def serve(args):
                 if do_tick(msg):
                     return ctx
                 continue
+        for j, v in vehicles.items():
+            links[j].send(v.poll(time.monotonic()))
         try:
-            key, data = q.get(timeout=0.05 if deferred else 1.0)
-        except queue.Empty:                       # before the first tick: 1 Hz heartbeat
-            if not deferred:
-                if time.monotonic() - idle_since > ctx.scenario.sil.lockstep_timeout_s * 10:
-                    raise ProcessError("no clock tick from the control centre") from None
-                for j, v in vehicles.items():
-                    links[j].send([v.autopilot.heartbeat()])
+            key, data = q.get(timeout=0.05)
+        except queue.Empty:
+            if not deferred and time.monotonic() - idle_since > ctx.scenario.sil.lockstep_timeout_s * 10:
+                raise ProcessError("no clock tick from the control centre") from None
             continue
         idle_since = time.monotonic()
         if key == k.clock_air():
             deferred.append((loads(data, key), time.monotonic()))
             continue
         j = k.parse_uav_key(key)[0]
-        v = vehicles[j]
-        replies, blobs = v.handle(data, now(v))
-        links[j].send(replies)
-        links[j].send_sensing(blobs)
+        links[j].send(vehicles[j].handle(data, time.monotonic()))
+        sensing[j].requests(data)
+        links[j].send_sensing(sensing[j].serve())
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if not any(a == "--connect" or a.startswith("--connect=") for a in argv):
+        from .standalone import main as standalone_main
+        return standalone_main(argv)
     args = parser("uav_sim", uav=True).parse_args(argv)
     return run_main("uav_sim", lambda: serve(args))
 

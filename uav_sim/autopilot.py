@@ -1,429 +1,688 @@
-"""The vehicle's MAVLink behaviour: an autopilot that speaks MAVLink 2, bytes in, bytes out.
+"""The vehicle's autopilot: a MAVLink 2 component (id 1) that behaves like ArduCopter or PX4.
 
-Independent of the transport (the caller moves the bytes) and of the dynamics (the caller
-asks :meth:`Autopilot.commanded_accel` what to apply). The wire format is fixed in
-:mod:`scc.sil.mavlink_map`.
+Bytes in, bytes out; independent of the transport (the caller moves the bytes) and of the
+physics (the caller flies :attr:`Autopilot.guidance` and reports back with
+:meth:`Autopilot.observe`). What each flavour does is documented per message in
+``docs/mavlink.md``; the references are ArduCopter's ``GCS_Mavlink.cpp`` / ``mode*.cpp`` and
+PX4's ``Commander.cpp`` / ``mavlink_receiver.cpp``.
 
-Behaviour
-    * COMMAND_LONG ``COMPONENT_ARM_DISARM`` / ``DO_SET_MODE`` / ``REQUEST_MESSAGE`` are
-      answered with COMMAND_ACK; unknown commands with ``MAV_RESULT_UNSUPPORTED``.
-    * SET_POSITION_TARGET_LOCAL_NED with an acceleration-only type mask, armed and in the
-      offboard mode, becomes the commanded acceleration (zero-order hold until the next
-      one). Everything else is refused with a STATUSTEXT saying why, and counted.
-    * Frames addressed to another system (target_system not this id and not the broadcast
-      id 0) or sent by a system not in ``accept_sysids`` are dropped (``wrong_sysid``);
-      frames for another component (not this one, not 0) are dropped (``wrong_compid``).
+Two clocks
+    ``now`` is the autopilot's flight clock (setpoint and failsafe timers, physics): the wall
+    clock of a free-running vehicle, the SIL's simulated time for a clocked one once it
+    ticks. ``wall`` is the wall clock of housekeeping (HEARTBEAT, streams, rate limits).
 
-Offboard failsafe
-    Real autopilots stop following external setpoints when the stream stops: PX4 leaves
-    OFFBOARD when setpoints arrive at less than 2 Hz (after ``COM_OF_LOSS_T``) and runs its
-    offboard-loss action; ArduPilot Copter stops a velocity/acceleration target in GUIDED
-    after 3 s without an update. Here the timeout and the action come from
-    :class:`AutopilotConfig` (default 3 s, ``brake``). Once no setpoint has arrived for more
-    than ``failsafe_timeout_s`` while armed in the offboard mode (the clock starts when the
-    mode is entered or the vehicle armed, so "never received" also triggers it), the
-    autopilot queues one STATUSTEXT ``failsafe: no setpoint for X s, action A`` and leaves
-    the offboard mode like PX4: to ``MODE_BRAKE`` (``brake``) or ``MODE_HOLD``
-    (``hold``). To resume, the CC sets the offboard mode again and streams setpoints.
-    Note that the SIL's CC sends one setpoint per slot (1 Hz with 1 s slots), below PX4's
-    2 Hz, which is why the default timeout follows ArduPilot.
+Guidance log
+    Every change of :attr:`guidance` is appended to :attr:`guidance_log` with the flight-clock
+    time it takes effect (a failsafe takes effect when the timeout expired, not when it was
+    noticed); the vehicle drains it with :meth:`take_guidance_log` to integrate piecewise.
 
-Custom modes (ArduCopter numbering, see :mod:`scc.sil.mavlink_map`)
-    ``MODE_OFFBOARD`` = 4 (GUIDED), ``MODE_HOLD`` = 2 (ALT_HOLD, the initial mode),
-    ``MODE_BRAKE`` = 17 (BRAKE).
-
-What the vehicle applies (:meth:`Autopilot.commanded_accel`)
-    ``Command("accel", ax, ay)``: the held target. ``Command("hold", 0, 0)``: zero commanded
-    acceleration, attitude held, position/velocity drift uncontrolled (ALT_HOLD, disarmed,
-    or offboard before the first setpoint). ``Command("brake", 0, 0)``: the vehicle model
-    decelerates to rest with its own braking law (BRAKE).
+Bad input never raises: everything dropped or refused is counted in :attr:`counters`.
 """
-
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Literal
+from dataclasses import dataclass
+
+import numpy as np
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc.sil import mavlink_map as mm
+from scc.sil.flavours import Flavour, ModeSpec
+from scc.sil.geodesy import Origin
 
-FailsafeAction = Literal["hold", "brake"]
-CommandKind = Literal["accel", "hold", "brake"]
+from .flight import Guidance
+from .params import ARDUPILOT_FS_ACTIONS, PX4_FS_ACTIONS, ParamTable
+from .statustext import StatusTextLimiter
+from .telemetry import (GROUP_OF_STREAM, HEARTBEAT_S, Identity, StreamSchedule, TelemetryEncoder,
+                        VehicleState, group_messages)
 
-_FAILSAFE_MODES: dict[str, int] = {"hold": mm.MODE_HOLD, "brake": mm.MODE_BRAKE}
+M = mavlink2
+FORCE_MAGIC = 21196                      # ARM_DISARM param2: force (MAVLink spec)
+FALL_MPS = 10.0                          # a vehicle disarmed in the air falls
+TAKEOFF_DONE_M = 0.1                     # take-off complete within this of its height
+RTL_ARRIVED_M = 1.0                      # RTL descends once this close to home
+#: Messages a GCS sends that need no action (HEARTBEAT, SYSTEM_TIME: the SIL clock is not
+#: a MAVLink message, see docs/sil.md).
+SILENT_MESSAGES = frozenset({"HEARTBEAT", "SYSTEM_TIME"})
 
-#: Every reason the autopilot counts (parser errors included); all start at 0.
+_POS = M.POSITION_TARGET_TYPEMASK_X_IGNORE | M.POSITION_TARGET_TYPEMASK_Y_IGNORE | M.POSITION_TARGET_TYPEMASK_Z_IGNORE
+_VEL = M.POSITION_TARGET_TYPEMASK_VX_IGNORE | M.POSITION_TARGET_TYPEMASK_VY_IGNORE | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+_ACC = M.POSITION_TARGET_TYPEMASK_AX_IGNORE | M.POSITION_TARGET_TYPEMASK_AY_IGNORE | M.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+#: (position, velocity, acceleration) used: the combinations ArduCopter's GUIDED accepts.
+VALID_TARGETS = frozenset({(True, False, False), (False, True, False), (True, True, False),
+                           (False, False, True), (False, True, True), (True, True, True)})
+#: Coordinate frames of SET_POSITION_TARGET_LOCAL_NED; with yaw fixed at 0 the body axes are
+#: the NED axes. Offset frames take the position relative to the current one.
+FRAMES = {M.MAV_FRAME_LOCAL_NED: False, M.MAV_FRAME_LOCAL_OFFSET_NED: True,
+          M.MAV_FRAME_BODY_NED: True, M.MAV_FRAME_BODY_OFFSET_NED: True}
+
 REJECT_REASONS = (
     *mm.PARSER_ERRORS,
-    "wrong_sysid",
-    "wrong_compid",
-    "unhandled_message",
-    "unsupported_command",
-    "unsupported_request",
-    "bad_param",
-    "unknown_mode",
-    "not_ready",
-    "unsupported_frame",
-    "unsupported_type_mask",
-    "non_finite",
-    "over_limit",
-    "denied_disarmed",
-    "denied_mode",
-    "failsafe",
+    "wrong_sysid", "other_component", "unhandled_message",
+    "unsupported_command", "unsupported_request", "unsupported_stream", "bad_param",
+    "unknown_mode", "mode_refused", "arm_refused", "disarm_refused", "takeoff_refused",
+    "unsupported_frame", "unsupported_type_mask", "non_finite", "over_limit", "denied_mode",
+    "param_unknown", "param_refused", "failsafe", "statustext_suppressed",
 )
 
 
 @dataclass(frozen=True)
-class AutopilotConfig:
-    """Autopilot parameters.
+class Setpoint:
+    """An accepted SET_POSITION_TARGET_LOCAL_NED, resolved to local NED (m, m/s, m/s^2)."""
 
-    ``offboard_mode`` is the custom mode in which acceleration targets are followed
-    (default 4 = ArduCopter GUIDED). ``accept_sysids`` are the systems allowed to command
-    the vehicle (default: the CC, 255).
-    """
+    pos: tuple[float, float, float] | None
+    vel: tuple[float, float, float] | None
+    acc: tuple[float, float] | None
+    time_boot_ms: int
 
-    accel_limit_mps2: float = 10.0
-    failsafe_timeout_s: float = 3.0
-    failsafe_action: FailsafeAction = "brake"
-    offboard_mode: int = mm.MODE_OFFBOARD
-    accept_sysids: frozenset[int] = field(default_factory=lambda: frozenset({mm.CC_SYSTEM_ID}))
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.accel_limit_mps2) and self.accel_limit_mps2 > 0):
-            raise ValueError(
-                f"accel_limit_mps2 must be finite and > 0, got {self.accel_limit_mps2!r}"
-            )
-        if not (math.isfinite(self.failsafe_timeout_s) and self.failsafe_timeout_s > 0):
-            raise ValueError(
-                f"failsafe_timeout_s must be finite and > 0, got {self.failsafe_timeout_s!r}"
-            )
-        if self.failsafe_action not in _FAILSAFE_MODES:
-            raise ValueError(
-                f"failsafe_action must be 'hold' or 'brake', got {self.failsafe_action!r}"
-            )
-        if self.offboard_mode in _FAILSAFE_MODES.values():
-            raise ValueError(f"offboard_mode {self.offboard_mode} collides with a failsafe mode")
-        object.__setattr__(self, "accept_sysids", frozenset(self.accept_sysids))
+    @property
+    def times_out_in_guided(self) -> bool:
+        """ArduCopter's guided timeout stops velocity/acceleration targets, not positions."""
+        return self.pos is None
 
 
 @dataclass(frozen=True)
-class Command:
-    """What the vehicle applies now: an acceleration target, hold, or brake."""
+class AutopilotSetup:
+    """What an autopilot is built from: flavour, ids, where home is, parameter values (SI)."""
 
-    kind: CommandKind
-    ax: float = 0.0
-    ay: float = 0.0
-
-
-@dataclass(frozen=True)
-class _Telemetry:
-    """Latest state estimate the vehicle gave the autopilot (for LOCAL_POSITION_NED)."""
-
-    slot_ms: int
-    velocity: tuple[float, float]
-    h_v: float
+    flavour: Flavour
+    sysid: int
+    origin: Origin
+    home_ne: tuple[float, float]
+    params: dict[str, float]
 
 
-_ACK = tuple[int, list[bytes]]  # (MAV_RESULT, frames to queue after the ACK)
+_Result = tuple[int, list[bytes]]        # (MAV_RESULT, frames to send after the ACK)
 
 
 class Autopilot:
-    """MAVLink 2 autopilot of UAV_A ``system_id`` (component 1)."""
+    """The autopilot component of one simulated vehicle.
 
-    def __init__(self, system_id: int, config: AutopilotConfig | None = None) -> None:
-        self._config = config if config is not None else AutopilotConfig()
-        self._system_id = system_id
-        self._mav = mm.make_mav(system_id, mm.AUTOPILOT_COMPONENT_ID)
-        self._parser = mm.FrameParser()
-        self._counts: dict[str, int] = {
-            reason: 0 for reason in REJECT_REASONS if reason not in mm.PARSER_ERRORS
+    Attributes reachable for MAVLink 2 signing: :attr:`mav` (the one pymavlink packer of
+    (sysid, 1)) and :attr:`parser` (its :class:`~scc.sil.mavlink_map.FrameParser`).
+    """
+
+    def __init__(self, setup: AutopilotSetup, boot_wall_s: float, boot_now_s: float) -> None:
+        self.flavour = setup.flavour
+        self.sysid = setup.sysid
+        self.params = ParamTable(self.flavour.name, setup.params)
+        self.mav = mm.make_mav(self.sysid, mm.AUTOPILOT_COMPONENT_ID)
+        self.parser = mm.FrameParser()
+        self.telemetry = TelemetryEncoder(self.mav, Identity(
+            self.flavour, self.sysid, setup.origin, setup.home_ne, boot_wall_s))
+        self.statustext = StatusTextLimiter()
+        self._counts = {r: 0 for r in REJECT_REASONS if r not in mm.PARSER_ERRORS}
+        self.armed = False
+        self.mode = self.flavour.boot_mode
+        self.in_failsafe = False
+        self.setpoint: Setpoint | None = None
+        self._setpoint_s = boot_now_s            # flight clock of the last accepted setpoint
+        self._stream_s = -math.inf               # PX4: last setpoint of any kind (proof of life)
+        self.last_accel_slot_ms: int | None = None
+        self._takeoff: tuple[float, float, float] | None = None   # (north, east, height)
+        self._rtl_landing = False
+        self._stopped_in_guided = False
+        self._state = VehicleState(np.zeros(6), 0.0, 0.0, M.MAV_LANDED_STATE_ON_GROUND)
+        self.guidance = Guidance("idle")
+        self.guidance_log: list[tuple[float, Guidance]] = []
+        self._outbox: list[bytes] = []
+        self._streams = StreamSchedule()
+        self._overrides: dict[int, float] = {}
+        self._next_heartbeat = boot_wall_s
+        self._groups = group_messages(self.flavour)
+        self._reschedule(boot_wall_s)
+        self._commands: dict[int, Callable[[mm.Message, float, float], _Result]] = {
+            M.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm_disarm,
+            M.MAV_CMD_DO_SET_MODE: self._cmd_set_mode,
+            M.MAV_CMD_NAV_TAKEOFF: self._cmd_takeoff,
+            M.MAV_CMD_NAV_LAND: lambda m, n, w: self._change_mode(self.flavour.land_mode, n),
+            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda m, n, w: self._change_mode("RTL", n),
+            M.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
+            M.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_set_message_interval,
+            M.MAV_CMD_GET_MESSAGE_INTERVAL: self._cmd_get_message_interval,
+            M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._request(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION),
+            M.MAV_CMD_GET_HOME_POSITION: self._request(M.MAVLINK_MSG_ID_HOME_POSITION),
         }
-        self._armed = False
-        self._mode = mm.MODE_HOLD
-        self._in_failsafe = False
-        self._setpoint: tuple[float, float] | None = None
-        self._setpoint_slot_ms: int | None = None
-        self._timer_start_s: float | None = None  # last setpoint, offboard entry or arming
-        self._pending_sensing: list[int] = []
-        self._outgoing: list[bytes] = []
-        self._telemetry: _Telemetry | None = None
+        self._handlers: dict[str, Callable[[mm.Message, float, float], list[bytes]]] = {
+            "COMMAND_LONG": self._on_command,
+            "COMMAND_INT": self._on_command,
+            "SET_MODE": self._on_set_mode,
+            "SET_POSITION_TARGET_LOCAL_NED": self._on_position_target,
+            "PARAM_REQUEST_LIST": self._on_param_request_list,
+            "PARAM_REQUEST_READ": self._on_param_request_read,
+            "PARAM_SET": self._on_param_set,
+            "REQUEST_DATA_STREAM": self._on_request_data_stream,
+            "TIMESYNC": self._on_timesync,
+        }
+        self._update_guidance(boot_now_s)
 
-    # --- state ------------------------------------------------------------------------------
-
-    @property
-    def system_id(self) -> int:
-        """MAVLink system id (= UAV_A index, 1-based)."""
-        return self._system_id
-
-    @property
-    def config(self) -> AutopilotConfig:
-        """The parameters."""
-        return self._config
-
-    @property
-    def armed(self) -> bool:
-        """True when armed."""
-        return self._armed
-
-    @property
-    def mode(self) -> int:
-        """Current custom mode."""
-        return self._mode
-
-    @property
-    def in_failsafe(self) -> bool:
-        """True from the offboard failsafe until the next accepted mode change."""
-        return self._in_failsafe
-
-    @property
-    def last_setpoint_slot_ms(self) -> int | None:
-        """time_boot_ms (slot stamp) of the acceleration target being held, if any."""
-        return self._setpoint_slot_ms
-
+    # --- state ---------------------------------------------------------------------------------
     @property
     def counters(self) -> dict[str, int]:
-        """Everything rejected or dropped, by reason (parser errors included).
+        """Everything rejected or dropped, by reason (parser errors included)."""
+        return {**self.parser.counters, **self._counts}
 
-        ``failsafe`` counts failsafe entries. All reasons of :data:`REJECT_REASONS` are present.
-        """
-        return {**self._parser.counters, **self._counts}
+    @property
+    def mode_spec(self) -> ModeSpec:
+        return self.flavour.modes[self.mode]
 
-    # --- vehicle-facing API ------------------------------------------------------------------
+    @property
+    def taking_off(self) -> bool:
+        """A take-off is climbing to its height."""
+        return self._takeoff is not None
 
-    def update_telemetry(self, slot_ms: int, velocity: tuple[float, float], h_v: float) -> None:
-        """Give the autopilot its velocity estimate (to answer LOCAL_POSITION_NED requests)."""
-        self._telemetry = _Telemetry(slot_ms, (float(velocity[0]), float(velocity[1])), float(h_v))
-
-    def commanded_accel(self, now_s: float) -> Command:
-        """The command to apply at time ``now_s`` (runs the failsafe check first)."""
-        self._check_failsafe(now_s)
-        if not self._armed:
-            return Command("hold")
-        if self._mode == self._config.offboard_mode:
-            return Command("hold") if self._setpoint is None else Command("accel", *self._setpoint)
-        if self._mode == mm.MODE_BRAKE:
-            return Command("brake")
-        return Command("hold")
-
-    def heartbeat(self) -> bytes:
-        """HEARTBEAT with the armed and custom-mode flags, the custom mode and the state."""
-        base_mode = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if self._armed:
-            base_mode |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
-        return mm.encode_heartbeat(self._mav, base_mode, self._mode, self._system_status())
-
-    def pending_sensing(self) -> list[int]:
-        """Slots (slot_ms) for which a sensing report was requested since the last call."""
-        slots, self._pending_sensing = self._pending_sensing, []
-        return slots
-
-    def outgoing(self) -> list[bytes]:
-        """Queued frames (failsafe STATUSTEXT, requested messages) since the last call."""
-        frames, self._outgoing = self._outgoing, []
-        return frames
-
-    def handle(self, data: bytes, now_s: float) -> list[bytes]:
-        """Process incoming bytes received at ``now_s``; return the immediate replies."""
-        self._check_failsafe(now_s)
-        replies: list[bytes] = []
-        for msg in self._parser.feed(data):
-            replies.extend(self._dispatch(msg, now_s))
-        return replies
-
-    # --- dispatch ----------------------------------------------------------------------------
+    @property
+    def in_mission_mode(self) -> bool:
+        """Armed in GUIDED / OFFBOARD."""
+        return self.armed and self.mode == self.flavour.mission_mode
 
     def _count(self, reason: str) -> None:
-        """Count one rejection."""
         self._counts[reason] += 1
 
-    def _dispatch(self, msg: mm.Message, now_s: float) -> list[bytes]:
-        """Route one good message to its handler."""
-        if msg.get_srcSystem() not in self._config.accept_sysids:
-            self._count("wrong_sysid")
+    def _text(self, severity: int, text: str, key: str, wall_s: float) -> list[bytes]:
+        """A STATUSTEXT, unless the same ``key`` was said too recently (then counted)."""
+        if not self.statustext.allow(key, wall_s):
+            self._count("statustext_suppressed")
             return []
-        handlers: dict[str, Callable[[mm.Message, float], list[bytes]]] = {
-            "COMMAND_LONG": self._on_command_long,
-            "SET_POSITION_TARGET_LOCAL_NED": self._on_position_target,
-        }
-        handler = handlers.get(msg.get_type())
-        if handler is None:
-            if msg.get_type() != "HEARTBEAT":  # a GCS heartbeat needs no action
-                self._count("unhandled_message")
-            return []
-        if not self._addressed_to_me(msg):
-            return []
-        return handler(msg, now_s)
+        return [mm.encode_statustext(self.mav, severity, text)]
 
-    def _addressed_to_me(self, msg: mm.Message) -> bool:
-        """True if the message targets this system and component (or broadcasts); counts drops."""
-        if msg.target_system not in (mm.BROADCAST_ID, self._system_id):
+    # --- vehicle-facing API ------------------------------------------------------------------------
+    def observe(self, state: VehicleState, now: float) -> None:
+        """The vehicle's state after its latest physics step (take-off, landing, RTL progress)."""
+        self._state = state
+        if self._takeoff is not None and state.altitude >= self._takeoff[2] - TAKEOFF_DONE_M:
+            self._takeoff_complete(now)
+        spec = self.mode_spec
+        if self.armed and spec.behaviour in ("land", "rtl") and state.landed_state == M.MAV_LANDED_STATE_ON_GROUND \
+                and (spec.behaviour == "land" or self._rtl_landing):
+            self._set_armed(False, now)          # both autopilots disarm after landing
+        if spec.behaviour == "rtl" and not self._rtl_landing \
+                and math.hypot(state.x[0], state.x[1]) < RTL_ARRIVED_M:
+            self._rtl_landing = True
+            self._update_guidance(now)
+
+    def rebase(self, now: float) -> None:
+        """The flight clock switched (a clocked vehicle's first tick): restart its timers."""
+        self._setpoint_s = now
+        if self._stream_s > -math.inf:
+            self._stream_s = now
+
+    def take_guidance_log(self) -> list[tuple[float, Guidance]]:
+        """Guidance changes since the last call, with their flight-clock times."""
+        log, self.guidance_log = self.guidance_log, []
+        return log
+
+    def heartbeat(self) -> bytes:
+        """HEARTBEAT: the flavour's MAV_AUTOPILOT, base_mode and custom_mode."""
+        f = self.flavour
+        return mm.encode_heartbeat(self.mav, f.base_mode(self.mode, self.armed),
+                                   f.custom_mode(self.mode), self._system_status(), f.autopilot)
+
+    def handle(self, data: bytes, now: float, wall: float) -> list[bytes]:
+        """MAVLink bytes in -> immediate replies (and anything queued)."""
+        self.check_failsafe(now, wall)
+        replies: list[bytes] = []
+        for msg in self.parser.feed(data):
+            replies.extend(self._dispatch(msg, now, wall))
+        return replies + self._take_outbox()
+
+    def poll(self, now: float, wall: float) -> list[bytes]:
+        """Frames due at ``wall`` (HEARTBEAT, streams) and queued ones (failsafe notice)."""
+        self.check_failsafe(now, wall)
+        frames = self._take_outbox()
+        if wall >= self._next_heartbeat:
+            frames.append(self.heartbeat())
+            self._next_heartbeat = max(self._next_heartbeat + HEARTBEAT_S, wall)
+        for msg_id in self._streams.due(wall):
+            frames.append(self._message(msg_id, wall))
+        return frames
+
+    def _take_outbox(self) -> list[bytes]:
+        frames, self._outbox = self._outbox, []
+        return frames
+
+    # --- dispatch -----------------------------------------------------------------------------------
+    def _dispatch(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+        kind = msg.get_type()
+        if kind in SILENT_MESSAGES:
+            return []
+        handler = self._handlers.get(kind)
+        if handler is None:
+            self._count("unhandled_message")
+            return []
+        if not self._accepts_source(msg) or not self._addressed_to_me(msg):
+            return []
+        try:
+            return handler(msg, now, wall)
+        except (ValueError, OverflowError, struct.error):   # hostile field values
+            self._count("bad_param")
+            return []
+
+    def _accepts_source(self, msg: mm.Message) -> bool:
+        """SYSID_ENFORCE: only the GCS system id commands the vehicle (else any system)."""
+        if self.params["gcs_enforce"] and msg.get_srcSystem() != int(self.params["gcs_sysid"]):
             self._count("wrong_sysid")
-            return False
-        if msg.target_component not in (mm.BROADCAST_ID, mm.AUTOPILOT_COMPONENT_ID):
-            self._count("wrong_compid")
             return False
         return True
 
-    # --- COMMAND_LONG ------------------------------------------------------------------------
+    def _addressed_to_me(self, msg: mm.Message) -> bool:
+        target = getattr(msg, "target_system", mm.BROADCAST_ID)
+        if target not in (mm.BROADCAST_ID, self.sysid):
+            self._count("wrong_sysid")
+            return False
+        component = getattr(msg, "target_component", mm.BROADCAST_ID)
+        if component not in (mm.BROADCAST_ID, mm.AUTOPILOT_COMPONENT_ID):
+            self._count("other_component")       # e.g. the ranging payload (158): not ours
+            return False
+        return True
 
-    def _on_command_long(self, msg: mm.Message, now_s: float) -> list[bytes]:
-        """Execute a COMMAND_LONG and return its COMMAND_ACK."""
-        commands: dict[int, Callable[[mm.Message, float], _ACK]] = {
-            mavlink2.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm_disarm,
-            mavlink2.MAV_CMD_DO_SET_MODE: self._cmd_set_mode,
-            mavlink2.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
-        }
-        command = commands.get(msg.command)
+    # --- commands --------------------------------------------------------------------------------------
+    def _on_command(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+        """COMMAND_LONG / COMMAND_INT -> COMMAND_ACK (+ frames), for every command."""
+        command = self._commands.get(msg.command)
         if command is None:
             self._count("unsupported_command")
-            result, queued = mavlink2.MAV_RESULT_UNSUPPORTED, []
+            result, frames = M.MAV_RESULT_UNSUPPORTED, []
         else:
-            result, queued = command(msg, now_s)
-        self._outgoing.extend(queued)
-        source = (msg.get_srcSystem(), msg.get_srcComponent())
-        return [mm.encode_command_ack(self._mav, msg.command, result, *source)]
+            result, frames = command(_CommandParams(msg), now, wall)
+        ack = mm.encode_command_ack(self.mav, msg.command, result, msg.get_srcSystem(),
+                                    msg.get_srcComponent())
+        return [ack, *frames]
 
-    def _cmd_arm_disarm(self, msg: mm.Message, now_s: float) -> _ACK:
-        """param1 = 1 arm, 0 disarm (param2 = 21196 force is accepted and not needed)."""
+    def _refused(self, reason: str, text: str, wall: float) -> _Result:
+        self._count(reason)
+        return self.flavour.mode_refused, self._text(M.MAV_SEVERITY_WARNING, text, reason, wall)
+
+    def _cmd_arm_disarm(self, msg: "_CommandParams", now: float, wall: float) -> _Result:
+        """param1 1 arm / 0 disarm; param2 21196 forces (disarm in flight)."""
         if msg.param1 not in (0.0, 1.0):
             self._count("bad_param")
-            return mavlink2.MAV_RESULT_DENIED, []
-        arm = msg.param1 == 1.0
-        if arm and not self._armed:
-            self._timer_start_s = now_s
-        if not arm:
-            self._clear_setpoint()
-        self._armed = arm
-        return mavlink2.MAV_RESULT_ACCEPTED, []
+            return M.MAV_RESULT_DENIED, []
+        forced = msg.param2 == FORCE_MAGIC
+        if msg.param1 == 1.0:
+            if self.armed:
+                return M.MAV_RESULT_ACCEPTED, []
+            why = self._arming_refusal()
+            if why is not None and not forced:
+                return self._refused("arm_refused", why, wall)
+            self._set_armed(True, now)
+            return M.MAV_RESULT_ACCEPTED, []
+        if self.armed and not forced and self._state.landed_state != M.MAV_LANDED_STATE_ON_GROUND:
+            text = "Disarm: not landed" if self.flavour.name == "ardupilot" else "Disarming denied: not landed"
+            return self._refused("disarm_refused", text, wall)
+        self._set_armed(False, now)
+        return M.MAV_RESULT_ACCEPTED, []
 
-    def _cmd_set_mode(self, msg: mm.Message, now_s: float) -> _ACK:
-        """param1 must carry MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 a known custom mode."""
-        flags = mm.param_to_int(msg.param1)
-        if flags is None or not flags & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self._count("bad_param")
-            return mavlink2.MAV_RESULT_DENIED, []
-        mode = mm.param_to_int(msg.param2)
-        if mode not in (self._config.offboard_mode, mm.MODE_HOLD, mm.MODE_BRAKE):
+    def _arming_refusal(self) -> str | None:
+        """Why the vehicle cannot arm now, None if it can."""
+        px4 = self.flavour.name == "px4"
+        if not self.mode_spec.allows_arming:
+            return f"Arming denied: {self.mode} mode" if px4 else "Arm: Mode not armable"
+        if px4 and self.mode == "OFFBOARD" and not self._stream_alive(self._setpoint_s):
+            return "Arming denied: no offboard signal"
+        return None
+
+    def _cmd_set_mode(self, msg: "_CommandParams", now: float, wall: float) -> _Result:
+        name = self.flavour.name_of_command(msg.param1, msg.param2, msg.param3)
+        if name is None:
             self._count("unknown_mode")
-            return mavlink2.MAV_RESULT_DENIED, []
-        self._enter_mode(mode, now_s)
-        return mavlink2.MAV_RESULT_ACCEPTED, []
+            return self.flavour.mode_refused, []
+        return self._change_mode(name, now, wall)
 
-    def _cmd_request_message(self, msg: mm.Message, now_s: float) -> _ACK:
-        """Sensing request (param1 = 251, param2 = slot_ms) or a one-shot message request."""
+    def _on_set_mode(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+        """SET_MODE (deprecated, MAVProxy and QGC still send it) -> COMMAND_ACK."""
+        name = None
+        if msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            name = self.flavour.name_of_custom_mode(msg.custom_mode)
+        if name is None:
+            self._count("unknown_mode")
+            result, frames = self.flavour.mode_refused, []
+        else:
+            result, frames = self._change_mode(name, now, wall)
+        ack = mm.encode_command_ack(self.mav, self.flavour.set_mode_ack_command, result,
+                                    msg.get_srcSystem(), msg.get_srcComponent())
+        return [ack, *frames]
+
+    def _change_mode(self, name: str, now: float, wall: float | None = None) -> _Result:
+        """Enter mode ``name`` if the flavour flies it and allows it now."""
+        wall = now if wall is None else wall
+        if name not in self.flavour.modes:
+            return self._refused("mode_refused", f"Flight mode change failed: {name}", wall)
+        if self.flavour.name == "px4" and name == "OFFBOARD" and not self._stream_alive(now):
+            return self._refused("mode_refused", "Switching to Offboard is currently not available",
+                                 wall)
+        self._enter_mode(name, now)
+        return M.MAV_RESULT_ACCEPTED, []
+
+    def _cmd_takeoff(self, msg: "_CommandParams", now: float, wall: float) -> _Result:
+        """MAV_CMD_NAV_TAKEOFF: ArduCopter in GUIDED (param7 height above home), PX4 by
+        switching to AUTO.TAKEOFF (param7 AMSL altitude, NaN: MIS_TAKEOFF_ALT)."""
+        x = self._state.x
+        if self.flavour.name == "ardupilot":
+            height = msg.param7 if math.isfinite(msg.param7) and msg.param7 > 0 else self.params["takeoff_alt_m"]
+            if not self.armed or self.mode != "GUIDED" or height <= 0 \
+                    or self._state.landed_state != M.MAV_LANDED_STATE_ON_GROUND:
+                self._count("takeoff_refused")
+                return M.MAV_RESULT_FAILED, []
+            self._takeoff = (float(x[0]), float(x[1]), float(height))
+            self._update_guidance(now)
+            return M.MAV_RESULT_ACCEPTED, []
+        origin_alt = self.telemetry.ident.origin.alt_m
+        height = msg.param7 - origin_alt if math.isfinite(msg.param7) else self.params["takeoff_alt_m"]
+        if height <= 0:
+            self._count("takeoff_refused")
+            return M.MAV_RESULT_DENIED, []
+        self._takeoff = (float(x[0]), float(x[1]), float(height))
+        return self._change_mode("TAKEOFF", now, wall)
+
+    def _request(self, msg_id: int) -> Callable[["_CommandParams", float, float], _Result]:
+        return lambda msg, now, wall: (M.MAV_RESULT_ACCEPTED, [self._message(msg_id, wall)])
+
+    def _cmd_request_message(self, msg: "_CommandParams", now: float, wall: float) -> _Result:
         msg_id = mm.param_to_int(msg.param1)
-        if msg_id == mm.SENSING_MSG_ID:
-            return self._request_sensing(msg.param2)
-        if msg_id == mm.HEARTBEAT_MSG_ID:
-            return mavlink2.MAV_RESULT_ACCEPTED, [self.heartbeat()]
-        if msg_id == mm.LOCAL_POSITION_NED_MSG_ID:
-            return self._request_local_position()
-        self._count("unsupported_request")
-        return mavlink2.MAV_RESULT_UNSUPPORTED, []
+        if msg_id is None or not self.telemetry.supports(msg_id):
+            self._count("unsupported_request")
+            return M.MAV_RESULT_UNSUPPORTED, []
+        return M.MAV_RESULT_ACCEPTED, [self._message(msg_id, wall)]
 
-    def _request_sensing(self, slot_param: float) -> _ACK:
-        """Record a pending sensing report for slot ``slot_param``."""
-        slot_ms = mm.param_to_int(slot_param)
-        if slot_ms is None:
+    def _message(self, msg_id: int, wall: float) -> bytes:
+        if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
+            return self.heartbeat()
+        return self.telemetry.frame(msg_id, self._state, wall)
+
+    # --- streams ----------------------------------------------------------------------------------------
+    def _reschedule(self, wall: float) -> None:
+        intervals: dict[int, float] = {}
+        for key, ids in self._groups.items():
+            hz = self.params[key]
+            for msg_id in ids:
+                intervals[msg_id] = 1.0 / hz if hz > 0 else 0.0
+        intervals.update(self._overrides)
+        intervals.pop(M.MAVLINK_MSG_ID_HEARTBEAT, None)
+        self._streams.set(intervals, wall)
+
+    def _cmd_set_message_interval(self, msg: "_CommandParams", now: float, wall: float) -> _Result:
+        """param1 message id, param2 interval in us (-1 off, 0 default)."""
+        msg_id, interval = mm.param_to_int(msg.param1), msg.param2
+        if msg_id is None or not self.telemetry.supports(msg_id) or msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
+            self._count("unsupported_stream")
+            return M.MAV_RESULT_UNSUPPORTED, []
+        if not math.isfinite(interval) or interval < -1:
             self._count("bad_param")
-            return mavlink2.MAV_RESULT_DENIED, []
-        self._pending_sensing.append(slot_ms)
-        return mavlink2.MAV_RESULT_ACCEPTED, []
+            return M.MAV_RESULT_DENIED, []
+        if interval == 0:
+            self._overrides.pop(msg_id, None)
+        else:
+            self._overrides[msg_id] = 0.0 if interval < 0 else interval / 1e6
+        self._reschedule(wall)
+        return M.MAV_RESULT_ACCEPTED, []
 
-    def _request_local_position(self) -> _ACK:
-        """Queue LOCAL_POSITION_NED, or refuse temporarily before the first state estimate."""
-        if self._telemetry is None:
-            self._count("not_ready")
-            return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED, []
-        t = self._telemetry
-        frame = mm.encode_local_position(self._mav, t.slot_ms, t.velocity, t.h_v)
-        return mavlink2.MAV_RESULT_ACCEPTED, [frame]
+    def _cmd_get_message_interval(self, msg: "_CommandParams", now: float, wall: float) -> _Result:
+        msg_id = mm.param_to_int(msg.param1)
+        if msg_id is None or not self.telemetry.supports(msg_id):
+            self._count("unsupported_stream")
+            return M.MAV_RESULT_UNSUPPORTED, []
+        if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
+            interval_us = int(HEARTBEAT_S * 1e6)
+        else:
+            interval = self._streams.interval(msg_id)
+            interval_us = -1 if interval is None else int(round(interval * 1e6))
+        return M.MAV_RESULT_ACCEPTED, [mm.pack(self.mav, self.mav.message_interval_encode(msg_id, interval_us))]
 
-    # --- SET_POSITION_TARGET_LOCAL_NED ----------------------------------------------------------
+    def _on_request_data_stream(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+        """REQUEST_DATA_STREAM sets the SRx rate of one group (ALL: of every group)."""
+        rate = msg.req_message_rate if msg.start_stop else 0
+        if msg.req_stream_id == M.MAV_DATA_STREAM_ALL:
+            keys = list(GROUP_OF_STREAM.values())
+        elif msg.req_stream_id in GROUP_OF_STREAM:
+            keys = [GROUP_OF_STREAM[msg.req_stream_id]]
+        else:
+            self._count("unsupported_stream")
+            return []
+        for key in keys:
+            self.params.set_key(key, min(rate, 50))
+        self._reschedule(wall)
+        return []
 
-    def _on_position_target(self, msg: mm.Message, now_s: float) -> list[bytes]:
-        """Apply an acceleration target, or refuse it with a STATUSTEXT."""
-        target = mm.decode_accel_target(msg)
-        refusal = self._refusal(target)
+    # --- parameters -------------------------------------------------------------------------------------
+    def _param_value(self, index: int) -> bytes:
+        name, value, ptype = self.params.encode(index)
+        return mm.pack(self.mav, self.mav.param_value_encode(
+            name.encode("ascii"), value, ptype, len(self.params), index))
+
+    def _on_param_request_list(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+        return [self._param_value(i) for i in range(len(self.params))]
+
+    def _on_param_request_read(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+        index = msg.param_index
+        if index < 0:
+            index = self.params.index_of(_param_name(msg.param_id))
+        if index is None or not 0 <= index < len(self.params):
+            self._count("param_unknown")
+            return []
+        return [self._param_value(index)]
+
+    def _on_param_set(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+        name = _param_name(msg.param_id)
+        index = self.params.index_of(name)
+        if index is None:
+            self._count("param_unknown")
+            return []
+        value = self.params.decode(index, msg.param_value, msg.param_type)
+        why = None if value is None else self.params.set(index, value)
+        frames: list[bytes] = []
+        if value is None or why is not None:
+            self._count("param_refused")
+            frames = self._text(M.MAV_SEVERITY_WARNING, f"Param set refused: {why}", "param", wall)
+        self._reschedule(wall)
+        self._update_guidance(now)
+        return [self._param_value(index), *frames]
+
+    # --- time sync --------------------------------------------------------------------------------------
+    def _on_timesync(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+        """TIMESYNC request (tc1 = 0) -> answer tc1 = own time (ns), ts1 echoed."""
+        if msg.tc1 != 0:
+            return []
+        own_ns = int((wall - self.telemetry.ident.boot_wall_s) * 1e9)
+        return [mm.pack(self.mav, self.mav.timesync_encode(own_ns, msg.ts1))]
+
+    # --- setpoints --------------------------------------------------------------------------------------
+    def _on_position_target(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+        """SET_POSITION_TARGET_LOCAL_NED: position, velocity or acceleration targets (yaw ignored)."""
+        refusal = self._target_refusal(msg)
         if refusal is not None:
             reason, text = refusal
             self._count(reason)
-            return [mm.encode_statustext(self._mav, mavlink2.MAV_SEVERITY_WARNING, text)]
-        self._setpoint = (target.ax, target.ay)
-        self._setpoint_slot_ms = target.slot_ms
-        self._timer_start_s = now_s
+            return self._text(M.MAV_SEVERITY_WARNING, text, reason, wall)
+        setpoint = self._resolve_target(msg)
+        if self.flavour.name == "px4":
+            self._stream_s = now                 # offboard proof of life, in any mode
+        elif self.mode != "GUIDED":
+            self._count("denied_mode")
+            return self._text(M.MAV_SEVERITY_WARNING,
+                              f"Setpoint ignored: mode {self.mode}, needs GUIDED", "denied_mode", wall)
+        self.setpoint = setpoint
+        self._setpoint_s = now
+        self._stopped_in_guided = False
+        if setpoint.acc is not None and setpoint.pos is None and setpoint.vel is None:
+            self.last_accel_slot_ms = setpoint.time_boot_ms
+        if self.mode == self.flavour.mission_mode:
+            self._update_guidance(now)
         return []
 
-    def _refusal(self, target: mm.AccelTarget) -> tuple[str, str] | None:
-        """(counter, STATUSTEXT) explaining why ``target`` is refused, or None to accept it."""
-        if target.coordinate_frame != mavlink2.MAV_FRAME_LOCAL_NED:
-            return "unsupported_frame", (
-                f"unsupported coordinate_frame {target.coordinate_frame}: only MAV_FRAME_LOCAL_NED"
-            )
-        if not mm.is_accel_only(target.type_mask):
-            return "unsupported_type_mask", (
-                f"unsupported type_mask 0x{target.type_mask:04X}: "
-                "only acceleration targets are supported"
-            )
-        if not (math.isfinite(target.ax) and math.isfinite(target.ay)):
-            return "non_finite", "rejected: non-finite acceleration"
-        norm = math.hypot(target.ax, target.ay)
-        limit = self._config.accel_limit_mps2
-        if norm > limit:
-            return "over_limit", (
-                f"rejected: acceleration {norm:.2f} m/s^2 exceeds limit {limit:g} m/s^2"
-            )
-        if not self._armed:
-            return "denied_disarmed", "denied: disarmed, acceleration target ignored"
-        offboard = self._config.offboard_mode
-        if self._mode != offboard:
-            return "denied_mode", (
-                f"denied: mode {self._mode_name(self._mode)} ({self._mode}), "
-                f"needs {self._mode_name(offboard)} ({offboard})"
-            )
+    def _target_refusal(self, msg: mm.Message) -> tuple[str, str] | None:
+        """(counter, STATUSTEXT) for a target the autopilot cannot fly, None if it can."""
+        if msg.coordinate_frame not in FRAMES:
+            return "unsupported_frame", f"Setpoint ignored: unsupported coordinate_frame {msg.coordinate_frame}"
+        used = _used(msg.type_mask)
+        if msg.type_mask & M.POSITION_TARGET_TYPEMASK_FORCE_SET or used not in VALID_TARGETS:
+            return "unsupported_type_mask", f"Setpoint ignored: unsupported type_mask 0x{msg.type_mask:04X}"
+        fields = (("x", "y", "z"), ("vx", "vy", "vz"), ("afx", "afy"))
+        values = [getattr(msg, f) for u, names in zip(used, fields) if u for f in names]
+        if not all(math.isfinite(v) for v in values):
+            return "non_finite", "Setpoint ignored: non-finite value"
+        if used[2]:
+            norm, limit = math.hypot(msg.afx, msg.afy), self.params["accel_limit_mps2"]
+            if norm > limit:
+                return "over_limit", f"Setpoint ignored: acceleration {norm:.2f} m/s^2 exceeds {limit:g}"
         return None
 
-    # --- modes and failsafe --------------------------------------------------------------------
+    def _resolve_target(self, msg: mm.Message) -> Setpoint:
+        """The target in local NED relative to home; offset frames add the current position."""
+        use_pos, use_vel, use_acc = _used(msg.type_mask)
+        pos = vel = acc = None
+        if use_pos:
+            pos = (msg.x, msg.y, msg.z)
+            if FRAMES[msg.coordinate_frame]:
+                x = self._state.x
+                pos = (pos[0] + float(x[0]), pos[1] + float(x[1]), pos[2] - self._state.altitude)
+        if use_vel:
+            vel = (msg.vx, msg.vy, msg.vz)
+        if use_acc:
+            acc = (msg.afx, msg.afy)
+        return Setpoint(pos, vel, acc, int(msg.time_boot_ms))
 
-    def _mode_name(self, mode: int) -> str:
-        """Human-readable mode name for STATUSTEXT."""
-        default = "OFFBOARD" if mode == self._config.offboard_mode else "UNKNOWN"
-        return mm.MODE_NAMES.get(mode, default)
+    def _stream_alive(self, now: float) -> bool:
+        """PX4: setpoints arrived within COM_OF_LOSS_T (the offboard signal is valid)."""
+        return now - self._stream_s <= self.params["failsafe_timeout_s"]
 
-    def _clear_setpoint(self) -> None:
-        """Forget the held acceleration target."""
-        self._setpoint = None
-        self._setpoint_slot_ms = None
+    # --- modes, arming, failsafe -------------------------------------------------------------------------
+    def _set_armed(self, armed: bool, now: float) -> None:
+        if armed and not self.armed:
+            self._setpoint_s = now
+        if not armed:
+            self._takeoff = None if self.flavour.name == "ardupilot" else self._takeoff
+            if self.flavour.name == "ardupilot":
+                self.setpoint = None
+        self.armed = armed
+        self._update_guidance(now)
 
-    def _enter_mode(self, mode: int, now_s: float) -> None:
-        """Switch mode; entering offboard drops any stale target and starts the setpoint clock."""
-        if mode == self._config.offboard_mode and self._mode != mode:
-            self._clear_setpoint()
-            self._timer_start_s = now_s
-        self._mode = mode
-        self._in_failsafe = False
+    def _enter_mode(self, name: str, now: float) -> None:
+        if name != self.mode:
+            if self.flavour.name == "ardupilot":
+                self.setpoint = None
+                self._takeoff = None
+            elif name != "TAKEOFF":
+                self._takeoff = None
+            self._rtl_landing = False
+            self._stopped_in_guided = False
+            self._setpoint_s = now
+        self.mode = name
+        self.in_failsafe = False
+        self._update_guidance(now)
 
-    def _check_failsafe(self, now_s: float) -> None:
-        """Enter the failsafe once the setpoint stream has been silent for too long."""
-        streaming = self._armed and self._mode == self._config.offboard_mode
-        if not streaming or self._timer_start_s is None:
+    def check_failsafe(self, now: float, wall: float) -> None:
+        """Setpoint loss: ArduCopter's guided timeout / PX4's offboard loss (COM_OF_LOSS_T)."""
+        if not self.in_mission_mode:
             return
-        silent_s = now_s - self._timer_start_s
-        if silent_s <= self._config.failsafe_timeout_s:
+        timeout = self.params["failsafe_timeout_s"]
+        px4 = self.flavour.name == "px4"
+        if px4:
+            since = self._stream_s
+        else:
+            if self.setpoint is None or not self.setpoint.times_out_in_guided or self._stopped_in_guided:
+                return
+            since = self._setpoint_s
+        if now - since <= timeout:
             return
-        action = self._config.failsafe_action
-        self._clear_setpoint()
-        self._mode = _FAILSAFE_MODES[action]
-        self._in_failsafe = True
+        at = since + timeout
+        action = int(self.params["failsafe_action"])
+        target = (PX4_FS_ACTIONS if px4 else ARDUPILOT_FS_ACTIONS).get(action, self.flavour.hold_mode)
         self._count("failsafe")
-        text = f"failsafe: no setpoint for {silent_s:.1f} s, action {action}"
-        self._outgoing.append(mm.encode_statustext(self._mav, mavlink2.MAV_SEVERITY_CRITICAL, text))
+        text = f"Failsafe: setpoints lost for {now - since:.1f} s, {target}"
+        self._outbox.extend(self._text(M.MAV_SEVERITY_CRITICAL, text, "failsafe", wall))
+        if target == "GUIDED":                   # ArduCopter's own behaviour: stop, stay GUIDED
+            self._stopped_in_guided = True
+            self._update_guidance(at)
+            return
+        self.setpoint = None if not px4 else self.setpoint
+        self._enter_mode(target, at)
+        self.in_failsafe = True
+
+    def _takeoff_complete(self, now: float) -> None:
+        """PX4's AUTO.TAKEOFF ends in Hold; ArduCopter's GUIDED holds where it got to."""
+        self._takeoff = None
+        if self.flavour.name == "px4" and self.mode == "TAKEOFF":
+            self._enter_mode("LOITER", now)
+            return
+        self._update_guidance(now)
 
     def _system_status(self) -> int:
-        """MAV_STATE for the heartbeat."""
-        if self._in_failsafe:
-            return mavlink2.MAV_STATE_CRITICAL
-        return mavlink2.MAV_STATE_ACTIVE if self._armed else mavlink2.MAV_STATE_STANDBY
+        if self.in_failsafe:
+            return M.MAV_STATE_CRITICAL
+        return M.MAV_STATE_ACTIVE if self.armed else M.MAV_STATE_STANDBY
+
+    # --- guidance ------------------------------------------------------------------------------------------
+    def _update_guidance(self, now: float) -> None:
+        g = self._compute_guidance()
+        if g != self.guidance:
+            self.guidance = g
+            self.guidance_log.append((now, g))
+
+    def _vertical(self, **kw) -> dict:
+        p = self.params
+        return {"up_mps": p["climb_mps"], "down_mps": p["descent_mps"], **kw}
+
+    def _compute_guidance(self) -> Guidance:
+        if not self.armed:
+            if self._state.altitude > 0:
+                return Guidance("idle", climb=-FALL_MPS, up_mps=0.0, down_mps=FALL_MPS)
+            return Guidance("idle")
+        behaviour = self.mode_spec.behaviour
+        if self._takeoff is not None and behaviour in ("mission", "takeoff"):
+            north, east, height = self._takeoff
+            return Guidance("position", (north, east), **self._vertical(alt=height))
+        if behaviour == "drift":
+            return Guidance("drift", **self._vertical())
+        if behaviour in ("hold", "brake", "takeoff"):
+            return Guidance("stop", **self._vertical())
+        if behaviour == "land":
+            return Guidance("stop", **self._vertical(alt=0.0, down_mps=self.params["land_mps"]))
+        if behaviour == "rtl":
+            if self._rtl_landing:
+                return Guidance("position", (0.0, 0.0),
+                                **self._vertical(alt=0.0, down_mps=self.params["land_mps"]))
+            alt = max(self._state.altitude, self.params["rtl_alt_m"])
+            return Guidance("position", (0.0, 0.0), **self._vertical(alt=alt))
+        return self._mission_guidance()
+
+    def _mission_guidance(self) -> Guidance:
+        sp = self.setpoint
+        if sp is None or self._stopped_in_guided:
+            return Guidance("stop", **self._vertical())
+        alt = None if sp.pos is None else -sp.pos[2]
+        climb = None if sp.vel is None or alt is not None else -sp.vel[2]
+        vertical = self._vertical(alt=alt, climb=climb)
+        ff = (sp.vel[0], sp.vel[1]) if sp.vel is not None else (0.0, 0.0)
+        if sp.pos is not None:
+            return Guidance("position", (sp.pos[0], sp.pos[1]), ff, **vertical)
+        if sp.vel is not None:
+            return Guidance("velocity", ff, **vertical)
+        return Guidance("accel", sp.acc, **vertical)
+
+
+class _CommandParams:
+    """COMMAND_LONG and COMMAND_INT seen alike: param1..7 (COMMAND_INT x, y, z as 5, 6, 7)."""
+
+    __slots__ = ("command", "param1", "param2", "param3", "param4", "param5", "param6", "param7")
+
+    def __init__(self, msg: mm.Message) -> None:
+        self.command = msg.command
+        self.param1, self.param2, self.param3, self.param4 = msg.param1, msg.param2, msg.param3, msg.param4
+        if msg.get_type() == "COMMAND_INT":
+            self.param5, self.param6, self.param7 = float(msg.x), float(msg.y), float(msg.z)
+        else:
+            self.param5, self.param6, self.param7 = msg.param5, msg.param6, msg.param7
+
+
+def _used(type_mask: int) -> tuple[bool, bool, bool]:
+    """(position, velocity, acceleration) used: none of the group's ignore bits set."""
+    return not type_mask & _POS, not type_mask & _VEL, not type_mask & _ACC
+
+
+def _param_name(raw) -> str:
+    name = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
+    return name.split("\0", 1)[0]

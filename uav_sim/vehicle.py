@@ -1,105 +1,250 @@
-"""A simulated UAV_A: true dynamics (eq. 11) with its own process-noise stream, its sensors
-(eq. 2, 8) with their own stream, and a MAVLink 2 autopilot in front of them."""
+"""A simulated UAV_A: its truth (the paper's eq. 11 under the autopilot's inner loops) and its
+ArduPilot- or PX4-flavoured MAVLink autopilot.
+
+Clocks
+    A free-running vehicle (``clocked=False``, the standalone one) flies on the wall clock
+    passed to :meth:`SimVehicle.poll` / :meth:`SimVehicle.handle`, in physics steps of
+    :data:`uav_sim.flight.SUBSTEP_S`; process noise w_t is added once per slot of wall time
+    while it is airborne. A clocked (SIL) vehicle does the same before its first tick, without
+    noise; from its first tick on its physics and its autopilot's failsafe timers run only on
+    the SIL clock (:meth:`SimVehicle.tick`), and from slot 0 on it follows the paper's hovering
+    model, noise included, whatever its height (the batch engine has no ground): one draw of
+    ``scc.streams.process_noise(seed, uav)`` per slot, as ``scc/engine.py`` draws it.
+
+Bit-exactness
+    A slot that ran on one held acceleration target u moves the truth with
+    ``step_truth(plant.a, plant.b, plant.q_w_chol, x, u, z, out)``, the batch engine's call.
+    Any other slot is integrated piecewise (each guidance law for the time it was in force)
+    by :class:`uav_sim.flight.FlightModel`, then the slot's noise is added.
+"""
 from __future__ import annotations
 
+import time
+
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc import streams
-from scc.dynamics import step_truth
-from scc.sil import mavlink_map as mm
-from scc.slot import vehicle_sense
+from scc.sil.flavours import flavour as flavour_named
+from scc.sil.geodesy import Origin
 from scc.world import World
 
-from .autopilot import Autopilot, AutopilotConfig, Command
+from .autopilot import Autopilot, AutopilotSetup
+from .flight import SUBSTEP_S, FlightModel, Guidance
+from .telemetry import VehicleState
+
+M = mavlink2
+#: sil.failsafe_action -> SCC_FS_ACT (1 BRAKE, 2 LOITER) / COM_OBL_RC_ACT (5 Hold, 0 Position).
+_FS_ACTION = {"ardupilot": {"brake": 1, "hold": 2}, "px4": {"brake": 5, "hold": 0}}
+
+
+def default_sysid(uav: int) -> int:
+    """MAVLink system id of UAV_A ``uav``: itself up to 254, then wrapping into 1..254."""
+    return uav if uav <= 254 else ((uav - 1) % 254) + 1
+
+
+def default_params(world: World, sysid: int, flavour: str) -> dict[str, float]:
+    """The autopilot's parameter values (SI units) from the scenario."""
+    sc = world.scenario
+    return {
+        "sysid": sysid, "gcs_sysid": 255, "gcs_enforce": 0,
+        "failsafe_timeout_s": sc.sil.failsafe_timeout_s,
+        "failsafe_action": _FS_ACTION[flavour][sc.sil.failsafe_action],
+        "accel_limit_mps2": sc.dynamics.accel_limit_mps2,
+        "speed_limit_mps": 10.0 if flavour == "ardupilot" else 12.0,
+        "climb_mps": 2.5 if flavour == "ardupilot" else 1.5,
+        "descent_mps": 1.5 if flavour == "ardupilot" else 1.0,
+        "land_mps": 0.5 if flavour == "ardupilot" else 0.7,
+        "takeoff_alt_m": 0.0 if flavour == "ardupilot" else 2.5,
+        "rtl_alt_m": 15.0 if flavour == "ardupilot" else 30.0,
+        "sr_ext_stat_hz": 1, "sr_position_hz": 1, "sr_extra1_hz": 0, "sr_extra3_hz": 0,
+    }
 
 
 class SimVehicle:
-    """UAV_A `uav` (1-based). `tick(t)` moves it to slot t; `handle()` answers MAVLink."""
+    """UAV_A ``uav`` (1-based): truth, inner loops and autopilot.
 
-    def __init__(self, world: World, uav: int, seed: int) -> None:
+    Attributes:
+        x: the truth in the paper's state order, relative to the hovering point.
+        altitude_m: truth height above home (the HP), 0 on the ground.
+        slot: last slot the truth moved to (-1 before the first tick).
+        autopilot: the MAVLink autopilot (``.counters``, ``.mav``, ``.parser``).
+    """
+
+    def __init__(self, world: World, uav: int, seed: int, *, sysid: int | None = None,
+                 flavour: str | None = None, clocked: bool = True,
+                 boot_wall_s: float | None = None) -> None:
         sc = world.scenario
         self.world, self.uav, self.j = world, uav, uav - 1
-        self.autopilot = Autopilot(uav, AutopilotConfig(
-            accel_limit_mps2=sc.dynamics.accel_limit_mps2,
-            failsafe_timeout_s=sc.sil.failsafe_timeout_s,
-            failsafe_action=sc.sil.failsafe_action))
-        self.sense_mav = mm.make_mav(uav, mm.SENSING_COMPONENT_ID)
-        self.telemetry_mav = mm.make_mav(uav, mm.AUTOPILOT_COMPONENT_ID)
+        self.sysid = default_sysid(uav) if sysid is None else sysid
+        self.clocked = clocked
+        fl = flavour_named(sc.sil.autopilot if flavour is None else flavour)
+        wall = time.monotonic() if boot_wall_s is None else boot_wall_s
+        hp = world.hps[self.j]
+        setup = AutopilotSetup(fl, self.sysid, Origin.of(sc), (float(hp[0]), float(hp[1])),
+                               default_params(world, self.sysid, fl.name))
+        self.autopilot = Autopilot(setup, boot_wall_s=wall, boot_now_s=wall)
+        self.flight = FlightModel(sc.dynamics.lag_time_constant_s,
+                                  self.autopilot.params["accel_limit_mps2"])
         self.process = streams.process_noise(seed, uav)
-        self.sensor = streams.sensor_noise(seed, uav)
-        self.x = np.zeros(6)                     # at rest at the HP
         self.slot = -1
-        self.ranges = np.zeros(3)
-        self.kin = np.zeros(4)
-        self.beacon_ids = [int(b) + 1 for b in world.triples[self.j]]
-        self.applied: list[Command] = []
-        self.requested: set[int] = set()         # slot_ms of sensing requests not served yet
+        self._slot_s = sc.dynamics.slot_s
+        self._ticked = False
+        self._sim_s = 0.0
+        self._wall = wall
+        self._phys_s = wall                      # flight-clock time the physics reached
+        self._noise_next = wall + self._slot_s   # free run: next slot boundary for noise
+        self._guidance = self.autopilot.guidance
+        self.autopilot.take_guidance_log()
+        self._observe(wall)
+
+    # --- truth -------------------------------------------------------------------------------
+    @property
+    def x(self) -> np.ndarray:
+        return self.flight.x
 
     @property
-    def slot_s(self) -> float:
-        return self.world.scenario.dynamics.slot_s
-
-    def _input(self, cmd: Command) -> np.ndarray:
-        if cmd.kind == "accel":
-            return np.array([cmd.ax, cmd.ay])
-        if cmd.kind == "brake":                  # decelerate on the measured velocity
-            lim = self.world.scenario.dynamics.accel_limit_mps2
-            return np.clip(-self.kin[:2] / self.slot_s, -lim, lim)
-        return np.zeros(2)                       # hold: no commanded acceleration
-
-    def tick(self, t: int, now_s: float) -> None:
-        """Advance to slot t: x_t = A x_{t-1} + B u_{t-1} + w_{t-1}, then sense slot t."""
-        if t != self.slot + 1:
-            raise ValueError(f"UAV_A {self.uav}: tick {t} after slot {self.slot}")
-        if t > 0:
-            cmd = self.autopilot.commanded_accel(now_s)
-            self.applied.append(cmd)
-            out = np.empty(6)
-            p = self.world.plant
-            step_truth(p.a, p.b, p.q_w_chol, self.x, self._input(cmd), self.process.next(), out)
-            self.x = out
-        self.slot = t
-        s = self.world.scenario.sensing
-        vehicle_sense(self.x, self.world.hps[self.j], self.world.beacons_of(self.j),
-                      np.sqrt(s.range_variance_m2), s.velocity_std_mps, s.acceleration_std_mps2,
-                      self.sensor.next(), self.ranges, self.kin)
-        self.autopilot.update_telemetry(self.slot_ms(t), (self.kin[0], self.kin[1]),
-                                        self.world.scenario.geometry.altitude_m)
+    def altitude_m(self) -> float:
+        return self.flight.altitude
 
     def slot_ms(self, t: int) -> int:
-        return int(round(t * self.slot_s * 1000))
+        return int(round(t * self._slot_s * 1000))
 
-    def telemetry(self) -> list[bytes]:
-        """HEARTBEAT and LOCAL_POSITION_NED (measured velocity; x, y unknown onboard)."""
-        return [self.autopilot.heartbeat(),
-                mm.encode_local_position(self.telemetry_mav, self.slot_ms(self.slot),
-                                         (self.kin[0], self.kin[1]),
-                                         self.world.scenario.geometry.altitude_m)]
+    # --- MAVLink ------------------------------------------------------------------------------
+    def handle(self, data: bytes, wall_s: float) -> list[bytes]:
+        """MAVLink bytes from the CC/GCS link -> immediate replies of the autopilot."""
+        now = self._catch_up(wall_s)
+        replies = self.autopilot.handle(data, now, wall_s)
+        self._sync_params()
+        return replies
 
-    def handle(self, data: bytes, now_s: float) -> tuple[list[bytes], list[bytes]]:
-        """MAVLink in -> (replies on the telemetry link, sensing blobs per beacon link)."""
-        replies = self.autopilot.handle(data, now_s) + self.autopilot.outgoing()
-        self.requested.update(self.autopilot.pending_sensing())
-        return replies, self.serve_requests()
+    def poll(self, wall_s: float) -> list[bytes]:
+        """Frames due now (HEARTBEAT, streams, queued notices); free-run physics."""
+        now = self._catch_up(wall_s)
+        return self.autopilot.poll(now, wall_s)
 
-    def serve_requests(self) -> list[bytes]:
-        """The sensing report if the current slot was requested (a request that overtook the
-        clock waits for its slot; requests for past slots are dropped)."""
-        now = self.slot_ms(self.slot)
-        blobs = self.sensing_report() if now in self.requested else []
-        self.requested = {ms for ms in self.requested if ms > now}
-        return blobs
+    def tick(self, t: int, sim_s: float) -> list[bytes]:
+        """SIL clock: sim time ``sim_s`` in slot ``t``; a new ``t`` moves the truth to slot t."""
+        if not self.clocked:
+            raise RuntimeError(f"UAV_A {self.uav}: tick() on a free-running vehicle")
+        if not self._ticked:
+            self._first_tick(t, sim_s)
+        elif t > self.slot:
+            self._sim_s = max(self._sim_s, sim_s)
+            for s in range(self.slot + 1, t + 1):
+                self._move_to_slot(s)
+        else:
+            self._sim_s = max(self._sim_s, sim_s)
+        return self.autopilot.poll(self._sim_s, self._wall)
 
     def awaits_setpoint(self, t: int) -> bool:
-        """Lockstep: is the setpoint of slot t-1 still on its way (armed, offboard, t >= 1)?"""
+        """Lockstep: armed in GUIDED/OFFBOARD and the acceleration target of slot t-1 not in."""
         ap = self.autopilot
-        if t < 1 or not ap.armed or ap.mode != ap.config.offboard_mode or ap.in_failsafe:
+        if t < 1 or not ap.in_mission_mode or ap.in_failsafe:
             return False
-        last = ap.last_setpoint_slot_ms
+        last = ap.last_accel_slot_ms
         return last is None or last < self.slot_ms(t - 1)
 
-    def sensing_report(self) -> list[bytes]:
-        return mm.encode_sensing_report(
-            self.sense_mav, self.slot_ms(self.slot), self.beacon_ids, list(self.ranges),
-            (self.kin[0], self.kin[1]), (self.kin[2], self.kin[3]),
-            self.world.scenario.geometry.altitude_m)
+    # --- clocks ----------------------------------------------------------------------------------
+    def _catch_up(self, wall_s: float) -> float:
+        """Advance the free-run physics to ``wall_s``; the autopilot's flight clock."""
+        self._wall = max(self._wall, wall_s)
+        if self._ticked:
+            return self._sim_s
+        steps = int((self._wall - self._phys_s) / SUBSTEP_S)
+        if steps > 0:
+            self._free_run(steps)
+        return self._wall
+
+    def _free_run(self, steps: int) -> None:
+        """``steps`` physics steps of SUBSTEP_S on the guidance in force (changes take effect
+        at the next step), noise at each wall-clock slot boundary while airborne."""
+        self._apply_log(self.autopilot.take_guidance_log())
+        idle = self._guidance.law == "idle" and self.flight.on_ground
+        end = self._phys_s + steps * SUBSTEP_S
+        if not idle:
+            self.flight.advance(steps * SUBSTEP_S, self._guidance)
+        self._phys_s = end
+        while self._noise_next <= end:
+            if not self.clocked and not self.flight.on_ground:
+                self.flight.add_noise(self.world.plant.q_w_chol, self.process.next())
+            self._noise_next += self._slot_s
+        self._observe(end)
+
+    def _apply_log(self, log: list[tuple[float, Guidance]]) -> None:
+        if log:
+            self._guidance = log[-1][1]
+
+    def _first_tick(self, t: int, sim_s: float) -> None:
+        """Switch to the SIL clock: noise draws of slots before ``t`` skipped, timers rebased."""
+        self._catch_up(self._wall)
+        self._apply_log(self.autopilot.take_guidance_log())
+        self._ticked = True
+        self._sim_s = sim_s
+        self.autopilot.rebase(sim_s)
+        if t > 0:
+            self.process.take(t)
+        self.slot = t
+
+    def _move_to_slot(self, s: int) -> None:
+        """Truth from slot s-1 to slot s: piecewise guidance, then the slot's noise."""
+        start, end = (s - 1) * self._slot_s, s * self._slot_s
+        self.autopilot.check_failsafe(end, self._wall)
+        segments = self._segments(start, end, self.autopilot.take_guidance_log())
+        z = self.process.next()
+        p = self.world.plant
+        g = segments[0][1]
+        if len(segments) == 1 and g.law == "accel":
+            self.flight.step_slot(p.a, p.b, p.q_w_chol, np.asarray(g.xy, dtype=float), z)
+            self.flight.advance_vertical(end - start, g)
+        else:
+            for duration, seg in segments:
+                self.flight.advance(duration, seg, horizontal_on_ground=True)
+            self.flight.add_noise(p.q_w_chol, z)
+        self.slot = s
+        self._observe(end)
+
+    def _segments(self, start: float, end: float,
+                  log: list[tuple[float, Guidance]]) -> list[tuple[float, Guidance]]:
+        """[(duration, guidance)] covering [start, end]; equal neighbours merged."""
+        out: list[tuple[float, Guidance]] = []
+        t, g = start, self._guidance
+        for at, new in log:
+            at = min(max(at, start), end)
+            if new == g:
+                continue
+            if at > t:
+                out.append((at - t, g))
+            t, g = at, new
+        if end > t or not out:
+            out.append((end - t, g))
+        self._guidance = g
+        merged: list[tuple[float, Guidance]] = []
+        for duration, seg in out:
+            if merged and merged[-1][1] == seg:
+                merged[-1] = (merged[-1][0] + duration, seg)
+            else:
+                merged.append((duration, seg))
+        return merged
+
+    # --- glue ------------------------------------------------------------------------------------
+    def _landed_state(self) -> int:
+        f, g = self.flight, self._guidance
+        if f.on_ground:
+            return M.MAV_LANDED_STATE_ON_GROUND
+        if self.autopilot.taking_off and f.climb_rate > 0:
+            return M.MAV_LANDED_STATE_TAKEOFF
+        if g.alt == 0.0 and f.climb_rate < 0:
+            return M.MAV_LANDED_STATE_LANDING
+        return M.MAV_LANDED_STATE_IN_AIR
+
+    def _observe(self, now: float) -> None:
+        f = self.flight
+        state = VehicleState(f.x.copy(), f.altitude, f.climb_rate, self._landed_state())
+        self.autopilot.observe(state, now)
+
+    def _sync_params(self) -> None:
+        """Parameters the flight model reads (a PARAM_SET may have changed them)."""
+        params = self.autopilot.params
+        self.flight.accel_limit = params["accel_limit_mps2"]
+        self.flight.speed_limit = params["speed_limit_mps"]

@@ -390,11 +390,12 @@ def encode_local_position(mav: Mav, slot_ms: int, velocity: Sequence[float], h_v
     return pack(mav, msg)
 
 
-def encode_heartbeat(mav: Mav, base_mode: int, custom_mode: int, system_status: int) -> bytes:
-    """HEARTBEAT of a quadrotor with a generic autopilot."""
+def encode_heartbeat(mav: Mav, base_mode: int, custom_mode: int, system_status: int,
+                     autopilot: int = mavlink2.MAV_AUTOPILOT_GENERIC) -> bytes:
+    """HEARTBEAT of a quadrotor with the given MAV_AUTOPILOT (ArduPilot 3, PX4 12)."""
     msg = mav.heartbeat_encode(
         mavlink2.MAV_TYPE_QUADROTOR,
-        mavlink2.MAV_AUTOPILOT_GENERIC,
+        autopilot,
         base_mode,
         custom_mode,
         system_status,
