@@ -95,7 +95,9 @@ class AutopilotSetup:
     params: dict[str, float]
 
 
-_Result = tuple[int, list[bytes]]        # (MAV_RESULT, frames to send after the ACK)
+#: (MAV_RESULT, what to send after the COMMAND_ACK): frames are built after the ACK is packed,
+#: so that the wire order is the sequence-number order.
+_Result = tuple[int, Callable[[], list[bytes]] | None]
 
 
 class Autopilot:
@@ -285,36 +287,41 @@ class Autopilot:
         command = self._commands.get(msg.command)
         if command is None:
             self._count("unsupported_command")
-            result, frames = M.MAV_RESULT_UNSUPPORTED, []
+            result, then = M.MAV_RESULT_UNSUPPORTED, None
         else:
-            result, frames = command(_CommandParams(msg), now, wall)
-        ack = mm.encode_command_ack(self.mav, msg.command, result, msg.get_srcSystem(),
+            result, then = command(_CommandParams(msg), now, wall)
+        return self._ack(msg.command, result, then, msg)
+
+    def _ack(self, command: int, result: int, then: Callable[[], list[bytes]] | None,
+             msg: mm.Message) -> list[bytes]:
+        """COMMAND_ACK to the sender, then the frames the command produces."""
+        ack = mm.encode_command_ack(self.mav, command, result, msg.get_srcSystem(),
                                     msg.get_srcComponent())
-        return [ack, *frames]
+        return [ack, *(then() if then is not None else [])]
 
     def _refused(self, reason: str, text: str, wall: float) -> _Result:
         self._count(reason)
-        return self.flavour.mode_refused, self._text(M.MAV_SEVERITY_WARNING, text, reason, wall)
+        return self.flavour.mode_refused, lambda: self._text(M.MAV_SEVERITY_WARNING, text, reason, wall)
 
     def _cmd_arm_disarm(self, msg: "_CommandParams", now: float, wall: float) -> _Result:
         """param1 1 arm / 0 disarm; param2 21196 forces (disarm in flight)."""
         if msg.param1 not in (0.0, 1.0):
             self._count("bad_param")
-            return M.MAV_RESULT_DENIED, []
+            return M.MAV_RESULT_DENIED, None
         forced = msg.param2 == FORCE_MAGIC
         if msg.param1 == 1.0:
             if self.armed:
-                return M.MAV_RESULT_ACCEPTED, []
+                return M.MAV_RESULT_ACCEPTED, None
             why = self._arming_refusal()
             if why is not None and not forced:
                 return self._refused("arm_refused", why, wall)
             self._set_armed(True, now)
-            return M.MAV_RESULT_ACCEPTED, []
+            return M.MAV_RESULT_ACCEPTED, None
         if self.armed and not forced and self._state.landed_state != M.MAV_LANDED_STATE_ON_GROUND:
             text = "Disarm: not landed" if self.flavour.name == "ardupilot" else "Disarming denied: not landed"
             return self._refused("disarm_refused", text, wall)
         self._set_armed(False, now)
-        return M.MAV_RESULT_ACCEPTED, []
+        return M.MAV_RESULT_ACCEPTED, None
 
     def _arming_refusal(self) -> str | None:
         """Why the vehicle cannot arm now, None if it can."""
@@ -329,7 +336,7 @@ class Autopilot:
         name = self.flavour.name_of_command(msg.param1, msg.param2, msg.param3)
         if name is None:
             self._count("unknown_mode")
-            return self.flavour.mode_refused, []
+            return self.flavour.mode_refused, None
         return self._change_mode(name, now, wall)
 
     def _on_set_mode(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
@@ -339,12 +346,10 @@ class Autopilot:
             name = self.flavour.name_of_custom_mode(msg.custom_mode)
         if name is None:
             self._count("unknown_mode")
-            result, frames = self.flavour.mode_refused, []
+            result, then = self.flavour.mode_refused, None
         else:
-            result, frames = self._change_mode(name, now, wall)
-        ack = mm.encode_command_ack(self.mav, self.flavour.set_mode_ack_command, result,
-                                    msg.get_srcSystem(), msg.get_srcComponent())
-        return [ack, *frames]
+            result, then = self._change_mode(name, now, wall)
+        return self._ack(self.flavour.set_mode_ack_command, result, then, msg)
 
     def _change_mode(self, name: str, now: float, wall: float | None = None) -> _Result:
         """Enter mode ``name`` if the flavour flies it and allows it now."""
@@ -355,7 +360,7 @@ class Autopilot:
             return self._refused("mode_refused", "Switching to Offboard is currently not available",
                                  wall)
         self._enter_mode(name, now)
-        return M.MAV_RESULT_ACCEPTED, []
+        return M.MAV_RESULT_ACCEPTED, None
 
     def _cmd_takeoff(self, msg: "_CommandParams", now: float, wall: float) -> _Result:
         """MAV_CMD_NAV_TAKEOFF: ArduCopter in GUIDED (param7 height above home), PX4 by
@@ -366,27 +371,27 @@ class Autopilot:
             if not self.armed or self.mode != "GUIDED" or height <= 0 \
                     or self._state.landed_state != M.MAV_LANDED_STATE_ON_GROUND:
                 self._count("takeoff_refused")
-                return M.MAV_RESULT_FAILED, []
+                return M.MAV_RESULT_FAILED, None
             self._takeoff = (float(x[0]), float(x[1]), float(height))
             self._update_guidance(now)
-            return M.MAV_RESULT_ACCEPTED, []
+            return M.MAV_RESULT_ACCEPTED, None
         origin_alt = self.telemetry.ident.origin.alt_m
         height = msg.param7 - origin_alt if math.isfinite(msg.param7) else self.params["takeoff_alt_m"]
         if height <= 0:
             self._count("takeoff_refused")
-            return M.MAV_RESULT_DENIED, []
+            return M.MAV_RESULT_DENIED, None
         self._takeoff = (float(x[0]), float(x[1]), float(height))
         return self._change_mode("TAKEOFF", now, wall)
 
     def _request(self, msg_id: int) -> Callable[["_CommandParams", float, float], _Result]:
-        return lambda msg, now, wall: (M.MAV_RESULT_ACCEPTED, [self._message(msg_id, wall)])
+        return lambda msg, now, wall: (M.MAV_RESULT_ACCEPTED, lambda: [self._message(msg_id, wall)])
 
     def _cmd_request_message(self, msg: "_CommandParams", now: float, wall: float) -> _Result:
         msg_id = mm.param_to_int(msg.param1)
         if msg_id is None or not self.telemetry.supports(msg_id):
             self._count("unsupported_request")
-            return M.MAV_RESULT_UNSUPPORTED, []
-        return M.MAV_RESULT_ACCEPTED, [self._message(msg_id, wall)]
+            return M.MAV_RESULT_UNSUPPORTED, None
+        return M.MAV_RESULT_ACCEPTED, lambda: [self._message(msg_id, wall)]
 
     def _message(self, msg_id: int, wall: float) -> bytes:
         if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
@@ -409,28 +414,29 @@ class Autopilot:
         msg_id, interval = mm.param_to_int(msg.param1), msg.param2
         if msg_id is None or not self.telemetry.supports(msg_id) or msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
             self._count("unsupported_stream")
-            return M.MAV_RESULT_UNSUPPORTED, []
+            return M.MAV_RESULT_UNSUPPORTED, None
         if not math.isfinite(interval) or interval < -1:
             self._count("bad_param")
-            return M.MAV_RESULT_DENIED, []
+            return M.MAV_RESULT_DENIED, None
         if interval == 0:
             self._overrides.pop(msg_id, None)
         else:
             self._overrides[msg_id] = 0.0 if interval < 0 else interval / 1e6
         self._reschedule(wall)
-        return M.MAV_RESULT_ACCEPTED, []
+        return M.MAV_RESULT_ACCEPTED, None
 
     def _cmd_get_message_interval(self, msg: "_CommandParams", now: float, wall: float) -> _Result:
         msg_id = mm.param_to_int(msg.param1)
         if msg_id is None or not self.telemetry.supports(msg_id):
             self._count("unsupported_stream")
-            return M.MAV_RESULT_UNSUPPORTED, []
+            return M.MAV_RESULT_UNSUPPORTED, None
         if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
             interval_us = int(HEARTBEAT_S * 1e6)
         else:
             interval = self._streams.interval(msg_id)
             interval_us = -1 if interval is None else int(round(interval * 1e6))
-        return M.MAV_RESULT_ACCEPTED, [mm.pack(self.mav, self.mav.message_interval_encode(msg_id, interval_us))]
+        return M.MAV_RESULT_ACCEPTED, lambda: [
+            mm.pack(self.mav, self.mav.message_interval_encode(msg_id, interval_us))]
 
     def _on_request_data_stream(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
         """REQUEST_DATA_STREAM sets the SRx rate of one group (ALL: of every group)."""
@@ -626,6 +632,11 @@ class Autopilot:
         p = self.params
         return {"up_mps": p["climb_mps"], "down_mps": p["descent_mps"], **kw}
 
+    def _landing(self) -> dict:
+        """Descend at the land speed down to the ground."""
+        land = self.params["land_mps"]
+        return {"up_mps": 0.0, "down_mps": land, "climb": -land}
+
     def _compute_guidance(self) -> Guidance:
         if not self.armed:
             if self._state.altitude > 0:
@@ -640,11 +651,10 @@ class Autopilot:
         if behaviour in ("hold", "brake", "takeoff"):
             return Guidance("stop", **self._vertical())
         if behaviour == "land":
-            return Guidance("stop", **self._vertical(alt=0.0, down_mps=self.params["land_mps"]))
+            return Guidance("stop", **self._landing())
         if behaviour == "rtl":
             if self._rtl_landing:
-                return Guidance("position", (0.0, 0.0),
-                                **self._vertical(alt=0.0, down_mps=self.params["land_mps"]))
+                return Guidance("position", (0.0, 0.0), **self._landing())
             alt = max(self._state.altitude, self.params["rtl_alt_m"])
             return Guidance("position", (0.0, 0.0), **self._vertical(alt=alt))
         return self._mission_guidance()

@@ -151,7 +151,7 @@ class SimVehicle:
         self._wall = max(self._wall, wall_s)
         if self._ticked:
             return self._sim_s
-        steps = int((self._wall - self._phys_s) / SUBSTEP_S)
+        steps = int((self._wall - self._phys_s) / SUBSTEP_S + 1e-6)
         if steps > 0:
             self._free_run(steps)
         return self._wall
@@ -234,7 +234,7 @@ class SimVehicle:
             return M.MAV_LANDED_STATE_ON_GROUND
         if self.autopilot.taking_off and f.climb_rate > 0:
             return M.MAV_LANDED_STATE_TAKEOFF
-        if g.alt == 0.0 and f.climb_rate < 0:
+        if g.climb is not None and g.climb < 0 and g.up_mps == 0.0 and f.climb_rate < 0:
             return M.MAV_LANDED_STATE_LANDING
         return M.MAV_LANDED_STATE_IN_AIR
 

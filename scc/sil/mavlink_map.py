@@ -780,3 +780,65 @@ class FrameParser:
             self.counters[reason] += 1
             return False
         return True
+
+
+# --- ground truth of a simulator (ArduPilot SITL SIM_STATE, PX4 SITL HIL_STATE_QUATERNION) ------
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """A vehicle's true horizontal state in the scenario plane (north/east of the origin, m),
+    its height above the origin's ground (m), velocity (m/s) and acceleration (m/s^2)."""
+
+    north_m: float
+    east_m: float
+    up_m: float
+    vn: float
+    ve: float
+    an: float
+    ae: float
+
+
+_GRAVITY = 9.80665
+
+
+def _rotate(yaw: float, x: float, y: float) -> tuple[float, float]:
+    """Body x/y (forward/right) to north/east for heading ``yaw`` (rad)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * x - s * y, s * x + c * y
+
+
+def ground_truth(msg: Message, origin) -> GroundTruth | None:
+    """The ground truth a SITL reports, in the scenario plane of ``origin`` (geodesy.Origin).
+
+    SIM_STATE (108, ArduPilot SITL): lat/lon from ``lat_int``/``lon_int`` (degE7) when set,
+    else the float ``lat``/``lon`` (deg); ``alt`` m AMSL; ``vn``/``ve`` m/s; ``xacc``/``yacc``
+    body-frame m/s^2 rotated by ``yaw``. HIL_STATE_QUATERNION (115, PX4 SITL): lat/lon degE7,
+    ``alt`` mm AMSL, ``vx``/``vy`` cm/s (NED), ``xacc``/``yacc`` body-frame mG rotated by the
+    quaternion's yaw. None for any other message.
+    """
+    kind = msg.get_type()
+    if kind == "SIM_STATE":
+        if getattr(msg, "lat_int", 0) or getattr(msg, "lon_int", 0):
+            north, east = origin.to_local_e7(msg.lat_int, msg.lon_int)
+        else:
+            north, east = origin.to_local(msg.lat, msg.lon)
+        an, ae = _rotate(msg.yaw, msg.xacc, msg.yacc)
+        return GroundTruth(north, east, msg.alt - origin.alt_m, msg.vn, msg.ve, an, ae)
+    if kind == "HIL_STATE_QUATERNION":
+        w, x, y, z = msg.attitude_quaternion
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        north, east = origin.to_local_e7(msg.lat, msg.lon)
+        an, ae = _rotate(yaw, msg.xacc * _GRAVITY / 1000, msg.yacc * _GRAVITY / 1000)
+        return GroundTruth(north, east, msg.alt / 1000 - origin.alt_m, msg.vx / 100, msg.vy / 100,
+                           an, ae)
+    return None
+
+
+def encode_mode_command(mav: Mav, target: int, base_mode: int, main: int, sub: int = 0,
+                        target_component: int = AUTOPILOT_COMPONENT_ID) -> bytes:
+    """COMMAND_LONG MAV_CMD_DO_SET_MODE with the three params of a flavour's mode
+    (``scc.sil.flavours.Flavour.command(name)``: ArduPilot param2 = mode number, PX4
+    param2/param3 = main/sub mode)."""
+    return _command_long(mav, target, target_component, mavlink2.MAV_CMD_DO_SET_MODE,
+                         float(base_mode), float(main), float(sub))

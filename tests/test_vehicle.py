@@ -1,0 +1,140 @@
+"""A clocked (SIL) vehicle: truth bit-exact with the batch engine's step, one noise draw per
+slot whatever the mode, the SIL clock for physics and failsafe, the lockstep wait."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as M
+
+from scc import streams
+from scc.dynamics import step_truth
+from scc.sil import mavlink_map as mm
+from uav_sim.flight import Guidance
+from uav_sim.vehicle import SimVehicle, default_sysid
+
+UAV, SEED, BOOT = 4, 2, 500.0
+
+
+@pytest.fixture
+def cc() -> mm.Mav:
+    return mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)
+
+
+def ready(world, cc, flavour: str = "ardupilot") -> SimVehicle:
+    """Armed in GUIDED (as today's CC does it), clocked, first tick at slot 0."""
+    v = SimVehicle(world, UAV, SEED, flavour=flavour, boot_wall_s=BOOT)
+    v.handle(mm.encode_arm(cc, UAV, True), BOOT)
+    v.handle(mm.encode_set_mode(cc, UAV, mm.MODE_OFFBOARD), BOOT)
+    assert v.autopilot.mode == "GUIDED" and v.autopilot.armed
+    v.tick(0, 0.0)
+    return v
+
+
+def batch_step(world, x, u, z):
+    out = np.empty(6)
+    p = world.plant
+    step_truth(p.a, p.b, p.q_w_chol, x, np.array([mm.to_float32(u[0]), mm.to_float32(u[1])]), z, out)
+    return out
+
+
+def test_default_sysid_wraps_into_1_254():
+    assert [default_sysid(j) for j in (1, 254, 255, 508, 509)] == [1, 254, 1, 254, 1]
+
+
+def test_held_acceleration_slots_are_bit_exact_with_the_batch_step(paper_world, cc):
+    v = ready(paper_world, cc)
+    noise = streams.process_noise(SEED, UAV)
+    rng = np.random.default_rng(7)
+    x = np.zeros(6)
+    wall = BOOT + 1
+    for t in range(1, 40):
+        u = rng.normal(0, 2, 2)
+        for resend in range(3):                  # real time: the CC re-sends the same target
+            wall += 0.1
+            v.handle(mm.encode_accel_target(cc, UAV, v.slot_ms(t - 1), *u), wall)
+            v.tick(t - 1, (t - 1) + 0.25 * resend)   # sub-slot ticks only move the clock
+        v.tick(t, float(t))
+        x = batch_step(paper_world, x, u, noise.next())
+        assert np.array_equal(v.x, x), t
+    assert v.slot == 39
+
+
+def test_one_noise_draw_per_slot_whatever_the_mode(paper_world, cc):
+    v = ready(paper_world, cc)
+    for t in range(1, 12):
+        if t == 4:
+            v.handle(mm.encode_set_mode(cc, UAV, 5), BOOT + t)           # LOITER
+        if t == 8:
+            v.handle(mm.encode_set_mode(cc, UAV, 4), BOOT + t)           # GUIDED again
+        if t not in range(4, 8):
+            v.handle(mm.encode_accel_target(cc, UAV, v.slot_ms(t - 1), 0.2, 0.1), BOOT + t)
+        v.tick(t, float(t))
+    fresh = streams.process_noise(SEED, UAV).take(12)
+    assert np.array_equal(v.process.next(), fresh[11])
+
+
+def test_first_tick_after_slot_zero_skips_the_earlier_draws(paper_world):
+    v = SimVehicle(paper_world, UAV, SEED, boot_wall_s=BOOT)
+    v.tick(5, 5.0)
+    assert v.slot == 5 and np.array_equal(v.process.next(), streams.process_noise(SEED, UAV).take(6)[5])
+
+
+def test_noise_applies_from_slot_zero_even_on_the_ground(paper_world):
+    v = SimVehicle(paper_world, UAV, SEED, boot_wall_s=BOOT)
+    v.tick(0, 0.0)
+    v.tick(1, 1.0)
+    z = streams.process_noise(SEED, UAV).next()
+    assert np.array_equal(v.x, batch_step(paper_world, np.zeros(6), (0.0, 0.0), z))
+
+
+def test_awaits_setpoint_for_the_previous_slot(paper_world, cc):
+    v = ready(paper_world, cc)
+    assert not v.awaits_setpoint(0)
+    assert v.awaits_setpoint(1)
+    v.handle(mm.encode_accel_target(cc, UAV, 0, 0.1, 0.0), BOOT + 1)
+    assert not v.awaits_setpoint(1) and v.awaits_setpoint(2)
+    v.handle(mm.encode_set_mode(cc, UAV, 5), BOOT + 1)
+    assert not v.awaits_setpoint(2)                                       # not in GUIDED
+
+
+def test_failsafe_runs_on_the_sil_clock_not_the_wall_clock(paper_world, cc):
+    v = ready(paper_world, cc)
+    v.handle(mm.encode_accel_target(cc, UAV, 0, 0.5, 0.0), BOOT + 1)
+    v.poll(BOOT + 100.0)                                                  # wall time flies by
+    v.handle(b"", BOOT + 200.0)
+    assert v.autopilot.mode == "GUIDED"
+    for t in (1, 2, 3):
+        v.tick(t, float(t))
+    assert v.autopilot.mode == "GUIDED"                                   # 3 s: not more than 3 s
+    frames = v.tick(3, 3.2)                                               # sub-slot tick past it
+    assert v.autopilot.mode == "BRAKE" and v.autopilot.in_failsafe
+    texts = [m for f in frames for m in mm.FrameParser().feed(f) if m.get_type() == "STATUSTEXT"]
+    assert len(texts) == 1 and texts[0].severity == M.MAV_SEVERITY_CRITICAL
+
+
+def test_failsafe_takes_effect_at_the_timeout_inside_the_slot(paper_world, cc):
+    v = ready(paper_world, cc)
+    v.autopilot.params.set_key("failsafe_timeout_s", 2.5)
+    v.handle(mm.encode_accel_target(cc, UAV, 0, 0.5, 0.0), BOOT + 1)
+    v.tick(1, 1.0)
+    v.tick(2, 2.0)
+    before = v.flight.x.copy(), v.flight.altitude
+    accel = v.autopilot.guidance
+    v.tick(3, 3.0)                                        # times out at 2.5 s
+    assert v.autopilot.mode == "BRAKE"
+    # the same slot flown by hand: 0.5 s on the target, 0.5 s braking, then the slot's noise
+    from uav_sim.flight import FlightModel
+    ref = FlightModel(paper_world.scenario.dynamics.lag_time_constant_s, v.flight.accel_limit)
+    ref.x[:], ref.altitude = before
+    ref.advance(0.5, accel, horizontal_on_ground=True)
+    ref.advance(0.5, v.autopilot.guidance, horizontal_on_ground=True)
+    ref.add_noise(paper_world.plant.q_w_chol, streams.process_noise(SEED, UAV).take(3)[2])
+    np.testing.assert_allclose(v.x, ref.x, rtol=0, atol=1e-12)
+    assert v.autopilot.guidance == Guidance("stop", up_mps=v.autopilot.params["climb_mps"],
+                                            down_mps=v.autopilot.params["descent_mps"])
+
+
+def test_tick_on_a_free_running_vehicle_is_an_error(paper_world):
+    v = SimVehicle(paper_world, UAV, SEED, clocked=False, boot_wall_s=BOOT)
+    with pytest.raises(RuntimeError):
+        v.tick(0, 0.0)
