@@ -124,7 +124,7 @@ def flying(world, gcs, name: str, height: float = 10.0) -> tuple[SimVehicle, flo
         assert ack(v.handle(cmd(gcs, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7), wall),
                    M.MAV_CMD_NAV_TAKEOFF) == 0
     run(v, wall, height / 1.0 + 8)
-    assert abs(v.altitude_m - height) < 0.15
+    assert abs(v.altitude_m - height) < 0.02
     return v, wall + height + 8
 
 
@@ -439,7 +439,7 @@ def test_ardupilot_takeoff_needs_guided_and_armed(paper_world, gcs):
     assert ack(v.handle(takeoff, BOOT), 22) == 0
     states = [m.landed_state for m in of_type(run(v, BOOT, 12.0), "EXTENDED_SYS_STATE")]
     assert states[0] == M.MAV_LANDED_STATE_TAKEOFF and states[-1] == M.MAV_LANDED_STATE_IN_AIR, states
-    assert v.altitude_m == pytest.approx(10.0, abs=0.15) and mode_name(v) == "GUIDED"
+    assert v.altitude_m == pytest.approx(10.0, abs=0.02) and mode_name(v) == "GUIDED"
     assert np.array_equal(v.x[:2], [0.0, 0.0]) or not v.clocked   # noise only while airborne
 
 

@@ -44,6 +44,7 @@ FORCE_MAGIC = 21196                      # ARM_DISARM param2: force (MAVLink spe
 FALL_MPS = 10.0                          # a vehicle disarmed in the air falls
 TAKEOFF_DONE_M = 0.1                     # take-off complete within this of its height
 RTL_ARRIVED_M = 1.0                      # RTL descends once this close to home
+FTP_NAK, FTP_ERR_UNKNOWN_COMMAND = 129, 7    # MAVLink FTP opcode Nak, error UnknownCommand
 #: Messages a GCS sends that need no action (HEARTBEAT, SYSTEM_TIME: the SIL clock is not
 #: a MAVLink message, see docs/sil.md).
 SILENT_MESSAGES = frozenset({"HEARTBEAT", "SYSTEM_TIME"})
@@ -65,7 +66,7 @@ REJECT_REASONS = (
     "unsupported_command", "unsupported_request", "unsupported_stream", "bad_param",
     "unknown_mode", "mode_refused", "arm_refused", "disarm_refused", "takeoff_refused",
     "unsupported_frame", "unsupported_type_mask", "non_finite", "over_limit", "denied_mode",
-    "param_unknown", "param_refused", "failsafe", "statustext_suppressed",
+    "param_unknown", "param_refused", "ftp_unsupported", "failsafe", "statustext_suppressed",
 )
 
 
@@ -125,6 +126,7 @@ class Autopilot:
         self._stream_s = -math.inf               # PX4: last setpoint of any kind (proof of life)
         self.last_accel_slot_ms: int | None = None
         self._takeoff: tuple[float, float, float] | None = None   # (north, east, height)
+        self._hold_alt: float | None = None      # a completed take-off's height, held
         self._rtl_landing = False
         self._stopped_in_guided = False
         self._state = VehicleState(np.zeros(6), 0.0, 0.0, M.MAV_LANDED_STATE_ON_GROUND)
@@ -158,6 +160,7 @@ class Autopilot:
             "PARAM_SET": self._on_param_set,
             "REQUEST_DATA_STREAM": self._on_request_data_stream,
             "TIMESYNC": self._on_timesync,
+            "FILE_TRANSFER_PROTOCOL": self._on_ftp,
         }
         self._update_guidance(boot_now_s)
 
@@ -495,6 +498,20 @@ class Autopilot:
         own_ns = int((wall - self.telemetry.ident.boot_wall_s) * 1e9)
         return [mm.pack(self.mav, self.mav.timesync_encode(own_ns, msg.ts1))]
 
+    # --- MAVLink FTP -------------------------------------------------------------------------------------
+    def _on_ftp(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+        """No MAVLink FTP here: every request gets NAK UnknownCommand (the FTP service's answer
+        to a command it does not support), so a GCS falls back to the parameter protocol at
+        once instead of timing out (https://mavlink.io/en/services/ftp.html)."""
+        payload = bytes(msg.payload)
+        seq, session, opcode = struct.unpack_from("<HBB", payload)
+        self._count("ftp_unsupported")
+        reply = struct.pack("<HBBBBBBI", (seq + 1) % 65536, session, FTP_NAK, 1, opcode, 0, 0, 0)
+        reply += bytes([FTP_ERR_UNKNOWN_COMMAND])
+        reply += bytes(251 - len(reply))
+        return [mm.pack(self.mav, self.mav.file_transfer_protocol_encode(
+            0, msg.get_srcSystem(), msg.get_srcComponent(), list(reply)))]
+
     # --- setpoints --------------------------------------------------------------------------------------
     def _on_position_target(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
         """SET_POSITION_TARGET_LOCAL_NED: position, velocity or acceleration targets (yaw ignored)."""
@@ -513,6 +530,7 @@ class Autopilot:
         self.setpoint = setpoint
         self._setpoint_s = now
         self._stopped_in_guided = False
+        self._hold_alt = None
         if setpoint.acc is not None and setpoint.pos is None and setpoint.vel is None:
             self.last_accel_slot_ms = setpoint.time_boot_ms
         if self.mode == self.flavour.mission_mode:
@@ -560,13 +578,16 @@ class Autopilot:
         if armed and not self.armed:
             self._setpoint_s = now
         if not armed:
+            self._hold_alt = None
             self._takeoff = None if self.flavour.name == "ardupilot" else self._takeoff
             if self.flavour.name == "ardupilot":
                 self.setpoint = None
         self.armed = armed
         self._update_guidance(now)
 
-    def _enter_mode(self, name: str, now: float) -> None:
+    def _enter_mode(self, name: str, now: float, keep_hold_alt: bool = False) -> None:
+        if not keep_hold_alt:
+            self._hold_alt = None
         if name != self.mode:
             if self.flavour.name == "ardupilot":
                 self.setpoint = None
@@ -609,10 +630,12 @@ class Autopilot:
         self.in_failsafe = True
 
     def _takeoff_complete(self, now: float) -> None:
-        """PX4's AUTO.TAKEOFF ends in Hold; ArduCopter's GUIDED holds where it got to."""
+        """PX4's AUTO.TAKEOFF ends in Hold; ArduCopter's GUIDED holds where it got to; both
+        hold the take-off height."""
+        self._hold_alt = self._takeoff[2]
         self._takeoff = None
         if self.flavour.name == "px4" and self.mode == "TAKEOFF":
-            self._enter_mode("LOITER", now)
+            self._enter_mode("LOITER", now, keep_hold_alt=True)
             return
         self._update_guidance(now)
 
@@ -649,7 +672,7 @@ class Autopilot:
         if behaviour == "drift":
             return Guidance("drift", **self._vertical())
         if behaviour in ("hold", "brake", "takeoff"):
-            return Guidance("stop", **self._vertical())
+            return Guidance("stop", **self._vertical(alt=self._hold_alt))
         if behaviour == "land":
             return Guidance("stop", **self._landing())
         if behaviour == "rtl":
@@ -662,7 +685,7 @@ class Autopilot:
     def _mission_guidance(self) -> Guidance:
         sp = self.setpoint
         if sp is None or self._stopped_in_guided:
-            return Guidance("stop", **self._vertical())
+            return Guidance("stop", **self._vertical(alt=self._hold_alt))
         alt = None if sp.pos is None else -sp.pos[2]
         climb = None if sp.vel is None or alt is not None else -sp.vel[2]
         vertical = self._vertical(alt=alt, climb=climb)

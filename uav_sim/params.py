@@ -53,11 +53,12 @@ class ParamSpec:
     choices: Mapping[str, frozenset[int]] | None = None
 
 
-def _spec(key: str, ardupilot: str, px4: str, ptype: int, low: float, high: float,
+def _spec(key: str, ardupilot: str | None, px4: str | None, ptype: int, low: float, high: float,
           scale: float = 1.0, doc: str = "",
           choices: Mapping[str, frozenset[int]] | None = None) -> ParamSpec:
-    return ParamSpec(key, {"ardupilot": ardupilot, "px4": px4}, ptype, low, high, scale, doc,
-                     choices)
+    """One row of the table; a flavour whose autopilot has no such parameter gets None."""
+    names = {f: n for f, n in (("ardupilot", ardupilot), ("px4", px4)) if n is not None}
+    return ParamSpec(key, names, ptype, low, high, scale, doc, choices)
 
 
 #: SCC_FS_ACT (ArduPilot flavour): 0 stop in GUIDED (ArduCopter's own guided timeout),
@@ -94,6 +95,8 @@ SPECS: tuple[ParamSpec, ...] = (
           doc="take-off height when the command gives none (ArduPilot cm, PX4 m)"),
     _spec("rtl_alt_m", "RTL_ALT", "RTL_RETURN_ALT", REAL32, 0.0, 1e4, 100.0,
           doc="minimum return height of RTL (ArduPilot cm, PX4 m)"),
+    _spec("arming_check", "ARMING_CHECK", None, INT32, 0, 2**31 - 1,
+          doc="ArduPilot's arming-check bitmask (1: all); the simulated checks always pass"),
     _spec("sr_ext_stat_hz", "SR0_EXT_STAT", "SCC_SR_EXT_STAT", INT16, 0, 50,
           doc="SYS_STATUS, EXTENDED_SYS_STATE, GPS_RAW_INT rate (Hz)"),
     _spec("sr_position_hz", "SR0_POSITION", "SCC_SR_POSITION", INT16, 0, 50,
@@ -120,14 +123,14 @@ class ParamTable:
     """
 
     def __init__(self, flavour: str, values: Mapping[str, float]) -> None:
-        missing = [s.key for s in SPECS if s.key not in values]
-        if missing:
-            raise ValueError(f"parameter values missing: {missing}")
         self.flavour = flavour
         self._bytewise = flavour == "px4"
-        self._specs = SPECS
-        self._si = {s.key: float(values[s.key]) for s in SPECS}
-        self._index = {self.name(s): i for i, s in enumerate(SPECS)}
+        self._specs = tuple(s for s in SPECS if flavour in s.names)
+        missing = [s.key for s in self._specs if s.key not in values]
+        if missing:
+            raise ValueError(f"parameter values missing: {missing}")
+        self._si = {s.key: float(values[s.key]) for s in self._specs}
+        self._index = {self.name(s): i for i, s in enumerate(self._specs)}
 
     # --- access ------------------------------------------------------------------------------
     def __getitem__(self, key: str) -> float:

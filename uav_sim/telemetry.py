@@ -127,7 +127,10 @@ class TelemetryEncoder:
 
     # --- builders ----------------------------------------------------------------------------
     def _sys_status(self, s: VehicleState, wall_s: float) -> mm.Message:
-        return self.mav.sys_status_encode(SENSORS, SENSORS, SENSORS, 0, 12600, -1, 100,
+        """Every sensor present, enabled, healthy; GEOFENCE healthy (no breach) but absent, as
+        ArduPilot reports a vehicle without a fence."""
+        health = SENSORS | M.MAV_SYS_STATUS_GEOFENCE
+        return self.mav.sys_status_encode(SENSORS, SENSORS, health, 0, 12600, -1, 100,
                                           0, 0, 0, 0, 0, 0)
 
     def _system_time(self, s: VehicleState, wall_s: float) -> mm.Message:

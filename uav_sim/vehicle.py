@@ -57,7 +57,7 @@ def default_params(world: World, sysid: int, flavour: str) -> dict[str, float]:
         "land_mps": 0.5 if flavour == "ardupilot" else 0.7,
         "takeoff_alt_m": 0.0 if flavour == "ardupilot" else 2.5,
         "rtl_alt_m": 15.0 if flavour == "ardupilot" else 30.0,
-        "sr_ext_stat_hz": 1, "sr_position_hz": 1, "sr_extra1_hz": 0, "sr_extra3_hz": 0,
+        "arming_check": 1, "sr_ext_stat_hz": 1, "sr_position_hz": 1, "sr_extra1_hz": 0, "sr_extra3_hz": 0,
     }
 
 
