@@ -373,8 +373,8 @@ def test_unflyable_targets_refused_with_a_rate_limited_statustext(paper_world, g
     frames = []
     for i in range(40):
         frames += v.handle(target(gcs, mask, acc=(1.0, 0.0, 0.0), frame=frame), wall + i * 0.025)
-    assert len(of_type(frames, "STATUSTEXT")) == 1
-    assert v.autopilot.counters[reason] == 40 and v.autopilot.counters["statustext_suppressed"] == 39
+    assert len(of_type(frames, "STATUSTEXT")) == 3                  # a burst of 3, then quiet
+    assert v.autopilot.counters[reason] == 40 and v.autopilot.counters["statustext_suppressed"] == 37
     assert v.autopilot.guidance == held
 
 
@@ -456,7 +456,8 @@ def test_land_descends_and_disarms(paper_world, gcs, name):
     assert v.altitude_m == 0.0 and not v.autopilot.armed
 
 
-def test_clocked_vehicle_takes_off_at_its_hp_before_the_first_tick_without_noise(paper_world, gcs):
+def test_clocked_vehicle_takes_off_at_its_hp_before_the_first_tick_without_noise(paper_world):
+    gcs = mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)     # a SIL vehicle obeys the CC only
     v = SimVehicle(paper_world, UAV, 2, flavour="ardupilot", clocked=True, boot_wall_s=BOOT)
     set_mode(v, gcs, "GUIDED", BOOT)
     arm(v, gcs, BOOT)
@@ -514,6 +515,13 @@ def test_any_gcs_by_default_only_one_when_enforced(paper_world):
     assert v.handle(cmd(mavsdk, M.MAV_CMD_COMPONENT_ARM_DISARM, 0), BOOT) == []
     assert v.autopilot.counters["wrong_sysid"] == 1 and v.autopilot.armed
     assert arm(v, mm.make_mav(255, 190), BOOT, arm_=False) == 0
+
+
+def test_sil_vehicle_obeys_the_cc_only(paper_world, gcs):
+    v = SimVehicle(paper_world, UAV, 2, flavour="ardupilot", clocked=True, boot_wall_s=BOOT)
+    assert v.handle(cmd(gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 1), BOOT) == []
+    assert not v.autopilot.armed and v.autopilot.counters["wrong_sysid"] == 1
+    assert arm(v, mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID), BOOT) == 0
 
 
 def test_frames_for_other_systems_and_the_payload_are_not_answered(paper_world, gcs):

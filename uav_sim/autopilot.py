@@ -133,6 +133,7 @@ class Autopilot:
         self.guidance = Guidance("idle")
         self.guidance_log: list[tuple[float, Guidance]] = []
         self._outbox: list[bytes] = []
+        self._quiet_until = -math.inf            # no failsafe can fire before this flight time
         self._streams = StreamSchedule()
         self._overrides: dict[int, float] = {}
         self._next_heartbeat = boot_wall_s
@@ -211,6 +212,7 @@ class Autopilot:
 
     def rebase(self, now: float) -> None:
         """The flight clock switched (a clocked vehicle's first tick): restart its timers."""
+        self._state_changed()
         self._setpoint_s = now
         if self._stream_s > -math.inf:
             self._stream_s = now
@@ -235,8 +237,14 @@ class Autopilot:
         return replies + self._take_outbox()
 
     def poll(self, now: float, wall: float) -> list[bytes]:
-        """Frames due at ``wall`` (HEARTBEAT, streams) and queued ones (failsafe notice)."""
-        self.check_failsafe(now, wall)
+        """Frames due at ``wall`` (HEARTBEAT, streams) and queued ones (failsafe notice).
+
+        O(1) when nothing is due: two comparisons and a list check.
+        """
+        if now > self._quiet_until:
+            self.check_failsafe(now, wall)
+        if not self._outbox and wall < self._next_heartbeat and wall < self._streams.earliest:
+            return []
         frames = self._take_outbox()
         if wall >= self._next_heartbeat:
             frames.append(self.heartbeat())
@@ -521,6 +529,7 @@ class Autopilot:
             self._count(reason)
             return self._text(M.MAV_SEVERITY_WARNING, text, reason, wall)
         setpoint = self._resolve_target(msg)
+        self._state_changed()
         if self.flavour.name == "px4":
             self._stream_s = now                 # offboard proof of life, in any mode
         elif self.mode != "GUIDED":
@@ -601,9 +610,14 @@ class Autopilot:
         self.in_failsafe = False
         self._update_guidance(now)
 
+    def _state_changed(self) -> None:
+        """Something the failsafe depends on changed: check it again at the next call."""
+        self._quiet_until = -math.inf
+
     def check_failsafe(self, now: float, wall: float) -> None:
         """Setpoint loss: ArduCopter's guided timeout / PX4's offboard loss (COM_OF_LOSS_T)."""
         if not self.in_mission_mode:
+            self._quiet_until = math.inf         # until a mode, arming or setpoint change
             return
         timeout = self.params["failsafe_timeout_s"]
         px4 = self.flavour.name == "px4"
@@ -611,9 +625,11 @@ class Autopilot:
             since = self._stream_s
         else:
             if self.setpoint is None or not self.setpoint.times_out_in_guided or self._stopped_in_guided:
+                self._quiet_until = math.inf
                 return
             since = self._setpoint_s
         if now - since <= timeout:
+            self._quiet_until = since + timeout
             return
         at = since + timeout
         action = int(self.params["failsafe_action"])
@@ -646,6 +662,7 @@ class Autopilot:
 
     # --- guidance ------------------------------------------------------------------------------------------
     def _update_guidance(self, now: float) -> None:
+        self._state_changed()
         g = self._compute_guidance()
         if g != self.guidance:
             self.guidance = g

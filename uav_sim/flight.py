@@ -148,6 +148,9 @@ class FlightModel:
 
     def advance_vertical(self, duration: float, g: Guidance) -> None:
         """Only the vertical axis (the horizontal one moved by an exact slot step)."""
+        if g.alt is None and g.climb is None:
+            self.climb_rate = 0.0                # holding the height: nothing to integrate
+            return
         n = max(1, math.ceil(duration / SUBSTEP_S - 1e-9))
         for _ in range(n):
             self._vertical(g, duration / n)

@@ -224,6 +224,11 @@ class StreamSchedule:
                       for m, i in self._interval.items()}
         self._earliest = min(self._next.values(), default=math.inf)
 
+    @property
+    def earliest(self) -> float:
+        """When the next message is due (inf when every stream is off)."""
+        return self._earliest
+
     def interval(self, msg_id: int) -> float | None:
         """The message's interval (s), None when off."""
         return self._interval.get(msg_id)

@@ -25,6 +25,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc import streams
+from scc.sil import mavlink_map as mm
 from scc.sil.flavours import flavour as flavour_named
 from scc.sil.geodesy import Origin
 from scc.world import World
@@ -43,11 +44,16 @@ def default_sysid(uav: int) -> int:
     return uav if uav <= 254 else ((uav - 1) % 254) + 1
 
 
-def default_params(world: World, sysid: int, flavour: str) -> dict[str, float]:
-    """The autopilot's parameter values (SI units) from the scenario."""
+def default_params(world: World, sysid: int, flavour: str, clocked: bool) -> dict[str, float]:
+    """The autopilot's parameter values (SI units) from the scenario.
+
+    A standalone vehicle takes commands from any ground station (MAVSDK is system 245,
+    QGroundControl and MAVProxy 255); a SIL vehicle only from the control centre (system
+    255, SYSID_ENFORCE = 1), so that nothing else on its radio link can steer it.
+    """
     sc = world.scenario
     return {
-        "sysid": sysid, "gcs_sysid": 255, "gcs_enforce": 0,
+        "sysid": sysid, "gcs_sysid": mm.CC_SYSTEM_ID, "gcs_enforce": 1 if clocked else 0,
         "failsafe_timeout_s": sc.sil.failsafe_timeout_s,
         "failsafe_action": _FS_ACTION[flavour][sc.sil.failsafe_action],
         "accel_limit_mps2": sc.dynamics.accel_limit_mps2,
@@ -82,7 +88,7 @@ class SimVehicle:
         wall = time.monotonic() if boot_wall_s is None else boot_wall_s
         hp = world.hps[self.j]
         setup = AutopilotSetup(fl, self.sysid, Origin.of(sc), (float(hp[0]), float(hp[1])),
-                               default_params(world, self.sysid, fl.name))
+                               default_params(world, self.sysid, fl.name, clocked))
         self.autopilot = Autopilot(setup, boot_wall_s=wall, boot_now_s=wall)
         self.flight = FlightModel(sc.dynamics.lag_time_constant_s,
                                   self.autopilot.params["accel_limit_mps2"])

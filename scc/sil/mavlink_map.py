@@ -66,10 +66,11 @@ float32
     custom modes) are exact only up to 2^24; :func:`encode_request_sensing` refuses larger
     slots (2^24 ms = 4.66 h of simulated time).
 
-Position is NaN on purpose
-    A UAV_A cannot locate itself (paper Sec. II-B); the CC estimates Delta q from the three
-    ranges. LOCAL_POSITION_NED therefore carries x = y = NaN and only the altitude
-    z = -h_v (NED, down positive).
+Position is NaN in the sensing report
+    The ranging payload cannot locate the UAV_A (paper Sec. II-B); the CC estimates Delta q
+    from the three ranges. The report's LOCAL_POSITION_NED therefore carries x = y = NaN and
+    only the altitude z = -h_v (NED, down positive). The autopilot's own LOCAL_POSITION_NED
+    (component 1, uav_sim.telemetry) carries its position estimate; the CC never reads it.
 
 Frames and axes
     The paper's x, y axes are used as the NED x, y axes unchanged (no rotation); vehicles
@@ -85,11 +86,10 @@ Components
     tell a sensing report's LOCAL_POSITION_NED from a telemetry one. The CC is system 255,
     component 190 (MAV_COMP_ID_MISSIONPLANNER).
 
-Custom modes (ArduCopter COPTER_MODE numbering)
-    :data:`MODE_OFFBOARD` = 4 (GUIDED, acceleration targets are followed),
-    :data:`MODE_HOLD` = 2 (ALT_HOLD: zero commanded acceleration, attitude held, horizontal
-    drift uncontrolled) and :data:`MODE_BRAKE` = 17 (BRAKE: the vehicle decelerates to
-    rest). They are sent as a float32 DO_SET_MODE param, exact for integers <= 2^24.
+Custom modes
+    :data:`MODE_OFFBOARD` = 4 is ArduCopter's GUIDED, what today's CC sends with
+    :func:`encode_set_mode`; every flavour's modes (numbers, base-mode flags, PX4 main/sub
+    modes) are in :mod:`scc.sil.flavours`, and :func:`encode_mode_command` sends any of them.
 
 Sequence numbers
     :func:`pack` advances ``mav.seq`` after each frame exactly like ``MAVLink.send`` does,
