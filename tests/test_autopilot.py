@@ -592,3 +592,12 @@ def test_standalone_noise_only_while_airborne(paper_world, gcs):
     assert np.array_equal(v.x, np.zeros(6))
     v, wall = flying(paper_world, gcs, "ardupilot")
     assert not np.array_equal(v.x, np.zeros(6))
+
+
+def test_a_stalled_caller_gets_one_heartbeat_not_a_burst(paper_world):
+    v = vehicle(paper_world, "ardupilot")
+    v.poll(BOOT)
+    late = of_type(v.poll(BOOT + 5.0), "HEARTBEAT")
+    assert len(late) == 1
+    assert of_type(v.poll(BOOT + 5.5), "HEARTBEAT") == []
+    assert len(of_type(v.poll(BOOT + 6.01), "HEARTBEAT")) == 1

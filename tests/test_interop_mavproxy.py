@@ -101,7 +101,7 @@ def test_mavproxy_drives_the_vehicle(tmp_path, flavour, mode, timeout_param):
             mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED")
             mp.expect(r"ARMED")
             mp.send("module load system_time")   # SYSTEM_TIME and TIMESYNC from the GCS
-            time.sleep(3.0)
+            time.sleep(2.0)
             mp.send("status HEARTBEAT")
             heartbeat = mp.expect(r"HEARTBEAT \{type : 2, autopilot : (\d+), base_mode : (\d+)")
             assert int(heartbeat.group(2)) & 128       # still armed, still talking

@@ -1,7 +1,8 @@
 """MAVSDK (the native C++ MAVSDK through ``mavsdk`` 4.x) drives a standalone vehicle process,
 as a new user would, for both autopilot flavours: discovery, mode names, armed state,
 position/velocity, health, params, arming, take-off, offboard acceleration and velocity
-setpoints, ``Offboard.stop()`` / ``Action.hold()``, and the setpoint-loss failsafe."""
+setpoints, ``Offboard.stop()`` / ``Action.hold()``, and the setpoint-loss failsafe (landing
+and disarming are covered by tests/test_autopilot.py)."""
 from __future__ import annotations
 
 import time
@@ -106,6 +107,3 @@ def fly(flavour: str, tel: Telemetry, act: Action, off: Offboard, param: Param) 
     off.destroy()                                             # MAVSDK stops streaming
     wait_for("the setpoint-loss failsafe", lambda: tel.flight_mode() == FlightMode.HOLD, timeout=6)
     assert "failsafe" in tel.status_text().text.lower()
-    act.land()
-    wait_for("landed", lambda: tel.landed_state() == LandedState.ON_GROUND, timeout=20)
-    wait_for("disarmed after landing", lambda: not tel.armed(), timeout=5)

@@ -248,7 +248,9 @@ class Autopilot:
         frames = self._take_outbox()
         if wall >= self._next_heartbeat:
             frames.append(self.heartbeat())
-            self._next_heartbeat = max(self._next_heartbeat + HEARTBEAT_S, wall)
+            self._next_heartbeat += HEARTBEAT_S
+            if self._next_heartbeat <= wall:     # late (a stalled caller): no burst to catch up
+                self._next_heartbeat = wall + HEARTBEAT_S
         for msg_id in self._streams.due(wall):
             frames.append(self._message(msg_id, wall))
         return frames
@@ -588,8 +590,8 @@ class Autopilot:
             self._setpoint_s = now
         if not armed:
             self._hold_alt = None
-            self._takeoff = None if self.flavour.name == "ardupilot" else self._takeoff
-            if self.flavour.name == "ardupilot":
+            if self.flavour.name == "ardupilot":  # PX4 keeps AUTO.TAKEOFF's target until armed
+                self._takeoff = None
                 self.setpoint = None
         self.armed = armed
         self._update_guidance(now)
