@@ -120,7 +120,7 @@ services:
   evaluator:
     build: .
     image: scc-uav-positioning:latest
-    command: ["python", "-m", "ue_sim", "--config", "configs/paper.yaml", "--connect", "tcp/router:7447", "--seed", "2", "--out", "/runs/paper"]
+    command: ["python", "-m", "ue_sim", "--config", "configs/paper.yaml", "--connect", "tcp/router:7447", "--seed", "2"]
     environment:
       PYTHONUNBUFFERED: "1"
     volumes:

@@ -7,6 +7,7 @@ reports that arrive before the deadline, estimate / predict and command every UA
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import queue
 import sys
@@ -20,7 +21,9 @@ from scc.engine import CcState, alloc_traces
 from scc.metrics import Metrics, Totals
 from scc.scheduling import NONE, SCHEME_CODES
 from scc.sil import mavlink_map as mm
-from scc.sil.process import Context, ProcessError, loads, tick
+from scc.sil import protocol
+from scc.sil.mavzenoh import MavZenoh
+from scc.sil.process import Context, ProcessError
 from scc.slot import cc_close, cc_plan
 
 from .tlog import TlogWriter
@@ -60,16 +63,18 @@ class ControlCentre:
         self.code = SCHEME_CODES[sc.scheme.name]
         self.a_pred = w.plant.a if self.code == NONE else w.plant.a_cl
         self.state = CcState.initial(w.n_uav)
-        self.mav = mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)
-        self.parser = mm.FrameParser()
+        k = ctx.keys
+        self.links = {j: MavZenoh(ctx.bus, k.cc_tx(j), source_system=mm.CC_SYSTEM_ID,
+                                  source_component=mm.CC_COMPONENT_ID)
+                      for j in range(1, w.n_uav + 1)}
+        self.subs = protocol.subticks(sc.sil.command_rate_hz, sc.dynamics.slot_s)
         self.texts = mm.StatusTextAssembler()
         self.assembler = mm.SensingAssembler(
             {j + 1: [int(b) + 1 for b in w.triples[j]] for j in range(w.n_uav)})
         self.tally = Tally(w.n_uav, w.n_ue)
         self.q: queue.Queue = queue.Queue()
-        k = ctx.keys
-        for key in (k.cc_rx(), k.link_csi(), k.link_slot_done(), ctx.eval_summary_key(),
-                    f"{k.prefix}/uav/*/stats"):
+        for key in (k.cc_rx_all(), k.link_csi(), k.link_slot_done(), k.eval_errors(),
+                    k.eval_summary(), k.uav_stats_all()):
             ctx.bus.subscribe_queue(key, self.q)
         out.mkdir(parents=True, exist_ok=True)
         self.tlog = TlogWriter(out / "cc.tlog")
@@ -77,7 +82,8 @@ class ControlCentre:
         self.acks: list = []
         self.reports: dict[int, mm.SensingReport] = {}
         self.targets = np.zeros((w.n_uav, 2))
-        self.eval_summary: dict | None = None
+        self.eval_summary: protocol.EvalSummary | None = None
+        self.ue_errors: dict[int, np.ndarray] = {}
         self.csi: dict[int, list] = {}
         self.done_slots: set[int] = set()
         self.link_counts: dict = {}
@@ -86,7 +92,7 @@ class ControlCentre:
 
     # ---- transport ------------------------------------------------------------------------
     def send(self, j: int, frame: bytes) -> None:
-        self.ctx.bus.put(self.ctx.keys.cc_tx(j), frame)
+        self.links[j].write(frame)
         self.tlog.write([frame])
 
     def pump(self, timeout: float, what: str, until) -> None:
@@ -97,46 +103,63 @@ class ControlCentre:
             if left <= 0:
                 raise ProcessError(f"timed out after {timeout:.0f} s waiting for {what}")
             try:
-                key, data = self.q.get(timeout=min(left, 0.5))
+                sample = self.q.get(timeout=min(left, 0.5))
             except queue.Empty:
                 continue
-            self.dispatch(key, data)
+            self.dispatch(sample)
 
-    def dispatch(self, key: str, data: bytes) -> None:
-        k = self.ctx.keys
-        if key == k.cc_rx():
-            self.on_frames(data)
-        elif key == k.link_csi():
-            msg = loads(data, key)
-            self.csi[msg["slot"]] = msg["gain"]
-        elif key == k.link_slot_done():
-            msg = loads(data, key)
-            self.done_slots.add(msg["slot"])
-            self.link_counts = msg.get("counts", {})
-        elif key == self.ctx.eval_summary_key():
-            self.eval_summary = loads(data, key)
-        elif key.endswith("/stats"):
-            self.vehicle_stats[int(key.split("/")[-2])] = loads(data, key)
+    def dispatch(self, sample) -> None:
+        """Route one received sample; a malformed one is dropped and counted, never raised."""
+        k, w = self.ctx.keys, self.w
+        key, data = sample.key, sample.payload
+        try:
+            if key == k.link_csi():
+                csi = protocol.Csi.decode(data, key, w.n_beacon)
+                self.csi[csi.slot] = csi.gain
+            elif key == k.link_slot_done():
+                done = protocol.SlotDone.decode(data, key)
+                self.done_slots.add(done.slot)
+                self.link_counts = dict(done.counts)
+            elif key == k.eval_errors():
+                errs = protocol.UeErrors.decode(data, key, w.n_ue)
+                self.ue_errors[errs.slot] = errs.errors
+            elif key == k.eval_summary():
+                self.eval_summary = protocol.EvalSummary.decode(data, key)
+            elif key.endswith("/stats"):
+                j = k.parse_uav_key(key)[0]
+                self.vehicle_stats[j] = protocol.decode_counters(data, key)
+            else:
+                self.on_frames(k.parse_cc_rx_key(key), data)
+        except ValueError as err:            # ProtocolError and bad keys
+            self.tally.count("bad_input")
+            print(f"cc: dropped {err}", file=sys.stderr, flush=True)
 
-    def on_frames(self, data: bytes) -> None:
-        msgs = self.parser.feed(data)
+    def on_frames(self, j: int, data: bytes) -> None:
+        link = self.links.get(j)
+        if link is None:
+            raise ValueError(f"no UAV_A {j}")
+        msgs = link.messages(data)
         self.tlog.write([m.get_msgbuf() for m in msgs])
         for msg in msgs:
-            src = msg.get_srcSystem()
             kind = msg.get_type()
             if msg.get_srcComponent() == mm.SENSING_COMPONENT_ID:
-                rep = self.assembler.accept(msg)
+                if kind == "COMMAND_ACK":
+                    continue
+                part = mm.decode_sensing_part(msg)
+                if part is None:
+                    continue
+                rep = self.assembler.accept_part(dataclasses.replace(part, uav=j))
                 if rep is not None:
                     self.reports[rep.uav] = rep
             elif kind == "HEARTBEAT":
-                self.heartbeats[src] = msg
+                self.heartbeats[j] = msg
             elif kind == "COMMAND_ACK":
-                self.acks.append((src, msg.command, msg.result))
+                self.acks.append((j, msg.command, msg.result))
             elif kind == "STATUSTEXT":
                 st = self.texts.accept(msg)
                 if st is not None:
                     self.tally.count("statustext")
-                    print(f"cc: UAV_A {src}: {st.text}", file=sys.stderr, flush=True)
+                    print(f"cc: UAV_A {j}: {st.text}", file=sys.stderr, flush=True)
 
     # ---- start-up -------------------------------------------------------------------------
     def start_vehicles(self) -> None:
@@ -145,8 +168,9 @@ class ControlCentre:
         self.pump(timeout, "a HEARTBEAT from every UAV_A",
                   lambda: all(j in self.heartbeats for j in range(1, n + 1)))
         for j in range(1, n + 1):
-            self.send(j, mm.encode_arm(self.mav, j, True))
-            self.send(j, mm.encode_set_mode(self.mav, j, mm.MODE_OFFBOARD))
+            mav, sysid = self.links[j].mav, self.heartbeats[j].get_srcSystem()
+            self.send(j, mm.encode_arm(mav, sysid, True))
+            self.send(j, mm.encode_set_mode(mav, sysid, mm.MODE_OFFBOARD))
         self.pump(timeout, "COMMAND_ACK of arm and mode from every UAV_A",
                   lambda: len({(s, c) for s, c, r in self.acks if r == 0}) >= 2 * n)
 
@@ -155,10 +179,10 @@ class ControlCentre:
         sc, w, st = self.sc, self.w, self.state
         k, bus = self.ctx.keys, self.ctx.bus
         slot_ms = int(round(t * sc.dynamics.slot_s * 1000))
-        bus.put_json(k.clock(), tick(t))
+        bus.put(k.clock(), protocol.Tick(t).encode())
         self.pump(sc.sil.lockstep_timeout_s, f"channel state of slot {t}", lambda: t in self.csi)
         c0 = time.perf_counter()
-        gain = np.asarray(self.csi.pop(t), dtype=float)
+        gain = self.csi.pop(t)
         na, m = w.n_uav, w.n_ue
         phi = np.zeros(na, np.bool_)
         theta, ps = np.zeros((na, 3)), np.zeros((na, 3))
@@ -174,9 +198,11 @@ class ControlCentre:
         links = [[j + 1, kk, float(theta[j, kk])] for j in range(na) if phi[j] for kk in range(3)]
         self.assembler.set_slot(slot_ms)
         self.reports = {}
-        bus.put_json(k.link_alloc(), {"slot": t, "links": links})
+        bus.put(k.link_alloc(), protocol.Alloc(t, tuple(map(tuple, links))).encode())
         for j in np.flatnonzero(phi):
-            self.send(int(j) + 1, mm.encode_request_sensing(self.mav, int(j) + 1, slot_ms))
+            uav = int(j) + 1
+            self.send(uav, mm.encode_request_sensing(self.links[uav].mav, self.sysid(uav), slot_ms,
+                                                     target_component=mm.SENSING_COMPONENT_ID))
         if realtime:
             deadline = t0 + (t + sc.sil.report_deadline_fraction) * sc.dynamics.slot_s
             try:
@@ -225,12 +251,24 @@ class ControlCentre:
                 "u": u.copy(), "qc_diag": np.diagonal(qc, axis1=1, axis2=2).copy(),
                 "qo_diag": np.diagonal(qo, axis1=1, axis2=2).copy(), "exp_mse": exp_mse}
 
-    def stream_targets(self, t: int) -> None:
-        slot_ms = int(round(t * self.sc.dynamics.slot_s * 1000))
+    def sysid(self, uav: int) -> int:
+        """The MAVLink system id of the vehicle on link ``uav`` (from its HEARTBEAT)."""
+        return self.heartbeats[uav].get_srcSystem()
+
+    def stream_targets(self, t: int, sub: int = 0) -> None:
+        time_ms = int(round((t + sub / self.subs) * self.sc.dynamics.slot_s * 1000))
         for j in range(self.w.n_uav):
-            self.send(j + 1, mm.encode_accel_target(self.mav, j + 1, slot_ms,
-                                                    float(self.targets[j, 0]),
-                                                    float(self.targets[j, 1])))
+            uav = j + 1
+            self.send(uav, mm.encode_accel_target(self.links[uav].mav, self.sysid(uav), time_ms,
+                                                  float(self.targets[j, 0]),
+                                                  float(self.targets[j, 1])))
+
+    def substeps(self, t: int) -> None:
+        """Lockstep: the rest of slot t in sim time, one tick and one setpoint per sub-slot, so
+        that setpoints stream at command_rate_hz in sim time as a real autopilot needs."""
+        for sub in range(1, self.subs):
+            self.ctx.bus.put(self.ctx.keys.clock(), protocol.Tick(t, sub).encode())
+            self.stream_targets(t, sub)
 
     def hold_until(self, t_next: float, t: int) -> None:
         """Real time: stream the targets at command_rate_hz until the next slot starts."""
@@ -242,13 +280,20 @@ class ControlCentre:
                 return
             wait = min(nxt, t_next) - now
             try:
-                key, data = self.q.get(timeout=max(wait, 0.0))
-                self.dispatch(key, data)
+                self.dispatch(self.q.get(timeout=max(wait, 0.0)))
             except queue.Empty:
                 pass
             if time.monotonic() >= nxt and time.monotonic() < t_next:
                 self.stream_targets(t)
                 nxt += period
+
+    def frame_errors(self) -> dict[str, int]:
+        """Parse errors summed over every vehicle link."""
+        out: dict[str, int] = {}
+        for link in self.links.values():
+            for name, n in link.counters.items():
+                out[name] = out.get(name, 0) + n
+        return out
 
     # ---- the run --------------------------------------------------------------------------
     def run(self, slots: int, realtime: bool) -> dict:
@@ -260,13 +305,15 @@ class ControlCentre:
             if realtime:
                 time.sleep(max(0.0, t0 + t * dt - time.monotonic()))
             rows.append(self.run_slot(t, realtime, t0))
-            if realtime:
+            if not realtime:
+                self.substeps(t)
+            else:
                 # missed: the commands of slot t left after the slot was over
                 if time.monotonic() > t0 + (t + 1) * dt:
                     self.tally.deadline_misses += 1
                 self.hold_until(t0 + (t + 1) * dt, t)
         self.loop_s = time.monotonic() - t0
-        self.ctx.bus.put_json(self.ctx.keys.clock(), tick(slots, final=True))
+        self.ctx.bus.put(self.ctx.keys.clock(), protocol.Tick(slots, final=True).encode())
         self.pump(self.sc.sil.lockstep_timeout_s, "the evaluator's summary",
                   lambda: self.eval_summary is not None)
         try:
@@ -279,8 +326,8 @@ class ControlCentre:
         ev, ty = self.eval_summary, self.tally
         totals = Totals(slots=slots, slot_s=self.sc.dynamics.slot_s, schedules=ty.schedules,
                         successes=ty.successes, symbols=ty.symbols, failures_per_ue=ty.failures,
-                        max_expected_mse=ty.max_mse, max_position_error=ev["max_position_error"],
-                        cap_hits=ty.cap_hits, sum_err2=ev["sum_err2"], err_count=ev["err_count"])
+                        max_expected_mse=ty.max_mse, max_position_error=ev.max_position_error,
+                        cap_hits=ty.cap_hits, sum_err2=ev.sum_err2, err_count=ev.err_count)
         m = Metrics.from_totals(totals, scheme=self.sc.scheme.name, seed=self.ctx.seed,
                                 scenario=self.sc.name).data
         cms = np.array(ty.compute_ms)
@@ -292,15 +339,15 @@ class ControlCentre:
                     "link": self.link_counts,
                     "vehicles": {str(j): {k: v for k, v in c.items() if v}
                                  for j, c in sorted(self.vehicle_stats.items())},
-                    "rejected": {**ty.rejected, **{f"frame_{k}": v for k, v in self.parser.counters.items() if v},
+                    "rejected": {**ty.rejected, **{f"frame_{k}": v for k, v in self.frame_errors().items() if v},
                                  **{f"report_{k}": v for k, v in self.assembler.rejected.items() if v}}}
         traces = alloc_traces(slots, self.w)
         for i, r in enumerate(rows):
             for key, v in r.items():
                 traces[key][i] = v
-        err_path = self.out / "ue_errors.npy"
-        if err_path.exists():
-            traces["ils_err"] = np.load(err_path)
+        for slot, errs in self.ue_errors.items():
+            if 0 <= slot < slots:
+                traces["ils_err"][slot] = errs
         traces.pop("x")                                  # truth: not the CC's to know
         np.savez_compressed(self.out / "traces.npz", **traces)
         tmp = self.out / "metrics.json.tmp"

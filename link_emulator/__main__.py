@@ -1,42 +1,31 @@
-"""`python -m link_emulator --config CFG --connect ROUTER --seed S [--slots N] [--realtime]`"""
+"""`python -m link_emulator --config CFG --connect ROUTER --seed S [--slots N] [--realtime]`
+
+The radio moves bytes by key and never parses MAVLink: commands ``cc/tx/j`` -> ``uav/j/rx``,
+telemetry ``uav/j/tx`` -> ``cc/rx/j``, and sensing-report parts ``uav/j/sense/k`` (the slot in
+the attachment) -> ``cc/rx/j`` through the loss model of :class:`~link_emulator.emulator.LinkModel`.
+"""
 from __future__ import annotations
 
 import queue
 import sys
 import threading
 
-from scc.sil.process import ProcessError, get, loads, parser, run_main, setup
+from scc.sil import protocol
+from scc.sil.process import ProcessError, get, parser, run_main, setup
 
-from scc.sil import mavlink_map as mm
-
-from .bridge import MavlinkBridge, PartGrouper
 from .emulator import LinkModel
 
 
 def serve(args):
     ctx = setup("link_emulator", args)
-    k, bus = ctx.keys, ctx.bus
-    model = LinkModel(ctx.world, ctx.seed)
+    k, bus, w = ctx.keys, ctx.bus, ctx.world
+    model = LinkModel(w, ctx.seed)
     q: queue.Queue = queue.Queue()
     for key in (k.clock(), k.link_alloc(), k.link_control(), k.uav_tx_all(), k.uav_sense_all(),
                 k.cc_tx_all()):
         bus.subscribe_queue(key, q)
-    bridges = {v.uav: MavlinkBridge(v.uav, v.mavlink, q, f"bridge/{v.uav}")
-               for v in ctx.scenario.sil.vehicles if v.mavlink}
-    groupers = {j: PartGrouper([int(b) + 1 for b in ctx.world.triples[j - 1]]) for j in bridges}
-    parsers = {j: mm.FrameParser() for j in bridges}
-    print(f"link_emulator ready (bridged UAV_A: {sorted(bridges)})", file=sys.stderr, flush=True)
-
-    def from_bridge(j: int, data: bytes) -> None:
-        for msg in parsers[j].feed(data):
-            if msg.get_srcComponent() == mm.SENSING_COMPONENT_ID:
-                part = groupers[j].feed(msg)
-                if part is not None and model.sensing_part(j - 1, part[0], part[1]):
-                    deliver(k.cc_rx(), part[1])
-            else:
-                model.counts["telemetry_passed"] += 1
-                deliver(k.cc_rx(), msg.get_msgbuf())
-        done_if_complete()
+    max_theta = float(ctx.scenario.radio.max_blocklength_symbols)
+    print("link_emulator ready", file=sys.stderr, flush=True)
 
     def deliver(key: str, data: bytes) -> None:
         lat = model.latency_s()
@@ -47,44 +36,43 @@ def serve(args):
 
     def done_if_complete() -> None:
         if model.report_done():
-            bus.put_json(k.link_slot_done(), {"slot": model.slot, "counts": dict(model.counts)})
+            bus.put(k.link_slot_done(), protocol.SlotDone(model.slot, dict(model.counts)).encode())
 
+    prefix_cc_tx, prefix_uav = f"{k.prefix}/cc/tx/", f"{k.prefix}/uav/"
     while True:
-        key, data = get(q, ctx.scenario.sil.lockstep_timeout_s * 10, "the control centre")
+        key, data, attachment = get(q, ctx.scenario.sil.lockstep_timeout_s * 10, "the control centre")
         try:
             if key == k.clock():
-                msg = loads(data, key)
+                tick = protocol.Tick.decode(data, key)
                 bus.put(k.clock_air(), data)             # after every command sent before it
-                for b in bridges.values():
-                    b.tick(msg["slot"], ctx.slot_ms * msg["slot"], msg["final"])
-                if msg["final"]:
-                    bus.put_json(k.link_stats(), dict(model.counts))
+                if tick.final:
+                    bus.put(k.link_stats(), protocol.encode_counters(model.counts))
                     return ctx
-                gains = model.start_slot(msg["slot"])
-                bus.put_json(k.link_csi(), {"slot": model.slot, "gain": gains})
+                if tick.sub == 0:
+                    gains = model.start_slot(tick.slot)
+                    bus.put(k.link_csi(), protocol.Csi(model.slot, gains).encode())
             elif key == k.link_alloc():
-                msg = loads(data, key)
-                model.allocate(msg["slot"], msg["links"])
+                alloc = protocol.Alloc.decode(data, key, w.n_uav, max_theta)
+                model.allocate(alloc.slot, alloc.links)
                 done_if_complete()
             elif key == k.link_control():
-                model.control(loads(data, key))
-            elif key.startswith("bridge/"):
-                from_bridge(int(key.split("/")[1]), data)
-            elif key.startswith(f"{k.prefix}/cc/tx/"):
+                model.control(protocol.json_object(data, key))
+            elif key.startswith(prefix_cc_tx):
                 j = k.parse_cc_tx_key(key)
-                if model.command(j - 1):
-                    if j in bridges:
-                        bridges[j].write(data)
-                    else:
-                        deliver(k.uav_rx(j), data)
-            else:
+                if j <= w.n_uav and model.command(j - 1):
+                    deliver(k.uav_rx(j), data)
+            elif key.startswith(prefix_uav):
                 j, kind, idx = k.parse_uav_key(key)
+                if j > w.n_uav:
+                    raise ValueError(f"no UAV_A {j}")
                 if kind == "tx":
                     model.counts["telemetry_passed"] += 1
-                    deliver(k.cc_rx(), data)
-                elif model.sensing_part(j - 1, idx, data):
-                    deliver(k.cc_rx(), data)
-                done_if_complete()
+                    deliver(k.cc_rx(j), data)
+                elif kind == "sense":
+                    slot = protocol.decode_slot_attachment(attachment, key)
+                    if model.sensing_part(j - 1, idx, slot):
+                        deliver(k.cc_rx(j), data)
+                    done_if_complete()
         except (ValueError, KeyError, TypeError, ProcessError) as err:
             model.counts["bad_input"] += 1
             print(f"link_emulator: dropped message on {key}: {err}", file=sys.stderr, flush=True)

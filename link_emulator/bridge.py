@@ -1,83 +1,152 @@
-"""Bridge a real MAVLink endpoint (an external autopilot, e.g. `udpin:0.0.0.0:14550`) into the
-SIL, so that the same loss model applies to it as to the simulated vehicles.
+"""`python -m link_emulator.bridge --config CFG --connect ROUTER --uav J --mavlink URL`
 
-Frames from the endpoint are split like a simulated vehicle's: the sensing report parts
-(component 158) are grouped per beacon link — link k carries RNG_B<i> of the k-th beacon of the
-UAV_A's triple, link 0 also LOCAL_POSITION_NED and HIGHRES_IMU — and go through the link model;
-everything else is telemetry on the command link.
+Carries one real MAVLink endpoint (an external autopilot, e.g. ArduPilot SITL on
+``udpin:0.0.0.0:14550``) into the SIL on the vehicle side of the radio: frames from the endpoint
+are published on UAV_A J's uplink key ``uav/J/tx``, frames the radio delivers on ``uav/J/rx``
+are written to the endpoint, so the same loss model applies to it as to a simulated vehicle and
+the CC tells it apart from the others by its link, whatever its system id.
+
+URLs are pymavlink's: ``udpin:HOST:PORT`` (wait for the endpoint to send first; its address is
+then pinned and datagrams from any other address are dropped and counted), ``udpout:HOST:PORT``
+(send to the endpoint from the start), ``tcp:HOST:PORT`` (connect), ``tcpin:HOST:PORT`` (accept
+one connection). Byte streams (TCP) are re-framed with pymavlink, so every Zenoh sample holds
+whole frames. The bridge forwards frames as they are (signatures intact: signing is end to end
+between the CC and the vehicle) and never answers anything itself.
 """
 from __future__ import annotations
 
 import queue
 import select
+import socket
+import sys
 import threading
+from collections import Counter
+
+from scc.sil.mavzenoh import classify
+from scc.sil.process import ProcessError, parser, run_main, setup
+from scc.sil.transport import Sample
 
 from pymavlink import mavutil
 
-from scc.sil import mavlink_map as mm
+SCHEMES = ("udpin:", "udpout:", "tcp:", "tcpin:")
 
 
-class PartGrouper:
-    """Collects the frames of one UAV_A's sensing report into per-link blobs."""
-
-    NEEDS = ({"range", "velocity", "acceleration"}, {"range"}, {"range"})   # per link k
-
-    def __init__(self, beacon_ids: list[int]) -> None:
-        self.beacon_ids = beacon_ids
-        self.parts: dict[tuple[int, int], dict[str, bytes]] = {}   # (slot_ms, k) -> kind -> frame
-
-    def link_of(self, part: mm.SensingPart) -> int | None:
-        if part.kind != "range":
-            return 0
-        return self.beacon_ids.index(part.beacon_id) if part.beacon_id in self.beacon_ids else None
-
-    def feed(self, msg) -> tuple[int, bytes] | None:
-        """Add one frame; return (k, blob) once link k's part is complete."""
-        part = mm.decode_sensing_part(msg)
-        k = None if part is None else self.link_of(part)
-        if k is None:
-            return None
-        got = self.parts.setdefault((part.slot_ms, k), {})
-        got[part.kind] = msg.get_msgbuf()
-        if set(got) < self.NEEDS[k]:
-            return None
-        del self.parts[(part.slot_ms, k)]
-        self.parts = {key: v for key, v in self.parts.items() if key[0] >= part.slot_ms}
-        return k, b"".join(got[kind] for kind in ("range", "velocity", "acceleration") if kind in got)
+def open_endpoint(url: str):
+    """The pymavlink connection for ``url``; ProcessError naming the URL if it cannot open."""
+    if not url.startswith(SCHEMES):
+        raise ProcessError(f"--mavlink {url!r}: expected one of {', '.join(SCHEMES)}HOST:PORT")
+    try:
+        return mavutil.mavlink_connection(url, source_system=255, source_component=0)
+    except (OSError, ValueError) as err:
+        raise ProcessError(f"--mavlink {url}: cannot open: {err}") from None
 
 
-class MavlinkBridge:
-    """One external endpoint: a reader thread puts raw datagrams on the emulator's queue."""
+class Endpoint:
+    """One MAVLink endpoint: frames in on a reader thread (into ``inbox``), frames out."""
 
-    def __init__(self, uav: int, url: str, q: queue.Queue, key: str) -> None:
-        self.uav, self.url = uav, url
-        self.conn = mavutil.mavlink_connection(url, source_system=mm.CC_SYSTEM_ID)
-        self.q, self.key = q, key
-        self.pending: list[bytes] = []
-        self.mav = mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)
-        threading.Thread(target=self._read, daemon=True, name=f"bridge-{uav}").start()
+    def __init__(self, url: str, inbox: queue.Queue, key: str) -> None:
+        self.url = url
+        self.conn = open_endpoint(url)
+        self.udp = url.startswith(("udpin:", "udpout:"))
+        self.server = url.startswith("udpin:")
+        self.peer: tuple[str, int] | None = None
+        self.counts: Counter = Counter()
+        self.inbox, self.key = inbox, key
+        threading.Thread(target=self._read, daemon=True, name=f"endpoint {url}").start()
+
+    def _socket(self):
+        if isinstance(self.conn, mavutil.mavtcpin) and self.conn.port is None:
+            return self.conn.listen
+        return self.conn.port
 
     def _read(self) -> None:
         while True:
-            if not select.select([self.conn.port], [], [], 0.5)[0]:
+            sock = self._socket()
+            if sock is None or not select.select([sock], [], [], 0.5)[0]:
                 continue
             try:
-                data = self.conn.recv()            # also registers the peer for replies
+                data = self._receive()
             except OSError:
+                self.counts["read_error"] += 1
                 continue
             if data:
-                self.q.put((self.key, bytes(data)))
+                self._frame(data)
 
-    def tick(self, slot: int, slot_ms: int, final: bool) -> None:
-        """The SIL clock for the endpoint, in order with the commands: SYSTEM_TIME with
-        time_boot_ms = slot start, time_unix_usec = 1 on the final tick (else 0)."""
-        self.write(mm.pack(self.mav, self.mav.system_time_encode(int(final), slot_ms)))
+    def _receive(self) -> bytes:
+        if not self.udp:
+            return bytes(self.conn.recv() or b"")
+        data, addr = self.conn.port.recvfrom(65535)
+        if self.server:
+            if self.peer is None:
+                self.peer = addr                   # the first sender is the endpoint: pinned
+                self.conn.clients = {addr}
+                self.conn.clients_last_alive = {addr: 0.0}
+            elif addr != self.peer:
+                self.counts["foreign_peer"] += 1
+                return b""
+        return data
+
+    def _frame(self, data: bytes) -> None:
+        """Split received bytes into whole frames with pymavlink and queue them."""
+        try:
+            msgs = self.conn.mav.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - garbage from the wire never stops the bridge
+            self.counts["bad_frame"] += 1
+            return
+        for msg in msgs:
+            reason = classify(msg)
+            if reason is not None and reason != "unknown_id":
+                self.counts[reason] += 1
+                continue
+            self.counts["from_endpoint"] += 1
+            self.inbox.put(Sample(self.key, bytes(msg.get_msgbuf()), None))
 
     def write(self, data: bytes) -> None:
-        if not getattr(self.conn, "clients", True):
-            self.pending.append(data)              # the peer has not spoken yet
+        """Send frames to the endpoint (dropped and counted while a udpin peer is unknown)."""
+        if self.server and self.peer is None:
+            self.counts["no_peer_yet"] += 1
             return
-        for d in self.pending:
-            self.conn.write(d)
-        self.pending = []
-        self.conn.write(data)
+        try:
+            self.conn.write(data)
+            self.counts["to_endpoint"] += 1
+        except (OSError, socket.error):
+            self.counts["write_error"] += 1
+
+
+def serve(args):
+    ctx = setup("bridge", args)
+    j = int(args.uav)
+    if not 1 <= j <= ctx.world.n_uav:
+        raise ProcessError(f"--uav {j}: the scenario has UAV_A 1..{ctx.world.n_uav}")
+    k, bus = ctx.keys, ctx.bus
+    q: queue.Queue = queue.Queue()
+    endpoint = Endpoint(args.mavlink, q, "endpoint")
+    bus.subscribe_queue(k.uav_rx(j), q)
+    bus.subscribe_queue(k.clock_air(), q)
+    print(f"bridge UAV_A {j} <-> {args.mavlink} ready", file=sys.stderr, flush=True)
+    from scc.sil import protocol
+    while True:
+        key, data, _ = q.get()
+        if key == "endpoint":
+            bus.put(k.uav_tx(j), data)
+        elif key == k.uav_rx(j):
+            endpoint.write(data)
+        else:
+            try:
+                if protocol.Tick.decode(data, key).final:
+                    print(f"bridge UAV_A {j}: {dict(endpoint.counts)}", file=sys.stderr, flush=True)
+                    return ctx
+            except protocol.ProtocolError:
+                pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = parser("link_emulator.bridge")
+    ap.add_argument("--uav", required=True, type=int, help="the UAV_A this endpoint flies")
+    ap.add_argument("--mavlink", required=True, help="the endpoint, e.g. udpin:0.0.0.0:14550")
+    args = ap.parse_args(argv)
+    return run_main("bridge", lambda: serve(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -6,6 +6,9 @@ delivered with the finite-blocklength success probability (eq. 70-71) of the blo
 CC allocated to it, unless the link is blocked (scenario or run-time fault) or a forced loss
 hits. Command links (CC -> UAV_A) are perfect unless a loss rate is set. Every frame passed or
 dropped is counted, with the reason.
+
+The radio never parses MAVLink: a part is known by its key (UAV_A j, beacon link k) and the
+slot it reports, which travels in the Zenoh attachment (:mod:`scc.sil.protocol`).
 """
 from __future__ import annotations
 
@@ -17,7 +20,6 @@ import numpy as np
 from scc import streams
 from scc.blocklength import success_probability
 from scc.channel import snr
-from scc.sil import mavlink_map as mm
 from scc.slot import link_delivery
 from scc.world import World
 
@@ -52,7 +54,6 @@ class LinkModel:
         self.handled: set[tuple[int, int]] = set()
         self.faults = RuntimeFaults()
         self.counts: Counter = Counter()
-        self.parser = mm.FrameParser()
 
     # ---- slot -----------------------------------------------------------------------------
     def start_slot(self, t: int) -> list[float]:
@@ -93,16 +94,14 @@ class LinkModel:
         return self.world.scenario.faults.forced_loss_rate if f is None else f
 
     # ---- frames ---------------------------------------------------------------------------
-    def sensing_part(self, j: int, k: int, blob: bytes) -> bool:
-        """Deliver (True) or drop one sensing-report part of UAV_A j (0-based) on beacon link k."""
-        msgs = self.parser.feed(blob)
-        part = mm.decode_sensing_part(msgs[0]) if msgs else None
-        if part is None:
+    def sensing_part(self, j: int, k: int, slot: int) -> bool:
+        """Deliver (True) or drop one sensing-report part of UAV_A j (0-based) on beacon link k,
+        reporting slot ``slot``."""
+        if not (0 <= j < self.world.n_uav and 0 <= k < 3):
             self.counts["sense_dropped_malformed"] += 1
             return False
-        slot = int(round(part.slot_ms / (self.world.scenario.dynamics.slot_s * 1000)))
-        if slot < self.slot:
-            self.counts["sense_dropped_late"] += 1
+        if slot != self.slot:
+            self.counts["sense_dropped_late" if slot < self.slot else "sense_dropped_early"] += 1
             return False
         if (j, k) not in self.expected or (j, k) in self.handled:
             self.counts["sense_dropped_unscheduled"] += 1

@@ -150,6 +150,10 @@ class Vehicle(_Strict):
     sysid: int | None = Field(None, ge=1, le=254,
                               description="the endpoint's own MAVLink system id (default: learnt "
                                           "from its HEARTBEAT; simulated vehicles: see sil.md)")
+    clock: Literal["wall", "sil"] = Field(
+        "wall", description="wall: a real autopilot on its own clock (real-time runs only; the "
+                            "bridge publishes its ground truth and a ranging payload runs for it); "
+                            "sil: our uav_sim on the SIL clock (it publishes truth and runs its payload)")
 
 
 class Sil(_Strict):

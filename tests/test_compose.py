@@ -95,8 +95,7 @@ def test_local_graph_options() -> None:
         PYTHON, "-m", "uav_sim", "--config", "c.yaml", "--uav", "5", "--connect", "tcp/127.0.0.1:7500",
         "--seed", "7", "--realtime")
     assert by_name["evaluator"].argv == (
-        PYTHON, "-m", "ue_sim", "--config", "c.yaml", "--connect", "tcp/127.0.0.1:7500", "--seed", "7",
-        "--out", "runs/x")
+        PYTHON, "-m", "ue_sim", "--config", "c.yaml", "--connect", "tcp/127.0.0.1:7500", "--seed", "7")
     assert by_name[CC].argv == (
         PYTHON, "-m", "cc", "--config", "c.yaml", "--connect", "tcp/127.0.0.1:7500", "--seed", "7",
         "--out", "runs/x", "--slots", "30", "--realtime")

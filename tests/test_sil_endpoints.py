@@ -42,7 +42,7 @@ def test_udp_vehicle_through_the_bridge(tmp_path):
     link emulator bridges it. The run still reproduces the batch engine exactly."""
     port = free_udp_port()
     base = scenario_to_dict(load_scenario(CONFIGS / "paper.yaml"))
-    base["sil"]["vehicles"] = [{"uav": 3, "mavlink": f"udpin:127.0.0.1:{port}"}]
+    base["sil"]["vehicles"] = [{"uav": 3, "mavlink": f"udpin:127.0.0.1:{port}", "clock": "sil"}]
     sc = scenario_from_dict(base)
     cfg = tmp_path / "udp.yaml"
     cfg.write_text(yaml.safe_dump(base))
@@ -91,9 +91,10 @@ def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
             bus.put(keys.uav_rx(2), frame)
         replayed = 0
         while replayed < 6:                                  # duplicates / late parts to the CC
-            key, blob = parts.get(timeout=120)
-            bus.put(keys.cc_rx(), blob)
-            bus.put(keys.cc_rx(), blob)
+            key, blob, _ = parts.get(timeout=120)
+            j = keys.parse_uav_key(key)[0]
+            bus.put(keys.cc_rx(j), blob)
+            bus.put(keys.cc_rx(j), blob)
             replayed += 1
         runner.join(timeout=300)
     finally:

@@ -17,9 +17,32 @@ def start(*args, out):
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 
-def children_of(pid: int) -> list[int]:
-    out = subprocess.run(["pgrep", "-f", "-g", str(pid), "-P", str(pid)], capture_output=True, text=True)
-    return [int(p) for p in out.stdout.split()]
+def _stat(pid: int) -> list[str]:
+    """/proc/<pid>/stat fields after the command name (state is [0], ppid [1], starttime [19])."""
+    with open(f"/proc/{pid}/stat") as fh:
+        return fh.read().rsplit(")", 1)[1].split()
+
+
+def run_pids(out, launcher: subprocess.Popen) -> dict[str, tuple[int, str]]:
+    """The services' PIDs that the launcher we started recorded (processes.json), each checked
+    to be a child of that launcher, with its start time (to tell it from a reused PID)."""
+    pids = json.loads((out / "processes.json").read_text())
+    found = {}
+    for name, pid in pids.items():
+        fields = _stat(pid)
+        assert int(fields[1]) == launcher.pid, name
+        found[name] = (pid, fields[19])
+    return found
+
+
+def alive(pid_start: tuple[int, str]) -> bool:
+    """Is this very process (PID and start time) still running (and not a zombie)?"""
+    pid, start = pid_start
+    try:
+        fields = _stat(pid)
+    except FileNotFoundError:
+        return False
+    return fields[19] == start and fields[0] != "Z"
 
 
 def wait_for_slots(out, n, timeout=120):
@@ -53,10 +76,8 @@ def test_a_dying_vehicle_stops_the_run_with_its_name(tmp_path):
     p = start("--slots", "400", out=tmp_path)
     try:
         wait_for_slots(tmp_path, 5)
-        victim = subprocess.run(["pgrep", "-f", "uav_sim.*--uav 3 "], capture_output=True, text=True)
-        if not victim.stdout.strip():
-            victim = subprocess.run(["pgrep", "-f", "uav_sim.*--uav 3"], capture_output=True, text=True)
-        os.kill(int(victim.stdout.split()[0]), signal.SIGKILL)
+        pids = run_pids(tmp_path, p)
+        os.kill(pids["uav-3"][0], signal.SIGKILL)
         _, err = p.communicate(timeout=60)
     finally:
         p.kill()
@@ -69,19 +90,20 @@ def test_a_dying_vehicle_stops_the_run_with_its_name(tmp_path):
     while log.recv_match() is not None:
         n += 1
     assert n > 100                                  # the telemetry log written so far is valid
-    assert not subprocess.run(["pgrep", "-f", f"--out {tmp_path}"], capture_output=True).stdout
+    assert not [name for name, pid in pids.items() if alive(pid)]
 
 
 def test_ctrl_c_stops_every_process(tmp_path):
     p = start("--slots", "400", out=tmp_path)
     try:
         wait_for_slots(tmp_path, 3)
+        pids = run_pids(tmp_path, p)
         os.kill(p.pid, signal.SIGINT)
         _, err = p.communicate(timeout=60)
     finally:
         p.kill()
     assert p.returncode == 130, err
     time.sleep(0.5)
-    assert not subprocess.run(["pgrep", "-f", f"--out {tmp_path}"], capture_output=True).stdout
+    assert not [name for name, pid in pids.items() if alive(pid)]
     lines = (tmp_path / "slots.jsonl").read_text().splitlines()
     assert all(json.loads(x) for x in lines)

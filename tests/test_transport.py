@@ -121,7 +121,8 @@ def drain(q: queue.Queue[tuple[str, bytes]], n: int, timeout_s: float = 10.0) ->
     out = []
     deadline = time.monotonic() + timeout_s
     while len(out) < n:
-        out.append(q.get(timeout=max(0.01, deadline - time.monotonic())))
+        sample = q.get(timeout=max(0.01, deadline - time.monotonic()))
+        out.append((sample.key, sample.payload))
     return out
 
 
@@ -182,11 +183,14 @@ def test_wildcard_subscription_reports_concrete_keys(router: Router) -> None:
         tx.put(keys.uav_sense(4, 2), b"s")
         tx.put(keys.truth(8), bytes(64))
         tx.put(keys.cc_tx(5), b"\xfd\x09")
-        key, data = q_sense.get(timeout=5)
-        assert keys.parse_uav_key(key) == (4, "sense", 2) and data == b"s"
-        key, data = q_truth.get(timeout=5)
+        tx.put(keys.uav_sense(4, 1), b"t", attachment=b"\x07" * 8)
+        key, data, att = q_sense.get(timeout=5)
+        assert keys.parse_uav_key(key) == (4, "sense", 2) and data == b"s" and att is None
+        key, data, att = q_sense.get(timeout=5)
+        assert keys.parse_uav_key(key) == (4, "sense", 1) and data == b"t" and att == b"\x07" * 8
+        key, data, _ = q_truth.get(timeout=5)
         assert keys.parse_truth_key(key) == 8 and data == bytes(64)
-        key, data = q_cc.get(timeout=5)
+        key, data, _ = q_cc.get(timeout=5)
         assert keys.parse_cc_tx_key(key) == 5 and data == b"\xfd\x09"
     assert rx.closed and tx.closed
     with pytest.raises(RuntimeError, match="closed"):
@@ -278,13 +282,15 @@ def test_endpoint_parsing() -> None:
 
 def test_keys_match_docs() -> None:
     k = Keys()
-    assert [k.clock(), k.clock_air(), k.uav_tx(1), k.uav_sense(2, 0), k.uav_rx(3), k.cc_tx(4), k.cc_rx(),
-            k.link_csi(), k.link_alloc(), k.link_slot_done(), k.link_control(), k.link_stats(), k.truth(5)] == [
+    assert [k.clock(), k.clock_air(), k.uav_tx(1), k.uav_sense(2, 0), k.uav_rx(3), k.cc_tx(4), k.cc_rx(6),
+            k.link_csi(), k.link_alloc(), k.link_slot_done(), k.link_control(), k.link_stats(), k.truth(5),
+            k.uav_stats(7), k.eval_errors(), k.eval_summary()] == [
         "scc/clock", "scc/clock/air", "scc/uav/1/tx", "scc/uav/2/sense/0", "scc/uav/3/rx", "scc/cc/tx/4",
-        "scc/cc/rx", "scc/link/csi", "scc/link/alloc", "scc/link/slot_done", "scc/link/control",
-        "scc/link/stats", "scc/truth/5"]
-    assert [k.uav_tx_all(), k.uav_sense_all(), k.cc_tx_all(), k.truth_all()] == [
-        "scc/uav/*/tx", "scc/uav/*/sense/*", "scc/cc/tx/*", "scc/truth/*"]
+        "scc/cc/rx/6", "scc/link/csi", "scc/link/alloc", "scc/link/slot_done", "scc/link/control",
+        "scc/link/stats", "scc/truth/5", "scc/uav/7/stats", "scc/eval/errors", "scc/eval/summary"]
+    assert [k.uav_tx_all(), k.uav_sense_all(), k.cc_tx_all(), k.cc_rx_all(), k.truth_all(), k.uav_stats_all()] == [
+        "scc/uav/*/tx", "scc/uav/*/sense/*", "scc/cc/tx/*", "scc/cc/rx/*", "scc/truth/*", "scc/uav/*/stats"]
+    assert k.parse_cc_rx_key("scc/cc/rx/9") == 9
     assert Keys("run7/scc").uav_rx(2) == "run7/scc/uav/2/rx"
     assert k.parse_uav_key("scc/uav/12/tx") == (12, "tx", None)
     assert k.parse_uav_key("scc/uav/3/rx") == (3, "rx", None)

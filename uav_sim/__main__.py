@@ -1,15 +1,18 @@
 """`python -m uav_sim --config CFG --uav 3 [--uav 1,2,3] --connect ROUTER --seed S [--mavlink URL]`
 
-One OS process hosting one (or several) simulated UAV_A. Each follows the SIL clock and
-publishes its truth (evaluation only) on Zenoh. Its MAVLink side is either Zenoh (the default:
-frames on the vehicle's keys, through the link emulator) or, with `--mavlink`, a real MAVLink
-connection (e.g. `udpout:127.0.0.1:14560`), as an external autopilot would run; the link
-emulator then bridges that endpoint. As in PX4's SITL lockstep, the simulator clock still
-comes from the SIL.
+One OS process hosting one (or several) simulated UAV_A of a SIL run. Each vehicle follows the
+SIL clock (ticks on the Zenoh key ``clock/air``: never a MAVLink message), publishes its truth
+(evaluation and payload only) and runs its ranging payload, whose reports go out over the beacon
+link keys ``uav/j/sense/k`` with the slot in the attachment. The autopilot's MAVLink link is the
+vehicle's Zenoh keys ``uav/j/tx`` / ``uav/j/rx`` by default or, with ``--mavlink URL``, a real
+MAVLink connection (e.g. ``udpout:127.0.0.1:14560``) that the bridge (``python -m
+link_emulator.bridge``) carries into the SIL, as an external autopilot's would be; the clock
+still comes from the SIL, as in PX4's SITL lockstep.
+
+Without ``--connect`` the vehicle runs standalone (see :mod:`uav_sim.standalone`).
 """
 from __future__ import annotations
 
-import json
 import queue
 import select
 import sys
@@ -18,16 +21,19 @@ import time
 
 from pymavlink import mavutil
 
-from scc.sil import mavlink_map as mm
-from scc.sil.process import ProcessError, loads, pack_truth, parser, run_main, setup
+from scc.sil import protocol
+from scc.sil.process import ProcessError, parser, run_main, setup
+from scc.sil.transport import Sample
 
+from .payload import RangingPayload
 from .vehicle import SimVehicle
 
 SETPOINT_WAIT_S = 2.0
+HEARTBEAT_PERIOD_S = 1.0
 
 
 class ZenohLink:
-    """MAVLink frames on the vehicle's Zenoh keys."""
+    """The autopilot's MAVLink link on the vehicle's Zenoh keys."""
 
     def __init__(self, ctx, j: int, q: queue.Queue) -> None:
         self.ctx, self.j = ctx, j
@@ -37,34 +43,18 @@ class ZenohLink:
         for f in frames:
             self.ctx.bus.put(self.ctx.keys.uav_tx(self.j), f)
 
-    def send_sensing(self, blobs: list[bytes]) -> None:
-        for k, blob in enumerate(blobs):
-            self.ctx.bus.put(self.ctx.keys.uav_sense(self.j, k), blob)
-
 
 class UdpLink:
-    """MAVLink over a pymavlink connection; a reader thread feeds the process queue."""
+    """The autopilot's MAVLink link over a pymavlink connection; a reader thread feeds the
+    process queue with samples keyed ``udp/{j}``."""
 
-    def __init__(self, url: str, j: int, q: queue.Queue, rx_key: str, clock_key: str,
-                 slot_ms: int) -> None:
+    def __init__(self, url: str, j: int, sysid: int, q: queue.Queue) -> None:
         try:
-            self.conn = mavutil.mavlink_connection(url, source_system=j, source_component=1)
+            self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=1)
         except Exception as err:  # noqa: BLE001 - pymavlink raises many kinds
             raise ProcessError(f"--mavlink {url}: cannot open: {err}") from None
-        self.q, self.rx_key, self.clock_key, self.slot_ms = q, rx_key, clock_key, slot_ms
-        self.parser = mm.FrameParser()
+        self.q, self.key = q, f"udp/{j}"
         threading.Thread(target=self._read, daemon=True).start()
-
-    def _route(self, data: bytes) -> None:
-        """SYSTEM_TIME from the CC side is the SIL clock (see link_emulator.bridge); the rest
-        goes to the autopilot as it came (bad frames included: the autopilot counts them)."""
-        msgs = self.parser.feed(data)
-        if msgs and all(m.get_type() == "SYSTEM_TIME" for m in msgs):
-            for m in msgs:
-                tick = {"slot": m.time_boot_ms // self.slot_ms, "final": bool(m.time_unix_usec)}
-                self.q.put((self.clock_key, json.dumps(tick).encode()))
-            return
-        self.q.put((self.rx_key, data))
 
     def _read(self) -> None:
         while True:
@@ -75,14 +65,11 @@ class UdpLink:
             except OSError:
                 continue
             if data:
-                self._route(bytes(data))
+                self.q.put(Sample(self.key, bytes(data), None))
 
     def send(self, frames: list[bytes]) -> None:
         for f in frames:
             self.conn.write(f)
-
-    def send_sensing(self, blobs: list[bytes]) -> None:
-        self.send(blobs)
 
 
 def serve(args):
@@ -96,68 +83,96 @@ def serve(args):
             raise ProcessError(f"--uav {j}: the scenario has UAV_A 1..{ctx.world.n_uav}")
     if args.mavlink and len(ids) != 1:
         raise ProcessError("--mavlink serves exactly one UAV_A (give a single --uav)")
-    k = ctx.keys
+    k, bus = ctx.keys, ctx.bus
     q: queue.Queue = queue.Queue()
-    if not args.mavlink:                          # a bridged endpoint gets the clock over MAVLink
-        ctx.bus.subscribe_queue(k.clock_air(), q)
+    bus.subscribe_queue(k.clock_air(), q)
     vehicles = {j: SimVehicle(ctx.world, j, ctx.seed) for j in ids}
-    links = {j: (UdpLink(args.mavlink, j, q, k.uav_rx(j), k.clock_air(), ctx.slot_ms)
-                 if args.mavlink else ZenohLink(ctx, j, q)) for j in ids}
+    payloads = {j: RangingPayload(ctx.world, j, ctx.seed, vehicles[j].sysid) for j in ids}
+    links = {j: (UdpLink(args.mavlink, j, vehicles[j].sysid, q) if args.mavlink
+                 else ZenohLink(ctx, j, q)) for j in ids}
+    if args.mavlink:                               # the payload still hears the CC on the radio
+        for j in ids:
+            bus.subscribe_queue(k.uav_rx(j), q)
+    rx_of = {k.uav_rx(j): j for j in ids}
+    udp_of = {f"udp/{j}": j for j in ids}
+    clock = {"sim_s": 0.0}                         # lockstep: the time of the last tick
     slot_s = ctx.scenario.dynamics.slot_s
+    subs = protocol.subticks(ctx.scenario.sil.command_rate_hz, slot_s)
     start = time.monotonic()
     print(f"uav_sim {ids} ready", file=sys.stderr, flush=True)
 
-    def now(v: SimVehicle) -> float:
-        """Wall time, or in lockstep the SIL time of the latest tick seen (a tick may wait)."""
-        if args.realtime:
-            return time.monotonic() - start
-        return max([v.slot] + [m["slot"] for m, _ in deferred]) * slot_s
+    def send_reports(j: int) -> None:
+        for kk, slot, blob in payloads[j].reports():
+            bus.put(k.uav_sense(j, kk), blob, attachment=protocol.slot_attachment(slot))
 
-    def do_tick(msg: dict) -> bool:
-        t = msg["slot"]
+    def now() -> float:
+        return time.monotonic() - start if args.realtime else clock["sim_s"]
+
+    def do_tick(tick: protocol.Tick) -> bool:
+        clock["sim_s"] = protocol.tick_time_s(tick, slot_s, subs)
         for j, v in vehicles.items():
-            v.tick(t, t * slot_s if not args.realtime else now(v))
-            ctx.bus.put(k.truth(j), pack_truth(v.slot, v.x))
-            links[j].send(v.telemetry())
-            links[j].send_sensing(v.serve_requests())
-        if msg["final"]:
+            if tick.sub == 0 or tick.final:
+                v.tick(tick.slot, now())
+                bus.put(k.truth(j), protocol.Truth(v.slot, v.x).encode())
+                links[j].send(v.telemetry())
+                payloads[j].measure(v.slot, v.x)
+                send_reports(j)
+            else:
+                links[j].send(v.handle(b"", now()))      # the autopilot's timers run
+        if tick.final:
             for j, v in vehicles.items():
-                ctx.bus.put_json(f"{k.prefix}/uav/{j}/stats", v.autopilot.counters)
-        return msg["final"]
+                counters = {**v.autopilot.counters, **payloads[j].counts}
+                bus.put(k.uav_stats(j), protocol.encode_counters(counters))
+        return tick.final
 
-    deferred: list = []                          # ticks waiting for the previous setpoint
+    deferred: list = []                          # slot ticks waiting for the previous setpoint
     idle_since = time.monotonic()
+    last_beat = 0.0
     while True:
         if deferred:
-            msg, since = deferred[0]
-            waiting = not args.realtime and any(v.awaits_setpoint(msg["slot"]) for v in vehicles.values())
+            tick, since = deferred[0]
+            waiting = (not args.realtime and tick.sub == 0
+                       and any(v.awaits_setpoint(tick.slot) for v in vehicles.values()))
             if not waiting or time.monotonic() - since > SETPOINT_WAIT_S:
                 deferred.pop(0)
-                if do_tick(msg):
+                if do_tick(tick):
                     return ctx
                 continue
+        wall = time.monotonic()
+        if not deferred and wall - last_beat >= HEARTBEAT_PERIOD_S:    # housekeeping: 1 Hz
+            last_beat = wall
+            for j, v in vehicles.items():
+                links[j].send([v.autopilot.heartbeat()])
         try:
-            key, data = q.get(timeout=0.05 if deferred else 1.0)
-        except queue.Empty:                       # before the first tick: 1 Hz heartbeat
-            if not deferred:
-                if time.monotonic() - idle_since > ctx.scenario.sil.lockstep_timeout_s * 10:
-                    raise ProcessError("no clock tick from the control centre") from None
-                for j, v in vehicles.items():
-                    links[j].send([v.autopilot.heartbeat()])
+            key, data, _ = q.get(timeout=0.05 if deferred else 0.25)
+        except queue.Empty:
+            if time.monotonic() - idle_since > ctx.scenario.sil.lockstep_timeout_s * 10:
+                raise ProcessError("no clock tick from the control centre") from None
             continue
         idle_since = time.monotonic()
         if key == k.clock_air():
-            deferred.append((loads(data, key), time.monotonic()))
+            try:
+                deferred.append((protocol.Tick.decode(data, key), time.monotonic()))
+            except protocol.ProtocolError as err:
+                print(f"uav_sim: dropped {err}", file=sys.stderr, flush=True)
             continue
-        j = k.parse_uav_key(key)[0]
-        v = vehicles[j]
-        replies, blobs = v.handle(data, now(v))
-        links[j].send(replies)
-        links[j].send_sensing(blobs)
+        if key in udp_of:                        # autopilot frames from the MAVLink link
+            j = udp_of[key]
+            links[j].send(vehicles[j].handle(data, now()))
+            continue
+        j = rx_of[key]                           # from the radio: autopilot (Zenoh link) and payload
+        if args.mavlink is None:
+            links[j].send(vehicles[j].handle(data, now()))
+        for ack in payloads[j].handle(data):
+            bus.put(k.uav_tx(j), ack)
+        send_reports(j)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser("uav_sim", uav=True).parse_args(argv)
+    if args.connect is None:
+        from .standalone import main as standalone_main
+        return standalone_main(argv)
     return run_main("uav_sim", lambda: serve(args))
 
 

@@ -1,14 +1,16 @@
-"""`python -m ue_sim --config CFG --connect ROUTER --seed S --out DIR`"""
+"""`python -m ue_sim --config CFG --connect ROUTER --seed S --out DIR`
+
+The UEs' positioning service evaluated on the vehicles' truth keys (the CC never reads them):
+after each slot it publishes every UE's realised ILS error on ``eval/errors`` and, on the final
+tick, its totals on ``eval/summary``; the CC assembles the run's record from them.
+"""
 from __future__ import annotations
 
-import json
 import queue
 import sys
-from pathlib import Path
 
-import numpy as np
-
-from scc.sil.process import get, loads, parser, run_main, setup, unpack_truth
+from scc.sil import protocol
+from scc.sil.process import get, parser, run_main, setup
 
 from .evaluator import UeEvaluator
 
@@ -20,31 +22,38 @@ def serve(args):
     q: queue.Queue = queue.Queue()
     ctx.bus.subscribe_queue(k.clock_air(), q)
     ctx.bus.subscribe_queue(k.truth_all(), q)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     print("ue_sim ready", file=sys.stderr, flush=True)
     final_slot = None
+    dropped = 0
     while True:
-        key, data = get(q, ctx.scenario.sil.lockstep_timeout_s * 10, "truth samples")
-        if key == k.clock_air():
-            msg = loads(data, key)
-            if msg["final"]:
-                final_slot = msg["slot"]
-        else:
-            slot, x = unpack_truth(data)
-            ev.add_truth(slot, k.parse_truth_key(key), x)
+        key, data, _ = get(q, ctx.scenario.sil.lockstep_timeout_s * 10, "truth samples")
+        try:
+            if key == k.clock_air():
+                tick = protocol.Tick.decode(data, key)
+                if tick.final:
+                    final_slot = tick.slot
+            else:
+                j = k.parse_truth_key(key)
+                if not 1 <= j <= ctx.world.n_uav:
+                    raise protocol.ProtocolError(f"{key}: no UAV_A {j}")
+                truth = protocol.Truth.decode(data, key)
+                ev.add_truth(truth.slot, j, truth.x)
+        except (protocol.ProtocolError, ValueError) as err:
+            dropped += 1
+            print(f"ue_sim: dropped {err}", file=sys.stderr, flush=True)
+            continue
         while ev.ready():
-            ev.evaluate()
+            slot = ev.next_slot - 1
+            ctx.bus.put(k.eval_errors(), protocol.UeErrors(slot, ev.evaluate()).encode())
         if final_slot is not None and ev.next_slot > final_slot:
-            np.save(out / "ue_errors.npy", np.array(ev.errors))
-            summary = ev.summary()
-            (out / "ue_eval.json").write_text(json.dumps(summary) + "\n")
-            ctx.bus.put_json(ctx.eval_summary_key(), summary)
+            s = ev.summary()
+            ctx.bus.put(k.eval_summary(), protocol.EvalSummary(
+                s["slots"], s["max_position_error"], s["sum_err2"], s["err_count"]).encode())
             return ctx
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser("ue_sim", out=True).parse_args(argv)
+    args = parser("ue_sim").parse_args(argv)
     return run_main("ue_sim", lambda: serve(args))
 
 

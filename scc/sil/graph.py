@@ -56,9 +56,15 @@ def _check_ids(uav_ids: Sequence[int]) -> list[int]:
     return ids
 
 
+def bridge_service_name(uav: int) -> str:
+    """``bridge-3``: the bridge of the external endpoint flying UAV_A 3."""
+    return f"bridge-{uav}"
+
+
 def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, out_dir: str,
                   realtime: bool, slots: int | None, *, with_router: bool = True,
-                  vehicles_per_process: int = 1) -> list[Service]:
+                  vehicles_per_process: int = 1,
+                  endpoints: Sequence[tuple[int, str]] = ()) -> list[Service]:
     """The SIL services in start order.
 
     Order: ``router`` (only with ``with_router``, i.e. for the local launcher;
@@ -71,13 +77,16 @@ def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, 
         uav_ids: 1-based UAV_A indices to simulate.
         seed: seed of all random streams of the run.
         router: Zenoh locator every process connects to.
-        out_dir: run output directory (evaluator and CC write there).
+        out_dir: run output directory (the CC writes there).
         realtime: pace slots by the wall clock instead of lockstep.
         slots: number of slots (``None``: the scenario's).
         with_router: prepend the embedded router service.
         vehicles_per_process: how many UAV_A one ``uav_sim`` process hosts.
+        endpoints: ``(uav, url)`` of real MAVLink endpoints; each gets a ``bridge-{uav}``.
     """
-    ids = _check_ids(uav_ids)
+    ids = _check_ids(uav_ids) if uav_ids else []
+    if not ids and not endpoints:
+        raise ValueError("the graph needs at least one UAV_A")
     if slots is not None and (isinstance(slots, bool) or not isinstance(slots, int) or slots < 1):
         raise ValueError(f"slots must be a positive integer or None, got {slots!r}")
     if vehicles_per_process < 1:
@@ -91,6 +100,10 @@ def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, 
         services.append(Service(ROUTER, (PYTHON, "-m", "link_emulator.router", "--listen", router),
                                 ready_line=ROUTER_READY_PREFIX, persistent=True))
     services.append(Service(LINK_EMULATOR, (PYTHON, "-m", "link_emulator", *common, *slot_args, *rt_args)))
+    for uav, url in endpoints:
+        services.append(Service(bridge_service_name(uav), (
+            PYTHON, "-m", "link_emulator.bridge", *common, "--uav", str(uav), "--mavlink", url,
+            *rt_args)))
     for start in range(0, len(ids), vehicles_per_process):
         group = ids[start:start + vehicles_per_process]
         uav_arg = ",".join(str(j) for j in group)
@@ -98,7 +111,7 @@ def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, 
             uav_service_name(group),
             (PYTHON, "-m", "uav_sim", "--config", config_path, "--uav", uav_arg, "--connect", router,
              "--seed", str(seed), *rt_args)))
-    services.append(Service(EVALUATOR, (PYTHON, "-m", "ue_sim", *common, "--out", out_dir)))
+    services.append(Service(EVALUATOR, (PYTHON, "-m", "ue_sim", *common)))
     services.append(Service(CC, (PYTHON, "-m", "cc", *common, "--out", out_dir, *slot_args, *rt_args)))
     return services
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-UAV_KINDS: tuple[str, ...] = ("tx", "rx", "sense")
+UAV_KINDS: tuple[str, ...] = ("tx", "rx", "sense", "stats")
 """Kinds of per-vehicle keys below ``{prefix}/uav/{j}/``."""
 
 
@@ -61,6 +61,14 @@ class Keys:
         """Wildcard over :meth:`uav_tx` of every vehicle."""
         return f"{self.prefix}/uav/*/tx"
 
+    def uav_stats(self, j: int) -> str:
+        """Vehicle ``j`` -> CC, the autopilot's counters at the end of a run (JSON)."""
+        return f"{self.prefix}/uav/{_check_index('j', j, 1)}/stats"
+
+    def uav_stats_all(self) -> str:
+        """Wildcard over :meth:`uav_stats`."""
+        return f"{self.prefix}/uav/*/stats"
+
     def uav_sense_all(self) -> str:
         """Wildcard over :meth:`uav_sense` of every vehicle and beacon link."""
         return f"{self.prefix}/uav/*/sense/*"
@@ -74,9 +82,14 @@ class Keys:
         """Wildcard over :meth:`cc_tx` of every vehicle."""
         return f"{self.prefix}/cc/tx/*"
 
-    def cc_rx(self) -> str:
-        """Link emulator -> CC, MAVLink frames from any vehicle."""
-        return f"{self.prefix}/cc/rx"
+    def cc_rx(self, j: int) -> str:
+        """Link emulator -> CC, MAVLink frames that crossed vehicle ``j``'s links (telemetry
+        and, from the beacon links, the sensing report)."""
+        return f"{self.prefix}/cc/rx/{_check_index('j', j, 1)}"
+
+    def cc_rx_all(self) -> str:
+        """Wildcard over :meth:`cc_rx` of every vehicle."""
+        return f"{self.prefix}/cc/rx/*"
 
     # --- link emulator -----------------------------------------------------
     def link_csi(self) -> str:
@@ -107,6 +120,14 @@ class Keys:
     def truth_all(self) -> str:
         """Wildcard over :meth:`truth` of every vehicle."""
         return f"{self.prefix}/truth/*"
+
+    def eval_errors(self) -> str:
+        """Evaluator -> CC, the UEs' realised ILS errors after each slot (binary)."""
+        return f"{self.prefix}/eval/errors"
+
+    def eval_summary(self) -> str:
+        """Evaluator -> CC, realised-error totals at the end of a run (JSON)."""
+        return f"{self.prefix}/eval/summary"
 
     # --- infrastructure ----------------------------------------------------
     def probe(self, token: str) -> str:
@@ -139,7 +160,7 @@ class Keys:
                 :meth:`uav_rx`, :meth:`uav_sense` under this prefix.
         """
         parts = self._strip(key, "uav")
-        if len(parts) == 2 and parts[1] in ("tx", "rx"):
+        if len(parts) == 2 and parts[1] in ("tx", "rx", "stats"):
             return self._index(key, parts[0], 1), parts[1], None
         if len(parts) == 3 and parts[1] == "sense":
             return self._index(key, parts[0], 1), "sense", self._index(key, parts[2], 0)
@@ -150,6 +171,13 @@ class Keys:
         parts = self._strip(key, "cc/tx")
         if len(parts) != 1:
             raise ValueError(f"key {key!r} is not a cc/tx/j key")
+        return self._index(key, parts[0], 1)
+
+    def parse_cc_rx_key(self, key: str) -> int:
+        """Vehicle index ``j`` of a :meth:`cc_rx` key."""
+        parts = self._strip(key, "cc/rx")
+        if len(parts) != 1:
+            raise ValueError(f"key {key!r} is not a cc/rx/j key")
         return self._index(key, parts[0], 1)
 
     def parse_truth_key(self, key: str) -> int:

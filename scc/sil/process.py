@@ -3,14 +3,11 @@ opens, the one-line error it dies with, and the lockstep clock messages."""
 from __future__ import annotations
 
 import argparse
-import json
 import queue
 import signal
-import struct
 import time
 import sys
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -42,14 +39,12 @@ class Context:
     def slot_ms(self) -> int:
         return int(round(self.scenario.dynamics.slot_s * 1000))
 
-    def eval_summary_key(self) -> str:
-        return f"{self.keys.prefix}/eval/summary"
-
 
 def parser(prog: str, *, uav: bool = False, out: bool = False, slots: bool = False) -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog=prog)
     ap.add_argument("--config", required=True, help="scenario YAML")
-    ap.add_argument("--connect", default="tcp/127.0.0.1:7447", help="Zenoh router locator")
+    ap.add_argument("--connect", default=None if uav else "tcp/127.0.0.1:7447",
+                    help="Zenoh router locator" + (" (none: a standalone vehicle)" if uav else ""))
     ap.add_argument("--seed", type=int, default=None, help="run seed (default: scenario)")
     ap.add_argument("--realtime", action="store_true", help="wall-clock slots")
     if uav:
@@ -121,35 +116,6 @@ def run_main(name: str, body) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
-
-
-def tick(slot: int, final: bool = False) -> dict[str, Any]:
-    return {"slot": int(slot), "final": bool(final)}
-
-
-def loads(data: bytes, where: str) -> dict:
-    try:
-        obj = json.loads(data)
-    except (ValueError, UnicodeDecodeError) as err:
-        raise ProcessError(f"bad JSON on {where}: {err}") from None
-    if not isinstance(obj, dict):
-        raise ProcessError(f"bad message on {where}: expected an object")
-    return obj
-
-
-TRUTH = struct.Struct("<q6d")
-
-
-def pack_truth(slot: int, x: np.ndarray) -> bytes:
-    """The truth sample of one UAV_A: slot, then x (float64, exact)."""
-    return TRUTH.pack(int(slot), *map(float, x))
-
-
-def unpack_truth(data: bytes) -> tuple[int, np.ndarray]:
-    if len(data) != TRUTH.size:
-        raise ProcessError(f"truth sample of {len(data)} bytes, expected {TRUTH.size}")
-    v = TRUTH.unpack(data)
-    return v[0], np.array(v[1:])
 
 
 def get(q: "queue.Queue", timeout: float, what: str):

@@ -14,7 +14,7 @@ import signal
 import subprocess
 import threading
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType, TracebackType
@@ -160,12 +160,14 @@ class Supervisor:
 
     # --- starting ----------------------------------------------------------
     def start(self, services: Iterable[Service], env: Mapping[str, str] | None = None,
-              log_dir: Path | str | None = None, *, ready_timeout_s: float = 30.0) -> None:
+              log_dir: Path | str | None = None, *, ready_timeout_s: float = 30.0,
+              on_spawn: Callable[[], None] | None = None) -> None:
         """Start ``services`` in order, each in its own process group.
 
         ``log_dir`` (required) receives one ``<name>.log`` per service, holding
         its stdout and stderr.
 
+        ``on_spawn`` is called after each service is spawned (e.g. to record the PIDs).
         ``env`` is added on top of the supervisor's environment (and
         ``PYTHONUNBUFFERED=1``, so that logs are written as they happen).
         If a service has a ``ready_line``, waits for it (at most
@@ -188,6 +190,8 @@ class Supervisor:
                     if service.name in self._children:
                         raise ValueError(f"service {service.name!r} started twice")
                 child = self._spawn(service, child_env, log_dir / f"{service.name}.log")
+                if on_spawn is not None:
+                    on_spawn()
                 if service.ready_line is not None:
                     self._wait_ready(child, service.ready_line, ready_timeout_s)
                 self._check_others(main=None)

@@ -29,7 +29,7 @@ import time
 import uuid
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import zenoh
 
@@ -40,11 +40,19 @@ _LOG = logging.getLogger(__name__)
 Payload = bytes | bytearray | memoryview | str
 """What :meth:`Bus.put` accepts; ``str`` is sent UTF-8 encoded."""
 
-Callback = Callable[[str, bytes], Any]
-"""Subscriber callback: ``callback(key, payload)``."""
+Callback = Callable[..., Any]
+"""Subscriber callback: ``callback(key, payload)`` (``callback(sample)`` with ``samples=True``)."""
 
-Message = tuple[str, bytes]
-"""One received sample as ``(key, payload)``."""
+class Sample(NamedTuple):
+    """One received sample: its concrete key, its payload and its attachment (None if none)."""
+
+    key: str
+    payload: bytes
+    attachment: bytes | None = None
+
+
+Message = Sample
+"""What a queue from :meth:`Bus.subscribe_queue` holds."""
 
 ROUTER_READY_PREFIX = "zenoh router listening on "
 """What the embedded router prints on stderr once it listens (the launcher waits for it)."""
@@ -178,22 +186,28 @@ class Bus:
         if self._closed:
             raise RuntimeError("Bus is closed")
 
-    def put(self, key: str, payload: Payload) -> None:
-        """Publish ``payload`` (bytes, or str sent as UTF-8) on ``key``."""
+    def put(self, key: str, payload: Payload, attachment: bytes | None = None) -> None:
+        """Publish ``payload`` (bytes, or str sent as UTF-8) on ``key``, with an optional attachment."""
         self._check_open()
         data = payload.encode("utf-8") if isinstance(payload, str) else bytes(payload)
-        self._session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK)
+        if attachment is None:
+            self._session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK)
+        else:
+            self._session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK,
+                              attachment=bytes(attachment))
 
     def put_json(self, key: str, obj: Any) -> None:
         """Publish ``obj`` as compact UTF-8 JSON on ``key``."""
         self.put(key, json.dumps(obj, separators=(",", ":"), allow_nan=False))
 
-    def _declare(self, key: str, on_message: Callable[[str, bytes], None]) -> zenoh.Subscriber:
+    def _declare(self, key: str, on_message: Callable[[Sample], None]) -> zenoh.Subscriber:
         """Subscribe with ``on_message`` run on the Zenoh receive thread (must not block)."""
         self._check_open()
 
         def on_sample(sample: zenoh.Sample) -> None:
-            on_message(str(sample.key_expr), sample.payload.to_bytes())
+            att = sample.attachment
+            on_message(Sample(str(sample.key_expr), sample.payload.to_bytes(),
+                              None if att is None else att.to_bytes()))
 
         # indirect=False: run on the receive thread, so that samples of all the
         # subscriptions of this session are handled in arrival order.
@@ -217,28 +231,28 @@ class Bus:
                 self._dispatcher = threading.Thread(target=self._dispatch, name="bus-dispatch", daemon=True)
                 self._dispatcher.start()
         inbox = self._inbox
-        return self._declare(key, lambda k, p: inbox.put((callback, k, p)))
+        return self._declare(key, lambda s: inbox.put((callback, s)))
 
     def _dispatch(self) -> None:
         while True:
             item = self._inbox.get()
             if item is self._STOP:
                 return
-            callback, key, data = item
+            callback, sample = item
             try:
-                callback(key, data)
+                callback(sample.key, sample.payload)
             except Exception:  # noqa: BLE001 - one bad message must not stop the dispatcher
-                _LOG.exception("subscriber callback for %s failed", key)
+                _LOG.exception("subscriber callback for %s failed", sample.key)
 
     def subscribe_queue(self, key: str, q: queue.Queue[Message] | None = None) -> queue.Queue[Message]:
-        """Queue every sample matching ``key`` as ``(key, payload)``.
+        """Queue every sample matching ``key`` as a :class:`Sample` ``(key, payload, attachment)``.
 
         The queue is unbounded and filled on the Zenoh receive thread. Passing
         the same ``q`` for several keys merges them into one queue in arrival
         order (FIFO across keys from one publishing session).
         """
         target: queue.Queue[Message] = queue.Queue() if q is None else q
-        self._declare(key, lambda k, p: target.put((k, p)))
+        self._declare(key, target.put)
         return target
 
     def close(self, timeout_s: float = 5.0) -> None:

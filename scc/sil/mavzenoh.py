@@ -1,0 +1,135 @@
+"""MAVLink over Zenoh: a pymavlink connection whose wire is a pair of Zenoh keys.
+
+:class:`MavZenoh` is to Zenoh what ``mavutil.mavudp`` is to a UDP socket: a
+``mavutil.mavfile`` whose ``write`` publishes each frame on a transmit key and whose ``recv``
+returns the next sample received on a receive key. Everything above the wire is pymavlink's:
+framing, sequence numbers (one counter per link and (system, component), as the MAVLink C
+library keeps one per channel), loss accounting per sender (``mav_loss``, ``packet_loss()``),
+message state (``messages``, ``flightmode``), MAVLink 2 signing (``setup_signing``). The CC,
+the simulated vehicles and the bridge all speak MAVLink through it; the link emulator in
+between only moves the bytes by key and never parses them.
+
+Receiving. A link either subscribes to its receive key itself (``rx_key``) or is fed by its
+owner (:meth:`MavZenoh.push`), which lets a process with hundreds of links take every sample
+from one queue in arrival order and hand each to its link. :meth:`MavZenoh.messages` parses
+one datagram (a Zenoh sample holds whole frames) into good messages and counts the rest in
+``counters`` by reason (``bad_crc``, ``bad_signature``, ``unknown_id``, ``bad_frame``); it
+never raises on garbage.
+"""
+from __future__ import annotations
+
+import collections
+import time
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from .transport import Bus
+
+PARSE_ERRORS = ("bad_crc", "bad_signature", "unknown_id", "bad_frame")
+_REASONS = (("invalid MAVLink CRC", "bad_crc"), ("Invalid signature", "bad_signature"))
+_HEADER_V1 = mavlink2.HEADER_LEN_V1 + 2
+
+
+def classify(msg: mavlink2.MAVLink_message) -> str | None:
+    """The parse error ``msg`` stands for (a PARSE_ERRORS name), None for a good message."""
+    if isinstance(msg, mavlink2.MAVLink_unknown):
+        return "unknown_id"
+    if isinstance(msg, mavlink2.MAVLink_bad_data):
+        reason = str(msg.reason)
+        return next((name for prefix, name in _REASONS if reason.startswith(prefix)), "bad_frame")
+    return None
+
+
+class MavZenoh(mavutil.mavfile):
+    """A MAVLink 2 connection over Zenoh keys ``tx_key`` (out) and ``rx_key`` (in).
+
+    Args:
+        bus: the process's Zenoh bus.
+        tx_key: every frame written is published there (with ``attachment`` if given).
+        rx_key: subscribe to it; ``None`` when the owner feeds samples with :meth:`push`.
+        source_system, source_component: this end's MAVLink ids.
+        attachment: bytes sent with every frame (e.g. the slot of a report part).
+    """
+
+    def __init__(self, bus: Bus, tx_key: str, rx_key: str | None = None, *, source_system: int,
+                 source_component: int, attachment: bytes | None = None) -> None:
+        self._bus = bus
+        self.tx_key = tx_key
+        self.rx_key = rx_key
+        self.attachment = attachment
+        self._inbox: collections.deque[bytes] = collections.deque()
+        super().__init__(None, f"zenoh:{tx_key}", source_system=source_system,
+                         source_component=source_component)
+        # MAVLink 2 from the first frame, whatever dialect mavutil was imported with
+        self.mav = mavlink2.MAVLink(self, srcSystem=source_system, srcComponent=source_component)
+        self.mav.robust_parsing = True
+        self.WIRE_PROTOCOL_VERSION = "2.0"
+        self.first_byte = False
+        self.counters: dict[str, int] = {name: 0 for name in PARSE_ERRORS}
+        if rx_key is not None:
+            bus.subscribe(rx_key, lambda _key, payload: self.push(payload))
+
+    # --- mavfile transport ---------------------------------------------------------------
+    def push(self, data: bytes) -> None:
+        """Hand one received datagram (a Zenoh sample's payload) to this link."""
+        self._inbox.append(bytes(data))
+
+    def recv(self, n: int | None = None) -> bytes:
+        """The next received datagram, b"" when none is waiting."""
+        try:
+            return self._inbox.popleft()
+        except IndexError:
+            return b""
+
+    def write(self, buf: bytes) -> None:
+        """Publish one frame (or several concatenated) on the transmit key."""
+        self._bus.put(self.tx_key, buf, attachment=self.attachment)
+
+    def select(self, timeout: float) -> bool:
+        """True if a datagram is waiting (pymavlink's blocking helpers poll through this)."""
+        if not self._inbox:
+            time.sleep(min(timeout, 0.01))
+        return bool(self._inbox)
+
+    def close(self) -> None:
+        """Nothing to release: the bus belongs to the process."""
+
+    # --- parsing -------------------------------------------------------------------------
+    def messages(self, data: bytes) -> list[mavlink2.MAVLink_message]:
+        """Parse one datagram; return its good messages (post-processed like ``recv_msg``).
+
+        Parse errors are counted in :attr:`counters`. A datagram holds whole frames, so bytes
+        left in the parser afterwards are a truncated frame: dropped and counted as
+        ``bad_frame`` so that they cannot swallow the next datagram.
+        """
+        try:
+            parsed = self.mav.parse_buffer(bytes(data)) or []
+        except Exception:  # noqa: BLE001 - hostile input must never take the process down
+            parsed = []
+            self.counters["bad_frame"] += 1
+        if self.mav.buf_len() > 0:
+            self.counters["bad_frame"] += 1
+            self._reset_parser()
+        good = []
+        for msg in parsed:
+            reason = classify(msg)
+            if reason is not None:
+                self.counters[reason] += 1
+                continue
+            self.post_message(msg)
+            good.append(msg)
+        return good
+
+    def drain(self) -> list[mavlink2.MAVLink_message]:
+        """Parse every datagram received so far (see :meth:`messages`)."""
+        out = []
+        while self._inbox:
+            out.extend(self.messages(self._inbox.popleft()))
+        return out
+
+    def _reset_parser(self) -> None:
+        """Drop a partial frame, keeping the parser (and its signing state)."""
+        self.mav.buf = bytearray()
+        self.mav.buf_index = 0
+        self.mav.expected_length = _HEADER_V1

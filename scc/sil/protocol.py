@@ -1,0 +1,307 @@
+"""Every non-MAVLink Zenoh payload of the SIL: its schema, its encoder, its validating decoder.
+
+MAVLink frames cross Zenoh as raw bytes (:mod:`scc.sil.mavzenoh`); everything else a SIL
+process publishes is defined here, once. Each decoder checks what it is given before any
+model code sees it (types, lengths, finite values, slot numbers, index ranges) and raises
+:class:`ProtocolError` naming the key and the problem; the receiving process drops and counts
+the sample, it never crashes on it.
+
+Payloads (keys in :mod:`scc.sil.keys`, the contract in docs/sil.md):
+
+=================  ======================================================  ==============
+what               payload                                                 codec
+=================  ======================================================  ==============
+clock tick         JSON ``{"slot": t, "sub": s, "final": bool}``           :class:`Tick`
+sense attachment   int64 LE slot of a sensing-report part                  :func:`slot_attachment`
+truth              int64 slot + 6 float64 (the paper's x), LE              :class:`Truth`
+channel state      JSON ``{"slot": t, "gain": [|h_i|^2 ...]}``             :class:`Csi`
+allocation         JSON ``{"slot": t, "links": [[j, k, theta] ...]}``      :class:`Alloc`
+slot done          JSON ``{"slot": t, "counts": {reason: n}}``             :class:`SlotDone`
+UE errors          int64 slot + M float64, LE                              :class:`UeErrors`
+counters           JSON ``{name: non-negative int}``                       :func:`decode_counters`
+evaluation         JSON ``{"slots", "max_position_error", "sum_err2", ...}`` :class:`EvalSummary`
+=================  ======================================================  ==============
+"""
+from __future__ import annotations
+
+import json
+import math
+import struct
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+
+class ProtocolError(ValueError):
+    """A payload does not match its schema; the message names where and what."""
+
+
+MAX_SLOT = 2**40
+"""Slots are int64 on the wire; anything beyond this is taken as garbage (35,000 years of 1 s)."""
+
+MAX_JSON_BYTES = 1 << 20
+
+
+def _json(data: bytes, where: str) -> Any:
+    if len(data) > MAX_JSON_BYTES:
+        raise ProtocolError(f"{where}: payload of {len(data)} bytes is too large")
+    try:
+        return json.loads(bytes(data).decode("utf-8"), parse_constant=_no_constant)
+    except (ValueError, UnicodeDecodeError) as err:
+        raise ProtocolError(f"{where}: not JSON ({err})") from None
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not allowed")
+
+
+def json_object(data: bytes, where: str, fields: tuple[str, ...] = ()) -> dict:
+    """A JSON object with at least ``fields`` (no NaN/Infinity, at most 1 MiB)."""
+    return _object(data, where, fields)
+
+
+def _object(data: bytes, where: str, fields: tuple[str, ...]) -> dict:
+    obj = _json(data, where)
+    if not isinstance(obj, dict):
+        raise ProtocolError(f"{where}: expected a JSON object")
+    missing = [f for f in fields if f not in obj]
+    if missing:
+        raise ProtocolError(f"{where}: missing field {missing[0]!r}")
+    return obj
+
+
+def _int(value: Any, where: str, name: str, low: int = 0, high: int = MAX_SLOT) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ProtocolError(f"{where}: {name} must be an integer in [{low}, {high}], got {value!r}")
+    return value
+
+
+def _float(value: Any, where: str, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ProtocolError(f"{where}: {name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _dumps(obj: Any) -> bytes:
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+
+
+# --- clock ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Tick:
+    """A SIL clock tick: sim time ``slot * dt + sub * dt / subs``; ``final`` ends the run."""
+
+    slot: int
+    sub: int = 0
+    final: bool = False
+
+    def encode(self) -> bytes:
+        return _dumps({"slot": self.slot, "sub": self.sub, "final": self.final})
+
+    @classmethod
+    def decode(cls, data: bytes, where: str) -> "Tick":
+        obj = _object(data, where, ("slot", "final"))
+        final = obj["final"]
+        if not isinstance(final, bool):
+            raise ProtocolError(f"{where}: final must be true or false, got {final!r}")
+        return cls(_int(obj["slot"], where, "slot"), _int(obj.get("sub", 0), where, "sub", 0, 10_000),
+                   final)
+
+
+def subticks(command_rate_hz: float, slot_s: float) -> int:
+    """Ticks per slot: the CC streams one setpoint per tick, so that the setpoint rate reaches
+    ``command_rate_hz`` in sim time (lockstep) as on the wall clock (real time)."""
+    return max(1, math.ceil(command_rate_hz * slot_s - 1e-9))
+
+
+def tick_time_s(tick: "Tick", slot_s: float, subs: int) -> float:
+    """The sim time of a tick."""
+    return (tick.slot + tick.sub / subs) * slot_s
+
+
+# --- sensing-report attachment ---------------------------------------------------------------
+
+_SLOT = struct.Struct("<q")
+
+
+def slot_attachment(slot: int) -> bytes:
+    """The attachment of a sensing-report part: the slot it reports (int64 LE)."""
+    return _SLOT.pack(int(slot))
+
+
+def decode_slot_attachment(attachment: bytes | None, where: str) -> int:
+    if attachment is None or len(attachment) != _SLOT.size:
+        raise ProtocolError(f"{where}: a sensing part needs an 8-byte slot attachment")
+    return _int(_SLOT.unpack(attachment)[0], where, "slot")
+
+
+# --- truth -------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The true state of one UAV_A at a slot (evaluation and the ranging payload only)."""
+
+    slot: int
+    x: np.ndarray
+
+    FORMAT = struct.Struct("<q6d")
+
+    def encode(self) -> bytes:
+        return self.FORMAT.pack(int(self.slot), *map(float, self.x))
+
+    @classmethod
+    def decode(cls, data: bytes, where: str) -> "Truth":
+        if len(data) != cls.FORMAT.size:
+            raise ProtocolError(f"{where}: truth sample of {len(data)} bytes, expected {cls.FORMAT.size}")
+        slot, *x = cls.FORMAT.unpack(data)
+        if not all(math.isfinite(v) for v in x):
+            raise ProtocolError(f"{where}: truth sample has a non-finite value")
+        return cls(_int(slot, where, "slot"), np.array(x))
+
+
+# --- channel state and allocation ------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Csi:
+    """|h_i,t|^2 of every UAV_B -> BS link in slot ``slot`` (the CC's channel estimate)."""
+
+    slot: int
+    gain: np.ndarray
+
+    def encode(self) -> bytes:
+        return _dumps({"slot": self.slot, "gain": [float(g) for g in self.gain]})
+
+    @classmethod
+    def decode(cls, data: bytes, where: str, n_beacon: int) -> "Csi":
+        obj = _object(data, where, ("slot", "gain"))
+        gain = obj["gain"]
+        if not isinstance(gain, list) or len(gain) != n_beacon:
+            raise ProtocolError(f"{where}: gain must be a list of {n_beacon} numbers")
+        values = [_float(g, where, "gain") for g in gain]
+        if any(g < 0 for g in values):
+            raise ProtocolError(f"{where}: a power gain is negative")
+        return cls(_int(obj["slot"], where, "slot"), np.array(values))
+
+
+@dataclass(frozen=True)
+class Alloc:
+    """The blocklength θ the CC allocated to each scheduled sensing link (j 1-based, k 0..2)."""
+
+    slot: int
+    links: tuple[tuple[int, int, float], ...]
+
+    def encode(self) -> bytes:
+        return _dumps({"slot": self.slot, "links": [[j, k, float(th)] for j, k, th in self.links]})
+
+    @classmethod
+    def decode(cls, data: bytes, where: str, n_uav: int, max_theta: float) -> "Alloc":
+        obj = _object(data, where, ("slot", "links"))
+        raw = obj["links"]
+        if not isinstance(raw, list) or len(raw) > 3 * n_uav:
+            raise ProtocolError(f"{where}: links must be a list of at most {3 * n_uav} [j, k, theta]")
+        links = []
+        for item in raw:
+            if not isinstance(item, list) or len(item) != 3:
+                raise ProtocolError(f"{where}: a link is [j, k, theta], got {item!r}")
+            j = _int(item[0], where, "j", 1, n_uav)
+            k = _int(item[1], where, "k", 0, 2)
+            theta = _float(item[2], where, "theta")
+            if not 0 < theta <= max_theta:
+                raise ProtocolError(f"{where}: theta must be in (0, {max_theta:g}], got {theta!r}")
+            links.append((j, k, theta))
+        if len({(j, k) for j, k, _ in links}) != len(links):
+            raise ProtocolError(f"{where}: a link is allocated twice")
+        return cls(_int(obj["slot"], where, "slot"), tuple(links))
+
+
+@dataclass(frozen=True)
+class SlotDone:
+    """Every scheduled report part of slot ``slot`` was delivered or dropped (link counters)."""
+
+    slot: int
+    counts: Mapping[str, int]
+
+    def encode(self) -> bytes:
+        return _dumps({"slot": self.slot, "counts": dict(self.counts)})
+
+    @classmethod
+    def decode(cls, data: bytes, where: str) -> "SlotDone":
+        obj = _object(data, where, ("slot", "counts"))
+        return cls(_int(obj["slot"], where, "slot"), _counters(obj["counts"], where))
+
+
+# --- evaluation ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class UeErrors:
+    """The realised ILS error of every UE after slot ``slot`` (the evaluator's per-slot record)."""
+
+    slot: int
+    errors: np.ndarray
+
+    def encode(self) -> bytes:
+        return _SLOT.pack(int(self.slot)) + np.asarray(self.errors, "<f8").tobytes()
+
+    @classmethod
+    def decode(cls, data: bytes, where: str, n_ue: int) -> "UeErrors":
+        if len(data) != _SLOT.size + 8 * n_ue:
+            raise ProtocolError(f"{where}: UE errors of {len(data)} bytes, expected {8 + 8 * n_ue}")
+        slot = _int(_SLOT.unpack(data[:_SLOT.size])[0], where, "slot")
+        errors = np.frombuffer(data[_SLOT.size:], "<f8").astype(float)
+        if not np.all(np.isfinite(errors)) or np.any(errors < 0):
+            raise ProtocolError(f"{where}: UE errors must be finite and >= 0")
+        return cls(slot, errors)
+
+
+@dataclass(frozen=True)
+class EvalSummary:
+    """The evaluator's totals at the end of a run (what metrics.json takes from it)."""
+
+    slots: int
+    max_position_error: float
+    sum_err2: float
+    err_count: int
+
+    def encode(self) -> bytes:
+        return _dumps(self.__dict__)
+
+    @classmethod
+    def decode(cls, data: bytes, where: str) -> "EvalSummary":
+        fields = ("slots", "max_position_error", "sum_err2", "err_count")
+        obj = _object(data, where, fields)
+        out = cls(_int(obj["slots"], where, "slots"), _float(obj["max_position_error"], where, "max_position_error"),
+                  _float(obj["sum_err2"], where, "sum_err2"), _int(obj["err_count"], where, "err_count"))
+        if out.max_position_error < 0 or out.sum_err2 < 0:
+            raise ProtocolError(f"{where}: errors must be >= 0")
+        return out
+
+
+# --- counters ------------------------------------------------------------------------------------
+
+MAX_COUNTER_NAMES = 256
+
+
+def _counters(obj: Any, where: str) -> dict[str, int]:
+    if not isinstance(obj, dict) or len(obj) > MAX_COUNTER_NAMES:
+        raise ProtocolError(f"{where}: counters must be an object of at most {MAX_COUNTER_NAMES} names")
+    out = {}
+    for name, value in obj.items():
+        if not isinstance(name, str) or not 0 < len(name) <= 64 or not name.isidentifier():
+            raise ProtocolError(f"{where}: bad counter name {name!r}")
+        out[name] = _int(value, where, name, 0, 2**62)
+    return out
+
+
+def encode_counters(counts: Mapping[str, int]) -> bytes:
+    return _dumps({k: int(v) for k, v in counts.items()})
+
+
+def decode_counters(data: bytes, where: str) -> dict[str, int]:
+    """``{name: count}`` with identifier names and non-negative integer counts."""
+    return _counters(_json(data, where), where)

@@ -1,0 +1,105 @@
+"""The ranging payload of a UAV_A: TWR to its three UAV_B and its onboard sensors (eq. 2, 8).
+
+The payload is its own MAVLink component (:data:`~scc.sil.mavlink_map.SENSING_COMPONENT_ID`
+= 158, MAV_COMP_ID_PERIPHERAL) of the vehicle's system, apart from the autopilot (component
+1), so that a real autopilot can fly the UAV_A while the payload keeps ranging. It reads the
+vehicle's true state (in the SIL the simulated truth; next to a real SITL the ground truth that
+the bridge publishes on the vehicle's truth key) and measures every slot with its own sensor
+noise stream (``sensor_noise/uavJ``, drawn every slot whatever happens, so the numbers are the
+batch engine's).
+
+The CC asks for a report with COMMAND_LONG MAV_CMD_REQUEST_MESSAGE, param1 = 251
+(NAMED_VALUE_FLOAT, the range message), param2 = slot_ms, addressed to (sysid, 158); the
+payload answers COMMAND_ACK at once and sends the report of that slot as soon as it has
+measured it (a request that overtook the clock waits for its slot; requests for a slot already
+left behind are refused). The report travels over the three beacon links (the UAV_B relay it to
+their BS), one blob per link k, not over the autopilot's link: :meth:`RangingPayload.reports`
+returns ``(k, slot, blob)`` for the transport to put on the beacon link keys.
+"""
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from scc import streams
+from scc.sil import mavlink_map as mm
+from scc.slot import vehicle_sense
+from scc.world import World
+
+REQUEST_REASONS = ("request_accepted", "request_late", "request_bad_param", "request_duplicate")
+
+
+class RangingPayload:
+    """The ranging payload of UAV_A ``uav`` (1-based), MAVLink system ``sysid``, component 158."""
+
+    def __init__(self, world: World, uav: int, seed: int, sysid: int) -> None:
+        self.world, self.uav, self.j, self.sysid = world, uav, uav - 1, sysid
+        self.mav = mm.make_mav(sysid, mm.SENSING_COMPONENT_ID)
+        self.parser = mm.FrameParser()
+        self.sensor = streams.sensor_noise(seed, uav)
+        self.beacon_ids = [int(b) + 1 for b in world.triples[self.j]]
+        self.slot = -1
+        self.ranges = np.zeros(3)
+        self.kin = np.zeros(4)
+        self.requested: set[int] = set()           # slot_ms of requests not served yet
+        self.counts: Counter = Counter({r: 0 for r in REQUEST_REASONS})
+
+    @property
+    def slot_ms_now(self) -> int:
+        return self.slot_ms(self.slot)
+
+    def slot_ms(self, t: int) -> int:
+        return int(round(t * self.world.scenario.dynamics.slot_s * 1000))
+
+    def measure(self, t: int, x: np.ndarray) -> None:
+        """Measure slot t at the true state x (called once per slot, in order)."""
+        s = self.world.scenario.sensing
+        z = self.sensor.next()
+        vehicle_sense(np.asarray(x, dtype=float), self.world.hps[self.j],
+                      self.world.beacons_of(self.j), np.sqrt(s.range_variance_m2),
+                      s.velocity_std_mps, s.acceleration_std_mps2, z, self.ranges, self.kin)
+        self.slot = t
+
+    def handle(self, data: bytes) -> list[bytes]:
+        """Frames from the CC's link: sensing requests for this component; returns the ACKs."""
+        acks = []
+        for msg in self.parser.feed(data):
+            if msg.get_type() != "COMMAND_LONG" or msg.target_component != mm.SENSING_COMPONENT_ID:
+                continue                            # the autopilot's business
+            if msg.target_system not in (mm.BROADCAST_ID, self.sysid):
+                continue
+            acks.append(mm.encode_command_ack(self.mav, msg.command, self._request(msg),
+                                              msg.get_srcSystem(), msg.get_srcComponent()))
+        return acks
+
+    def _request(self, msg) -> int:
+        """Record one sensing request; the MAV_RESULT for its ACK."""
+        if msg.command != mavlink2.MAV_CMD_REQUEST_MESSAGE:
+            return mavlink2.MAV_RESULT_UNSUPPORTED
+        slot_ms = mm.decode_sensing_request(msg)
+        if slot_ms is None:
+            self.counts["request_bad_param"] += 1
+            return mavlink2.MAV_RESULT_DENIED
+        if self.slot >= 0 and slot_ms < self.slot_ms_now:
+            self.counts["request_late"] += 1
+            return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+        if slot_ms in self.requested:
+            self.counts["request_duplicate"] += 1
+            return mavlink2.MAV_RESULT_ACCEPTED
+        self.requested.add(slot_ms)
+        self.counts["request_accepted"] += 1
+        return mavlink2.MAV_RESULT_ACCEPTED
+
+    def reports(self) -> list[tuple[int, int, bytes]]:
+        """``(k, slot, blob)`` of the report requested for the current slot (once), else []."""
+        now = self.slot_ms_now
+        if self.slot < 0 or now not in self.requested:
+            self.requested = {ms for ms in self.requested if ms > now}
+            return []
+        self.requested = {ms for ms in self.requested if ms > now}
+        blobs = mm.encode_sensing_report(
+            self.mav, now, self.beacon_ids, list(self.ranges), (self.kin[0], self.kin[1]),
+            (self.kin[2], self.kin[3]), self.world.scenario.geometry.altitude_m)
+        return [(k, self.slot, blob) for k, blob in enumerate(blobs)]
