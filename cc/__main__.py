@@ -4,20 +4,41 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from scc.sil.process import parser, run_main, setup
+from scc.sil.process import ProcessError, parser, run_main, setup
 
-from .service import ControlCentre
+from scc.sil.signing import KeyFileError, KeyRing
+
+from .gcs import GcsError
+from .service import EXIT_VEHICLE_LOST, ControlCentre
 
 
 def serve(args):
     ctx = setup("cc", args)
     print("cc ready", file=sys.stderr, flush=True)
-    ControlCentre(ctx, Path(args.out)).run(ctx.slots, args.realtime)
+    try:
+        ring = (KeyRing.read(args.key_file, range(1, ctx.world.n_uav + 1))
+                if args.key_file else None)
+        cc = ControlCentre(ctx, Path(args.out), args.realtime, gcs=args.gcs, ring=ring)
+    except (GcsError, KeyFileError) as err:
+        raise ProcessError(str(err)) from None
+    m = cc.run(ctx.slots)
+    lost = m["sil"]["fleet"]["vehicles_lost"]
+    if lost and not args.allow_lost:
+        raise VehiclesLost(f"{lost} vehicle(s) lost during the run (see metrics.json sil.fleet)")
     return ctx
 
 
+class VehiclesLost(ProcessError):
+    exit_code = EXIT_VEHICLE_LOST
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = parser("cc", out=True, slots=True).parse_args(argv)
+    ap = parser("cc", out=True, slots=True)
+    ap.add_argument("--gcs", default=None, metavar="URL",
+                    help="forward the fleet's telemetry to a ground station, e.g. udpout:127.0.0.1:14550")
+    ap.add_argument("--allow-lost", action="store_true",
+                    help=f"exit 0 even if a vehicle was lost (default: exit {EXIT_VEHICLE_LOST})")
+    args = ap.parse_args(argv)
     return run_main("cc", lambda: serve(args))
 
 

@@ -1,32 +1,58 @@
-"""The control-centre service: the slotted loop of Fig. 2 against MAVLink vehicles.
+"""The control-centre service: the slotted loop of Fig. 2 against standard MAVLink autopilots.
 
-Per slot: advance the clock, read the channel state, predict and schedule (scc.slot.cc_plan),
-publish the blocklength allocation, request sensing from the scheduled UAV_A, collect the
-reports that arrive before the deadline, estimate / predict and command every UAV_A
-(scc.slot.cc_close), stream the acceleration targets. It never reads the truth keys.
+A run has three parts:
+
+1. **Connect and fly** (:mod:`cc.fleet`): every link's autopilot is identified from its
+   HEARTBEAT (ArduPilot or PX4), armed, taken off and flown to its hovering point with standard
+   commands and position targets; the CC sends its own HEARTBEAT (MAV_TYPE_GCS) at 1 Hz.
+2. **Slots**: per slot, advance the clock, read the channel state, predict and schedule
+   (scc.slot.cc_plan), publish the blocklength allocation, request sensing from the scheduled
+   UAV_A's ranging payload, collect the reports that arrive before the deadline, estimate /
+   predict and command every UAV_A (scc.slot.cc_close), and stream the acceleration targets
+   (u of eq. 11) at ``sil.command_rate_hz``: in sim time in lockstep (sub-slot ticks), from a
+   streaming thread in real time. The fleet is watched all along: a vehicle that leaves the
+   CC's mode is re-engaged, one out of control too long is reported lost.
+3. **Finish**: the final tick, the evaluator's totals, the vehicles' counters, ``metrics.json``
+   and ``traces.npz``. ``slots.jsonl`` and ``cc.tlog`` are written as the run goes.
+
+The CC never reads the truth keys, and in the slot loop never an autopilot's own position.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
+import os
 import queue
 import sys
+import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc.engine import CcState, alloc_traces
 from scc.metrics import Metrics, Totals
 from scc.scheduling import NONE, SCHEME_CODES
 from scc.sil import mavlink_map as mm
 from scc.sil import protocol
-from scc.sil.mavzenoh import MavZenoh
+from scc.sil.geodesy import Origin
 from scc.sil.process import Context, ProcessError
+from scc.sil.signing import KeyRing
 from scc.slot import cc_close, cc_plan
 
+from .fleet import Fleet, FleetError, FlightPlan, Phase, message_interval, request_message, set_mode
+from .gcs import GcsOutput
+from .links import FrameBuilder, VehicleLinks
 from .tlog import TlogWriter
+
+HEARTBEAT_PERIOD_S = 1.0
+HOUSEKEEPING_PERIOD_S = 0.05
+POSITION_STREAM_S = 0.2
+"""Real time: the GLOBAL_POSITION_INT interval the CC asks for during the flight phase."""
+
+EXIT_VEHICLE_LOST = 3
+"""Exit code of the CC (and of ``scc sil``) when a vehicle was lost, unless allowed."""
 
 
 @dataclass
@@ -56,17 +82,23 @@ class Tally:
 
 
 class ControlCentre:
-    def __init__(self, ctx: Context, out: Path) -> None:
-        self.ctx, self.out = ctx, out
+    def __init__(self, ctx: Context, out: Path, realtime: bool, gcs: str | None = None,
+                 ring: KeyRing | None = None) -> None:
+        self.ctx, self.out, self.realtime = ctx, out, realtime
         w, sc = ctx.world, ctx.scenario
         self.w, self.sc = w, sc
         self.code = SCHEME_CODES[sc.scheme.name]
         self.a_pred = w.plant.a if self.code == NONE else w.plant.a_cl
         self.state = CcState.initial(w.n_uav)
         k = ctx.keys
-        self.links = {j: MavZenoh(ctx.bus, k.cc_tx(j), source_system=mm.CC_SYSTEM_ID,
-                                  source_component=mm.CC_COMPONENT_ID)
-                      for j in range(1, w.n_uav + 1)}
+        out.mkdir(parents=True, exist_ok=True)
+        self.tlog = TlogWriter(out / "cc.tlog")
+        self.links = VehicleLinks(ctx.bus, k, range(1, w.n_uav + 1), self.tlog, ring)
+        self.fleet = Fleet(w.n_uav, FlightPlan(Origin.of(sc), w.hps, sc.geometry.altitude_m,
+                                               sc.sil.arrival_tolerance_m),
+                           sc.sil.vehicle_lost_s,
+                           {v.uav: v.sysid for v in sc.sil.vehicles if v.sysid is not None})
+        self.gcs = GcsOutput(gcs, self.from_gcs) if gcs else None
         self.subs = protocol.subticks(sc.sil.command_rate_hz, sc.dynamics.slot_s)
         self.texts = mm.StatusTextAssembler()
         self.assembler = mm.SensingAssembler(
@@ -76,34 +108,46 @@ class ControlCentre:
         for key in (k.cc_rx_all(), k.link_csi(), k.link_slot_done(), k.eval_errors(),
                     k.eval_summary(), k.uav_stats_all()):
             ctx.bus.subscribe_queue(key, self.q)
-        out.mkdir(parents=True, exist_ok=True)
-        self.tlog = TlogWriter(out / "cc.tlog")
-        self.heartbeats: dict[int, object] = {}
-        self.acks: list = []
         self.reports: dict[int, mm.SensingReport] = {}
-        self.targets = np.zeros((w.n_uav, 2))
+        self.targets: np.ndarray | None = None     # u per UAV_A once the mission has started
+        self.mission_t = 0                          # the slot the targets belong to
         self.eval_summary: protocol.EvalSummary | None = None
         self.ue_errors: dict[int, np.ndarray] = {}
-        self.csi: dict[int, list] = {}
+        self.csi: dict[int, np.ndarray] = {}
         self.done_slots: set[int] = set()
         self.link_counts: dict = {}
         self.vehicle_stats: dict[int, dict] = {}
-        self.records = open(out / "slots.jsonl", "a", buffering=1)   # one complete line per slot
+        self.records = open(out / "slots.jsonl", "w", buffering=1)   # one complete line per slot
+        self.sim_s = 0.0                              # lockstep: sim time of the last tick
+        self.t0 = time.monotonic()
+        self.last_beat = -HEARTBEAT_PERIOD_S
+        self.last_housekeeping = -HOUSEKEEPING_PERIOD_S
+        self.in_mission = False
+        self._stop = threading.Event()
+
+    # ---- clocks ---------------------------------------------------------------------------
+    def now(self) -> float:
+        """The mission clock: sim time in lockstep, wall time since start in real time."""
+        return time.monotonic() - self.t0 if self.realtime else self.sim_s
+
+    def tick(self, slot: int, sub: int = 0, final: bool = False) -> None:
+        """Publish a clock tick (through the link emulator, after every command sent before)."""
+        self.ctx.bus.put(self.ctx.keys.clock(), protocol.Tick(slot, sub, final).encode())
 
     # ---- transport ------------------------------------------------------------------------
-    def send(self, j: int, frame: bytes) -> None:
-        self.links[j].write(frame)
-        self.tlog.write([frame])
+    def send(self, j: int, build: FrameBuilder) -> None:
+        self.links.send(j, build)
 
     def pump(self, timeout: float, what: str, until) -> None:
-        """Handle incoming messages until `until()` holds (or time out)."""
+        """Handle incoming messages (and housekeeping) until ``until()`` holds (or time out)."""
         deadline = time.monotonic() + timeout
         while not until():
             left = deadline - time.monotonic()
             if left <= 0:
                 raise ProcessError(f"timed out after {timeout:.0f} s waiting for {what}")
+            self.housekeeping()
             try:
-                sample = self.q.get(timeout=min(left, 0.5))
+                sample = self.q.get(timeout=min(left, HOUSEKEEPING_PERIOD_S))
             except queue.Empty:
                 continue
             self.dispatch(sample)
@@ -129,57 +173,138 @@ class ControlCentre:
                 j = k.parse_uav_key(key)[0]
                 self.vehicle_stats[j] = protocol.decode_counters(data, key)
             else:
-                self.on_frames(k.parse_cc_rx_key(key), data)
+                j = k.parse_cc_rx_key(key)
+                if j not in self.links:
+                    raise ValueError(f"{key}: no UAV_A {j}")
+                self.on_frames(j, self.links.receive(j, data))
         except ValueError as err:            # ProtocolError and bad keys
             self.tally.count("bad_input")
             print(f"cc: dropped {err}", file=sys.stderr, flush=True)
 
-    def on_frames(self, j: int, data: bytes) -> None:
-        link = self.links.get(j)
-        if link is None:
-            raise ValueError(f"no UAV_A {j}")
-        msgs = link.messages(data)
-        self.tlog.write([m.get_msgbuf() for m in msgs])
+    def on_frames(self, j: int, msgs: list) -> None:
         for msg in msgs:
-            kind = msg.get_type()
             if msg.get_srcComponent() == mm.SENSING_COMPONENT_ID:
-                if kind == "COMMAND_ACK":
-                    continue
                 part = mm.decode_sensing_part(msg)
-                if part is None:
-                    continue
-                rep = self.assembler.accept_part(dataclasses.replace(part, uav=j))
-                if rep is not None:
-                    self.reports[rep.uav] = rep
-            elif kind == "HEARTBEAT":
-                self.heartbeats[j] = msg
-            elif kind == "COMMAND_ACK":
-                self.acks.append((j, msg.command, msg.result))
-            elif kind == "STATUSTEXT":
+                if part is not None:
+                    rep = self.assembler.accept_part(replace(part, uav=j))
+                    if rep is not None:
+                        self.reports[rep.uav] = rep
+                continue
+            if self.gcs is not None:
+                self.gcs.forward(msg)
+            self.fleet.on_message(j, msg, time.monotonic())
+            if msg.get_type() == "STATUSTEXT":
                 st = self.texts.accept(msg)
                 if st is not None:
                     self.tally.count("statustext")
                     print(f"cc: UAV_A {j}: {st.text}", file=sys.stderr, flush=True)
 
-    # ---- start-up -------------------------------------------------------------------------
-    def start_vehicles(self) -> None:
-        n = self.w.n_uav
-        timeout = self.sc.sil.lockstep_timeout_s
-        self.pump(timeout, "a HEARTBEAT from every UAV_A",
-                  lambda: all(j in self.heartbeats for j in range(1, n + 1)))
-        for j in range(1, n + 1):
-            mav, sysid = self.links[j].mav, self.heartbeats[j].get_srcSystem()
-            self.send(j, mm.encode_arm(mav, sysid, True))
-            self.send(j, mm.encode_set_mode(mav, sysid, mm.MODE_OFFBOARD))
-        self.pump(timeout, "COMMAND_ACK of arm and mode from every UAV_A",
-                  lambda: len({(s, c) for s, c, r in self.acks if r == 0}) >= 2 * n)
+    def from_gcs(self, frame: bytes, target_system: int) -> None:
+        """A ground station's frame: to every vehicle with that system id (0: to all)."""
+        for j, view in self.fleet.views.items():
+            if target_system in (0, view.sysid):
+                self.links[j].write(frame)
+
+    # ---- housekeeping ---------------------------------------------------------------------
+    def housekeeping(self) -> None:
+        """1 Hz HEARTBEAT to every vehicle (and the GCS); the fleet's flight phase and watch."""
+        wall = time.monotonic()
+        if wall - self.last_housekeeping < HOUSEKEEPING_PERIOD_S:
+            return
+        self.last_housekeeping = wall
+        if wall - self.last_beat >= HEARTBEAT_PERIOD_S:
+            self.last_beat = wall
+            for j in self.links:
+                self.send(j, _gcs_heartbeat)
+            if self.gcs is not None:
+                self.gcs.heartbeat()
+        if self.realtime or self.in_mission:
+            self.step_fleet()
+
+    def step_fleet(self) -> None:
+        now, wall = self.now(), time.monotonic()
+        for j, view in self.fleet.views.items():
+            for build in self.fleet.step(view, now, wall):
+                self.send(j, build)
+
+    # ---- connect and fly ------------------------------------------------------------------
+    def connect(self) -> None:
+        """Wait for every vehicle's HEARTBEAT; ask for position telemetry for the flight."""
+        self.pump(self.sc.sil.lockstep_timeout_s, "a HEARTBEAT from every UAV_A",
+                  lambda: all(v.flavour is not None for v in self.fleet.views.values()))
+        if self.realtime:
+            for j, view in self.fleet.views.items():
+                self.send(j, message_interval(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                                              POSITION_STREAM_S))
+
+    def fly(self) -> None:
+        """The flight phase: every vehicle armed, airborne and at its hovering point."""
+        budget = self.sc.sil.flight_timeout_s
+        if self.realtime:
+            streamer = threading.Thread(target=self._stream_loop, daemon=True, name="setpoints")
+            streamer.start()
+            try:
+                self.pump(budget, "the flight phase", self.fleet.all_ready)
+            except ProcessError:
+                raise ProcessError(f"flight phase not done after {budget:g} s: "
+                                   f"{self.fleet.waiting_for()}") from None
+            return
+        n = 0
+        while not self.fleet.all_ready():           # lockstep: the flight phase in sim time
+            if self.sim_s > budget:
+                raise ProcessError(f"flight phase not done after {budget:g} s of sim time: "
+                                   f"{self.fleet.waiting_for()}")
+            self.step_fleet()
+            self.refresh_views()
+            for _ in range(self.subs):
+                self.tick(-1, n)
+                n += 1
+                self.sim_s = n * self.sc.dynamics.slot_s / self.subs
+                self.stream(time_ms=int(round(self.sim_s * 1000)))
+        self.prelude_s = self.sim_s
+
+    def refresh_views(self) -> None:
+        """Lockstep: ask every vehicle not ready for its HEARTBEAT and position, wait for both."""
+        want = {j: v for j, v in self.fleet.views.items() if v.phase is not Phase.READY}
+        seen = {j: (v.last_heartbeat, id(v.position)) for j, v in want.items()}
+        for j, view in want.items():
+            self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
+            self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
+
+        def answered() -> bool:
+            return all(v.last_heartbeat != seen[j][0] and id(v.position) != seen[j][1]
+                       for j, v in want.items())
+        self.pump(self.sc.sil.lockstep_timeout_s, "HEARTBEAT and GLOBAL_POSITION_INT answers", answered)
+
+    # ---- streaming ------------------------------------------------------------------------
+    def stream(self, time_ms: int) -> None:
+        """One setpoint to every vehicle that needs one: the position target in transit, the
+        acceleration target u of eq. (11) in the mission."""
+        for j, view in self.fleet.views.items():
+            if view.sysid is None:
+                continue
+            if self.fleet.streams_position(view):
+                self.send(j, self.fleet.plan.position_target(j, view.sysid, time_ms))
+            elif self.targets is not None:
+                ax, ay = float(self.targets[j - 1, 0]), float(self.targets[j - 1, 1])
+                self.send(j, lambda mav, s=view.sysid, x=ax, y=ay:
+                          mm.encode_accel_target(mav, s, time_ms, x, y))
+
+    def _stream_loop(self) -> None:
+        """Real time: setpoints at command_rate_hz on their own thread (no gap from the loop)."""
+        period = 1.0 / self.sc.sil.command_rate_hz
+        nxt = time.monotonic()
+        while not self._stop.is_set():
+            nxt += period
+            self.stream(time_ms=int(self.now() * 1000))
+            self._stop.wait(max(0.0, nxt - time.monotonic()))
 
     # ---- one slot -------------------------------------------------------------------------
-    def run_slot(self, t: int, realtime: bool, t0: float) -> dict:
+    def run_slot(self, t: int, t0: float) -> dict:
         sc, w, st = self.sc, self.w, self.state
         k, bus = self.ctx.keys, self.ctx.bus
         slot_ms = int(round(t * sc.dynamics.slot_s * 1000))
-        bus.put(k.clock(), protocol.Tick(t).encode())
+        self.tick(t)
         self.pump(sc.sil.lockstep_timeout_s, f"channel state of slot {t}", lambda: t in self.csi)
         c0 = time.perf_counter()
         gain = self.csi.pop(t)
@@ -195,15 +320,16 @@ class ControlCentre:
                 float(sc.radio.data_bits), float(sc.radio.max_blocklength_symbols), w.serving,
                 w.ue_h, w.ue_s, w.ue_base, phi, theta, ps, cap_hit, kap, qc, qo, p_cl, exp_mse)
         compute = time.perf_counter() - c0
-        links = [[j + 1, kk, float(theta[j, kk])] for j in range(na) if phi[j] for kk in range(3)]
+        links = [(j + 1, kk, float(theta[j, kk])) for j in range(na) if phi[j] for kk in range(3)]
         self.assembler.set_slot(slot_ms)
         self.reports = {}
-        bus.put(k.link_alloc(), protocol.Alloc(t, tuple(map(tuple, links))).encode())
+        bus.put(k.link_alloc(), protocol.Alloc(t, tuple(links)).encode())
         for j in np.flatnonzero(phi):
             uav = int(j) + 1
-            self.send(uav, mm.encode_request_sensing(self.links[uav].mav, self.sysid(uav), slot_ms,
-                                                     target_component=mm.SENSING_COMPONENT_ID))
-        if realtime:
+            sysid = self.fleet.views[uav].sysid
+            self.send(uav, lambda mav, s=sysid: mm.encode_request_sensing(
+                mav, s, slot_ms, target_component=mm.SENSING_COMPONENT_ID))
+        if self.realtime:
             deadline = t0 + (t + sc.sil.report_deadline_fraction) * sc.dynamics.slot_s
             try:
                 self.pump(max(deadline - time.monotonic(), 0.0), "", lambda: t in self.done_slots)
@@ -230,8 +356,9 @@ class ControlCentre:
                  st.xbar, st.e, xhat, u)
         compute += time.perf_counter() - c1
         self.tally.compute_ms.append(compute * 1000)
-        self.targets = u
-        self.stream_targets(t)
+        self.targets, self.mission_t = u, t
+        if not self.realtime:
+            self.stream(time_ms=slot_ms)
         ty = self.tally
         ty.schedules += phi
         ty.successes += success
@@ -251,78 +378,70 @@ class ControlCentre:
                 "u": u.copy(), "qc_diag": np.diagonal(qc, axis1=1, axis2=2).copy(),
                 "qo_diag": np.diagonal(qo, axis1=1, axis2=2).copy(), "exp_mse": exp_mse}
 
-    def sysid(self, uav: int) -> int:
-        """The MAVLink system id of the vehicle on link ``uav`` (from its HEARTBEAT)."""
-        return self.heartbeats[uav].get_srcSystem()
-
-    def stream_targets(self, t: int, sub: int = 0) -> None:
-        time_ms = int(round((t + sub / self.subs) * self.sc.dynamics.slot_s * 1000))
-        for j in range(self.w.n_uav):
-            uav = j + 1
-            self.send(uav, mm.encode_accel_target(self.links[uav].mav, self.sysid(uav), time_ms,
-                                                  float(self.targets[j, 0]),
-                                                  float(self.targets[j, 1])))
-
     def substeps(self, t: int) -> None:
         """Lockstep: the rest of slot t in sim time, one tick and one setpoint per sub-slot, so
         that setpoints stream at command_rate_hz in sim time as a real autopilot needs."""
+        dt = self.sc.dynamics.slot_s
         for sub in range(1, self.subs):
-            self.ctx.bus.put(self.ctx.keys.clock(), protocol.Tick(t, sub).encode())
-            self.stream_targets(t, sub)
+            self.tick(t, sub)
+            self.sim_s = self.prelude_s + (t + sub / self.subs) * dt
+            self.stream(time_ms=int(round((t + sub / self.subs) * dt * 1000)))
 
-    def hold_until(self, t_next: float, t: int) -> None:
-        """Real time: stream the targets at command_rate_hz until the next slot starts."""
-        period = 1.0 / self.sc.sil.command_rate_hz
-        nxt = time.monotonic() + period
-        while True:
-            now = time.monotonic()
-            if now >= t_next:
-                return
-            wait = min(nxt, t_next) - now
+    def wait_until(self, t_next: float) -> None:
+        """Real time: handle messages and housekeeping until the next slot starts."""
+        while (left := t_next - time.monotonic()) > 0:
+            self.housekeeping()
             try:
-                self.dispatch(self.q.get(timeout=max(wait, 0.0)))
+                self.dispatch(self.q.get(timeout=min(left, HOUSEKEEPING_PERIOD_S)))
             except queue.Empty:
                 pass
-            if time.monotonic() >= nxt and time.monotonic() < t_next:
-                self.stream_targets(t)
-                nxt += period
-
-    def frame_errors(self) -> dict[str, int]:
-        """Parse errors summed over every vehicle link."""
-        out: dict[str, int] = {}
-        for link in self.links.values():
-            for name, n in link.counters.items():
-                out[name] = out.get(name, 0) + n
-        return out
 
     # ---- the run --------------------------------------------------------------------------
-    def run(self, slots: int, realtime: bool) -> dict:
-        self.start_vehicles()
+    def run(self, slots: int) -> dict:
+        self.prelude_s = 0.0
+        try:
+            self.connect()
+            self.fly()
+        except FleetError as err:
+            raise ProcessError(str(err)) from None
+        self.in_mission = True
         rows = []
         t0 = time.monotonic()
+        self.flight_s = t0 - self.t0 if self.realtime else self.prelude_s
         dt = self.sc.dynamics.slot_s
-        for t in range(slots):
-            if realtime:
-                time.sleep(max(0.0, t0 + t * dt - time.monotonic()))
-            rows.append(self.run_slot(t, realtime, t0))
-            if not realtime:
-                self.substeps(t)
-            else:
-                # missed: the commands of slot t left after the slot was over
-                if time.monotonic() > t0 + (t + 1) * dt:
-                    self.tally.deadline_misses += 1
-                self.hold_until(t0 + (t + 1) * dt, t)
+        try:
+            for t in range(slots):
+                if self.realtime:
+                    self.wait_until(t0 + t * dt)
+                else:
+                    self.sim_s = self.prelude_s + t * dt
+                    self.step_fleet()
+                rows.append(self.run_slot(t, t0))
+                if not self.realtime:
+                    self.substeps(t)
+                elif time.monotonic() > t0 + (t + 1) * dt:
+                    self.tally.deadline_misses += 1      # u of slot t left after the slot ended
+        finally:
+            self._stop.set()
         self.loop_s = time.monotonic() - t0
-        self.ctx.bus.put(self.ctx.keys.clock(), protocol.Tick(slots, final=True).encode())
+        self.fleet.close_mission(self.now())
+        self.tick(slots, final=True)
+        self.end_mission()
         self.pump(self.sc.sil.lockstep_timeout_s, "the evaluator's summary",
                   lambda: self.eval_summary is not None)
         try:
             self.pump(5.0, "", lambda: len(self.vehicle_stats) == self.w.n_uav)
         except ProcessError:
-            pass                                         # an external autopilot may not report
-        return self.finish(slots, rows, realtime)
+            pass                                         # an external autopilot does not report
+        return self.finish(slots, rows)
 
-    def finish(self, slots: int, rows: list[dict], realtime: bool) -> dict:
+    def end_mission(self) -> None:
+        """Leave every vehicle hovering in its flavour's hold mode (LOITER / AUTO.LOITER)."""
+        for j, view in self.fleet.views.items():
+            if view.flavour is not None and view.sysid is not None:
+                self.send(j, set_mode(view, view.flavour.hold_mode))
+
+    def finish(self, slots: int, rows: list[dict]) -> dict:
         ev, ty = self.eval_summary, self.tally
         totals = Totals(slots=slots, slot_s=self.sc.dynamics.slot_s, schedules=ty.schedules,
                         successes=ty.successes, symbols=ty.symbols, failures_per_ue=ty.failures,
@@ -331,15 +450,19 @@ class ControlCentre:
         m = Metrics.from_totals(totals, scheme=self.sc.scheme.name, seed=self.ctx.seed,
                                 scenario=self.sc.name).data
         cms = np.array(ty.compute_ms)
-        m["sil"] = {"mode": "realtime" if realtime else "lockstep",
+        m["sil"] = {"mode": "realtime" if self.realtime else "lockstep",
                     "cc_compute_ms_median": float(np.median(cms)) if cms.size else None,
                     "cc_compute_ms_p99": float(np.percentile(cms, 99)) if cms.size else None,
                     "deadline_misses": ty.deadline_misses,
                     "slot_loop_s": self.loop_s,
+                    "flight_phase_s": round(self.flight_s, 3),
+                    "fleet": self.fleet.summary(),
                     "link": self.link_counts,
+                    "gcs": dict(self.gcs.counts) if self.gcs is not None else None,
                     "vehicles": {str(j): {k: v for k, v in c.items() if v}
                                  for j, c in sorted(self.vehicle_stats.items())},
-                    "rejected": {**ty.rejected, **{f"frame_{k}": v for k, v in self.frame_errors().items() if v},
+                    "rejected": {**ty.rejected,
+                                 **{f"frame_{k}": v for k, v in self.links.parse_errors().items() if v},
                                  **{f"report_{k}": v for k, v in self.assembler.rejected.items() if v}}}
         traces = alloc_traces(slots, self.w)
         for i, r in enumerate(rows):
@@ -352,7 +475,13 @@ class ControlCentre:
         np.savez_compressed(self.out / "traces.npz", **traces)
         tmp = self.out / "metrics.json.tmp"
         tmp.write_text(json.dumps(m, indent=2) + "\n")
-        tmp.replace(self.out / "metrics.json")
+        os.replace(tmp, self.out / "metrics.json")
         self.tlog.close()
         self.records.close()
         return m
+
+
+def _gcs_heartbeat(mav: mm.Mav) -> bytes:
+    """The CC's HEARTBEAT: a ground station (MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID)."""
+    return mm.pack(mav, mav.heartbeat_encode(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID,
+                                             0, 0, mavlink2.MAV_STATE_ACTIVE))

@@ -48,7 +48,7 @@ def serve(args):
                 if tick.final:
                     bus.put(k.link_stats(), protocol.encode_counters(model.counts))
                     return ctx
-                if tick.sub == 0:
+                if tick.sub == 0 and tick.slot >= 0:
                     gains = model.start_slot(tick.slot)
                     bus.put(k.link_csi(), protocol.Csi(model.slot, gains).encode())
             elif key == k.link_alloc():

@@ -31,6 +31,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
         "--listen", action="append", metavar="ENDPOINT",
         help=f"Zenoh endpoint to listen on; repeat or comma-separate for several (default {DEFAULT_LISTEN})",
     )
+    parser.add_argument("--config", default=None, metavar="FILE",
+                        help="Zenoh JSON5 configuration underneath (users dictionary, access control, lease)")
     return parser.parse_args(argv)
 
 
@@ -52,8 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         try:
-            session = zenoh.open(router_config(listen))
-        except (zenoh.ZError, ValueError) as exc:
+            session = zenoh.open(router_config(listen, args.config))
+        except (zenoh.ZError, ValueError, ConnectionError) as exc:
             print(f"zenoh router: cannot listen on {', '.join(listen)}: {zenoh_reason(exc)}", file=sys.stderr, flush=True)
             return 1
         try:

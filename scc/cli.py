@@ -46,6 +46,11 @@ def print_summary(m: dict) -> None:
     print(f"  service failure {m['service_failure_rate']:.3e} of UE-slots")
     print(f"  max E[MSE]      {m['max_expected_mse']:.2f} m^2;  max ILS error "
           f"{m['max_position_error']:.2f} m;  cap hits {m['blocklength_cap_hits']}")
+    fleet = m.get("sil", {}).get("fleet")
+    if fleet is not None:
+        print(f"  fleet           {fleet['failsafes']} failsafes, {fleet['takeovers']} taken over, "
+              f"{fleet['reengagements']} re-engaged, {fleet['vehicles_lost']} lost, "
+              f"{fleet['out_of_control_s']:.1f} s out of control")
 
 
 def _load(args) -> Scenario:
@@ -77,10 +82,13 @@ def cmd_sil(args) -> int:
     sc = _load(args)
     try:
         m = run_sil(args.config, sc, slots=args.slots, seed=args.seed, realtime=args.realtime,
-                    out=args.out, overrides=args.set)
+                    out=args.out, overrides=args.set, gcs=args.gcs, insecure=args.insecure,
+                    allow_lost=args.allow_lost)
     except SilError as err:
+        if err.metrics is not None:
+            print(json.dumps(err.metrics)) if args.json else print_summary(err.metrics)
         print(str(err), file=sys.stderr)
-        return 1
+        return err.exit_code
     if args.json:
         print(json.dumps(m))
     else:
@@ -114,6 +122,12 @@ def parser() -> argparse.ArgumentParser:
     sil = sub.add_parser("sil", help="run a scenario through the SIL processes")
     _common(sil)
     sil.add_argument("--realtime", action="store_true", help="wall-clock slots instead of lockstep")
+    sil.add_argument("--gcs", default=None, metavar="URL",
+                     help="forward the fleet's telemetry to a ground station, e.g. udpout:127.0.0.1:14550")
+    sil.add_argument("--insecure", action="store_true",
+                     help="no MAVLink signing and no Zenoh authentication / access control")
+    sil.add_argument("--allow-lost", action="store_true",
+                     help="exit 0 even if a vehicle was lost (default: exit 3)")
     sil.set_defaults(func=cmd_sil)
     rep = sub.add_parser("reproduce", help="rebuild the figures and tables of Sec. V")
     rep.add_argument("--out", default="reproduction", metavar="DIR")

@@ -158,13 +158,23 @@ class Vehicle(_Strict):
 
 class Sil(_Strict):
     key_prefix: str = "scc"
-    router_listen: str = "tcp/127.0.0.1:7447"
+    router_listen: str | None = Field(
+        None, description="where the local router listens, e.g. tcp/127.0.0.1:7447 (default: a "
+                          "free loopback port per run); docker-compose listens on its own network")
+    signing_key_file: str | None = Field(
+        None, description="MAVLink signing passphrases per UAV_A (default: fresh ones per run)")
     autopilot: Literal["ardupilot", "px4"] = Field(
         "ardupilot", description="flavour of the simulated vehicles' autopilot")
     command_rate_hz: float = Field(10.0, ge=2.0, description="acceleration targets streamed at this rate")
     report_deadline_fraction: float = Field(0.5, gt=0, lt=1, description="of a slot, real-time mode")
     lockstep_timeout_s: float = Field(20.0, gt=0)
     failsafe_timeout_s: float = Field(3.0, gt=0)
+    arrival_tolerance_m: float = Field(
+        1.0, gt=0, description="flight phase: a vehicle is at its hovering point within this")
+    flight_timeout_s: float = Field(
+        300.0, gt=0, description="flight phase: every vehicle ready within this (sim time in lockstep)")
+    vehicle_lost_s: float = Field(
+        10.0, gt=0, description="a vehicle silent or out of the CC's control this long is lost")
     failsafe_action: Literal["hold", "brake"] = "brake"
     vehicles_per_process: int = Field(1, ge=1)
     vehicles: list[Vehicle] = Field(default_factory=list)

@@ -23,6 +23,7 @@ from pymavlink import mavutil
 
 from scc.sil import protocol
 from scc.sil.process import ProcessError, parser, run_main, setup
+from scc.sil.signing import KeyFileError, KeyRing
 from scc.sil.transport import Sample
 
 from .payload import RangingPayload
@@ -88,6 +89,14 @@ def serve(args):
     bus.subscribe_queue(k.clock_air(), q)
     vehicles = {j: SimVehicle(ctx.world, j, ctx.seed) for j in ids}
     payloads = {j: RangingPayload(ctx.world, j, ctx.seed, vehicles[j].sysid) for j in ids}
+    if args.key_file:                              # MAVLink 2 signing with each vehicle's key
+        try:
+            ring = KeyRing.read(args.key_file, ids)
+        except KeyFileError as err:
+            raise ProcessError(str(err)) from None
+        for j in ids:
+            vehicles[j].sign_with(ring.key(j))
+            payloads[j].sign_with(ring.key(j))
     links = {j: (UdpLink(args.mavlink, j, vehicles[j].sysid, q) if args.mavlink
                  else ZenohLink(ctx, j, q)) for j in ids}
     if args.mavlink:                               # the payload still hears the CC on the radio

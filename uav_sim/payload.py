@@ -25,6 +25,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc import streams
 from scc.sil import mavlink_map as mm
+from scc.sil.signing import secure
 from scc.slot import vehicle_sense
 from scc.world import World
 
@@ -45,6 +46,11 @@ class RangingPayload:
         self.kin = np.zeros(4)
         self.requested: set[int] = set()           # slot_ms of requests not served yet
         self.counts: Counter = Counter({r: 0 for r in REQUEST_REASONS})
+
+    def sign_with(self, key: bytes) -> None:
+        """MAVLink 2 signing: sign the reports and ACKs, accept only signed requests."""
+        secure(self.mav, key)
+        secure(self.parser.mav, key)
 
     @property
     def slot_ms_now(self) -> int:

@@ -7,6 +7,7 @@ import numpy as np
 from scc import streams
 from scc.dynamics import step_truth
 from scc.sil import mavlink_map as mm
+from scc.sil.signing import secure
 from scc.world import World
 
 from .autopilot import Autopilot, AutopilotConfig, Command
@@ -28,6 +29,13 @@ class SimVehicle:
         self.x = np.zeros(6)                     # at rest at the HP
         self.slot = -1
         self.applied: list[Command] = []
+
+    def sign_with(self, key: bytes) -> None:
+        """MAVLink 2 signing on the autopilot's link (packers and parser)."""
+        ap = self.autopilot
+        secure(ap._mav, key)
+        secure(self.telemetry_mav, key, link_id=1)
+        secure(ap._parser.mav, key)
 
     @property
     def slot_s(self) -> float:

@@ -1,22 +1,41 @@
-"""`scc sil`: start the embedded Zenoh router, the link emulator, one vehicle process per
-UAV_A, the evaluator and the CC as separate OS processes; wait for the run; stop everything."""
+"""`scc sil`: start the embedded Zenoh router, the link emulator, the bridges of real endpoints,
+one vehicle process per UAV_A (or group), the evaluator and the CC as separate OS processes;
+wait for the run; stop everything.
+
+Security is on by default: the launcher writes the run's secrets (``<out>/secrets``, mode 0700:
+MAVLink signing keys, Zenoh credentials and the router's access control, see
+:mod:`scc.sil.secrets`) and every process gets its own. ``insecure=True`` (``--insecure``)
+runs without signing and without Zenoh authentication.
+"""
 from __future__ import annotations
 
 import json
 import socket
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
 from ..config import Scenario, scenario_to_dict
 from ..world import World
+from . import access, secrets as run_secrets
 from .graph import CC, process_graph, with_executable
+from .keys import Keys
 from .process import warm_up
+from .signing import KeyFileError
 from .supervisor import ChildDied, Supervisor, SupervisorError
+from .transport import ZenohEndpoint
+
+EXIT_VEHICLE_LOST = 3
 
 
 class SilError(RuntimeError):
-    pass
+    """The run failed; the message says why in one line. ``metrics`` holds what was measured
+    when the run completed but is not a success (vehicles lost)."""
+
+    def __init__(self, message: str, exit_code: int = 1, metrics: dict | None = None) -> None:
+        super().__init__(message)
+        self.exit_code, self.metrics = exit_code, metrics
 
 
 def free_port() -> int:
@@ -32,25 +51,59 @@ def write_pids(path: Path, sup: Supervisor) -> None:
     tmp.replace(path)
 
 
+@dataclass(frozen=True)
+class RunOptions:
+    """How ``scc sil`` runs, beyond the scenario."""
+
+    slots: int | None = None
+    seed: int | None = None
+    realtime: bool = False
+    out: str | None = None
+    timeout_s: float | None = None
+    router: str | None = None
+    gcs: str | None = None
+    insecure: bool = False
+    allow_lost: bool = False
+
+
+def router_locator(sc: Scenario, router: str | None) -> str:
+    """Where the router listens: the caller's choice, ``sil.router_listen``, or a free port."""
+    return router or sc.sil.router_listen or f"tcp/127.0.0.1:{free_port()}"
+
+
 def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int | None = None,
             realtime: bool = False, out: str | None = None, overrides: list[str] | None = None,
-            timeout_s: float | None = None, router: str | None = None) -> dict:
+            timeout_s: float | None = None, router: str | None = None, **options) -> dict:
     """Run the SIL and return the CC's metrics (the same keys as `scc sim`)."""
-    out_dir = Path(out or f"runs/sil-{sc.name}")
+    opts = RunOptions(slots, seed, realtime, out, timeout_s, router, **options)
+    out_dir = Path(opts.out or f"runs/sil-{sc.name}")
     out_dir.mkdir(parents=True, exist_ok=True)
     for stale in ("metrics.json", "cc.tlog"):
         (out_dir / stale).unlink(missing_ok=True)
     resolved = out_dir / "config.yaml"                 # every process reads the same config
     resolved.write_text(yaml.safe_dump(scenario_to_dict(sc), sort_keys=False))
-    router = router or f"tcp/127.0.0.1:{free_port()}"
+    locator = router_locator(sc, opts.router)
     endpoints = [(v.uav, v.mavlink) for v in sc.sil.vehicles if v.mavlink]  # not ours to start
     external = {uav for uav, _ in endpoints}
     uav_ids = [j for j in range(1, sc.n_uav + 1) if j not in external]
-    services = with_executable(process_graph(
-        str(resolved), uav_ids, sc.seed if seed is None else seed, router, str(out_dir),
-        realtime, slots, vehicles_per_process=sc.sil.vehicles_per_process, endpoints=endpoints))
-    n = slots or sc.slots
-    budget = timeout_s or (120 + n * (sc.dynamics.slot_s * 1.5 if realtime else 2.0))
+    services = process_graph(
+        str(resolved), uav_ids, sc.seed if opts.seed is None else opts.seed, locator, str(out_dir),
+        opts.realtime, opts.slots, vehicles_per_process=sc.sil.vehicles_per_process,
+        endpoints=endpoints)
+    services = [_with_cc_options(s, opts) for s in services]
+    secrets = None
+    if not opts.insecure:
+        try:
+            secrets = run_secrets.write(
+                out_dir / "secrets", services, Keys(sc.sil.key_prefix), list(range(1, sc.n_uav + 1)),
+                (locator,), access.lease_ms(sc.sil.lockstep_timeout_s),
+                key_file=Path(sc.sil.signing_key_file) if sc.sil.signing_key_file else None)
+        except KeyFileError as err:
+            raise SilError(f"sil: sil.signing_key_file: {err}", exit_code=2) from None
+    services = with_executable(run_secrets.with_secrets(services, secrets))
+    n = opts.slots or sc.slots
+    budget = opts.timeout_s or (120 + sc.sil.flight_timeout_s
+                                + n * (sc.dynamics.slot_s * 1.5 if opts.realtime else 2.0))
     warm_up(World.build(sc))          # compile once here: the children then load the cache
     sup = Supervisor()
     try:
@@ -63,8 +116,28 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
         raise SilError(f"sil: {err}") from None
     finally:
         sup.stop()
+    metrics_path = out_dir / "metrics.json"
+    if rc == EXIT_VEHICLE_LOST and metrics_path.exists():
+        m = json.loads(metrics_path.read_text())
+        raise SilError(f"sil: {m['sil']['fleet']['vehicles_lost']} vehicle(s) lost during the run "
+                       f"(see {metrics_path}: sil.fleet)", EXIT_VEHICLE_LOST, m)
     if rc != 0:
         log = out_dir / "logs" / f"{CC}.log"
         last = log.read_text().strip().splitlines()[-1:] if log.exists() else []
         raise SilError(f"sil: the control centre exited with code {rc}: {' '.join(last)}")
-    return json.loads((out_dir / "metrics.json").read_text())
+    return json.loads(metrics_path.read_text())
+
+
+def _with_cc_options(service, opts: RunOptions):
+    """The CC's command line with the run's --gcs / --allow-lost."""
+    if service.name != CC:
+        return service
+    extra = (("--gcs", opts.gcs) if opts.gcs else ()) + (("--allow-lost",) if opts.allow_lost else ())
+    from dataclasses import replace
+    return replace(service, argv=(*service.argv, *extra))
+
+
+def operator_endpoint(out_dir: Path, locator: str) -> ZenohEndpoint:
+    """How an operator (fault injection, monitoring) joins a secured run's router."""
+    cfg = out_dir / "secrets" / f"zenoh-{access.OPERATOR}.json5"
+    return ZenohEndpoint(connect=(locator,), config_file=str(cfg) if cfg.exists() else None)

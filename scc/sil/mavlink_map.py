@@ -754,18 +754,29 @@ class FrameParser:
         """A fresh robust parser (its own ids are irrelevant for parsing)."""
         return make_mav(CC_SYSTEM_ID, 0)
 
+    @property
+    def mav(self) -> Mav:
+        """The pymavlink object that parses (its ``signing`` state checks signatures)."""
+        return self._mav
+
+    def _reset(self) -> None:
+        """Drop a partial frame, keeping the parser object (and its signing state)."""
+        self._mav.buf = bytearray()
+        self._mav.buf_index = 0
+        self._mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+
     def feed(self, data: bytes) -> list[Message]:
         """Parse ``data``; return the good messages in order, count the rest."""
         try:
             messages = self._mav.parse_buffer(bytes(data)) or []
         except Exception:  # hostile input must never take the process down
             self.counters["bad_frame"] += 1
-            self._mav = self._new_parser()
+            self._reset()
             return []
         good = [m for m in messages if self._is_good(m)]
         if self._datagram and self._mav.buf_len() > 0:
             self.counters["bad_frame"] += 1
-            self._mav = self._new_parser()
+            self._reset()
         self.received += len(good)
         return good
 

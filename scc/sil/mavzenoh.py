@@ -13,8 +13,9 @@ Receiving. A link either subscribes to its receive key itself (``rx_key``) or is
 owner (:meth:`MavZenoh.push`), which lets a process with hundreds of links take every sample
 from one queue in arrival order and hand each to its link. :meth:`MavZenoh.messages` parses
 one datagram (a Zenoh sample holds whole frames) into good messages and counts the rest in
-``counters`` by reason (``bad_crc``, ``bad_signature``, ``unknown_id``, ``bad_frame``); it
-never raises on garbage.
+``counters`` by reason (``bad_crc``, ``unsigned``, ``bad_signature``, ``replayed``,
+``unknown_id``, ``bad_frame``; the signing ones only on a link set up with
+:func:`scc.sil.signing.secure`); it never raises on garbage.
 """
 from __future__ import annotations
 
@@ -24,15 +25,17 @@ import time
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from .signing import is_signed
 from .transport import Bus
 
-PARSE_ERRORS = ("bad_crc", "bad_signature", "unknown_id", "bad_frame")
-_REASONS = (("invalid MAVLink CRC", "bad_crc"), ("Invalid signature", "bad_signature"))
+PARSE_ERRORS = ("bad_crc", "unsigned", "bad_signature", "replayed", "unknown_id", "bad_frame")
+_REASONS = (("invalid MAVLink CRC", "bad_crc"), ("Invalid signature", "signature"))
 _HEADER_V1 = mavlink2.HEADER_LEN_V1 + 2
 
 
 def classify(msg: mavlink2.MAVLink_message) -> str | None:
-    """The parse error ``msg`` stands for (a PARSE_ERRORS name), None for a good message."""
+    """The parse error ``msg`` stands for, None for a good message: ``bad_crc``,
+    ``signature`` (refused by signing), ``unknown_id`` or ``bad_frame``."""
     if isinstance(msg, mavlink2.MAVLink_unknown):
         return "unknown_id"
     if isinstance(msg, mavlink2.MAVLink_bad_data):
@@ -66,7 +69,7 @@ class MavZenoh(mavutil.mavfile):
         self.mav.robust_parsing = True
         self.WIRE_PROTOCOL_VERSION = "2.0"
         self.first_byte = False
-        self.counters: dict[str, int] = {name: 0 for name in PARSE_ERRORS}
+        self._counts: dict[str, int] = {name: 0 for name in PARSE_ERRORS}
         if rx_key is not None:
             bus.subscribe(rx_key, lambda _key, payload: self.push(payload))
 
@@ -107,19 +110,32 @@ class MavZenoh(mavutil.mavfile):
             parsed = self.mav.parse_buffer(bytes(data)) or []
         except Exception:  # noqa: BLE001 - hostile input must never take the process down
             parsed = []
-            self.counters["bad_frame"] += 1
+            self._counts["bad_frame"] += 1
         if self.mav.buf_len() > 0:
-            self.counters["bad_frame"] += 1
+            self._counts["bad_frame"] += 1
             self._reset_parser()
         good = []
         for msg in parsed:
             reason = classify(msg)
+            if reason == "signature":
+                if not is_signed(msg.get_msgbuf()):
+                    self._counts["unsigned"] += 1      # signed ones: counted by the check
+                continue
             if reason is not None:
-                self.counters[reason] += 1
+                self._counts[reason] += 1
                 continue
             self.post_message(msg)
             good.append(msg)
         return good
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """Frames rejected on this link, by reason (every PARSE_ERRORS name present)."""
+        out = dict(self._counts)
+        for name, n in getattr(self.mav, "signing_rejects", {}).items():
+            if name != "unsigned":
+                out[name] += n
+        return out
 
     def drain(self) -> list[mavlink2.MAVLink_message]:
         """Parse every datagram received so far (see :meth:`messages`)."""

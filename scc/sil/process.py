@@ -45,6 +45,10 @@ def parser(prog: str, *, uav: bool = False, out: bool = False, slots: bool = Fal
     ap.add_argument("--config", required=True, help="scenario YAML")
     ap.add_argument("--connect", default=None if uav else "tcp/127.0.0.1:7447",
                     help="Zenoh router locator" + (" (none: a standalone vehicle)" if uav else ""))
+    ap.add_argument("--zenoh-config", default=None, metavar="FILE",
+                    help="Zenoh JSON5 configuration (credentials, lease) written by the launcher")
+    ap.add_argument("--key-file", default=None, metavar="FILE",
+                    help="MAVLink signing key file (none: unsigned links)")
     ap.add_argument("--seed", type=int, default=None, help="run seed (default: scenario)")
     ap.add_argument("--realtime", action="store_true", help="wall-clock slots")
     if uav:
@@ -95,7 +99,7 @@ def setup(name: str, args: argparse.Namespace) -> Context:
     world = World.build(sc)
     warm_up(world)
     keys = Keys(sc.sil.key_prefix)
-    bus = Bus.connect(ZenohEndpoint(connect=(args.connect,)))
+    bus = Bus.connect(ZenohEndpoint(connect=(args.connect,), config_file=args.zenoh_config))
     seed = sc.seed if args.seed is None else args.seed
     return Context(name, args, sc, world, keys, bus, seed)
 
@@ -113,7 +117,7 @@ def run_main(name: str, body) -> int:
         return 2
     except (ProcessError, ConnectionError) as err:
         print(f"{name}: error: {err}", file=sys.stderr)
-        return 1
+        return getattr(err, "exit_code", 1)
     except KeyboardInterrupt:
         return 130
 

@@ -92,7 +92,9 @@ def _dumps(obj: Any) -> bytes:
 
 @dataclass(frozen=True)
 class Tick:
-    """A SIL clock tick: sim time ``slot * dt + sub * dt / subs``; ``final`` ends the run."""
+    """A SIL clock tick: sim time ``slot * dt + sub * dt / subs`` into the mission; ``final``
+    ends the run. Slot -1 is the flight phase before the mission (lockstep only): its ticks
+    count ``sub`` up from 0, one per ``dt / subs`` of sim time."""
 
     slot: int
     sub: int = 0
@@ -107,7 +109,7 @@ class Tick:
         final = obj["final"]
         if not isinstance(final, bool):
             raise ProtocolError(f"{where}: final must be true or false, got {final!r}")
-        return cls(_int(obj["slot"], where, "slot"), _int(obj.get("sub", 0), where, "sub", 0, 10_000),
+        return cls(_int(obj["slot"], where, "slot", -1), _int(obj.get("sub", 0), where, "sub", 0, 10**9),
                    final)
 
 

@@ -68,10 +68,12 @@ class ZenohEndpoint:
     Attributes:
         connect: Zenoh locators to connect to, e.g. ``("tcp/127.0.0.1:7447",)``.
         mode: Zenoh session mode, ``"client"`` for every SIL process.
+        config_file: a Zenoh JSON5 configuration underneath (credentials, lease, TLS).
     """
 
     connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     mode: str = "client"
+    config_file: str | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.connect, str):
@@ -85,10 +87,10 @@ class ZenohEndpoint:
             raise ValueError(f"mode must be 'client' or 'peer', got {self.mode!r}")
 
     @classmethod
-    def parse(cls, text: str, mode: str = "client") -> ZenohEndpoint:
+    def parse(cls, text: str, mode: str = "client", config_file: str | None = None) -> ZenohEndpoint:
         """Build an endpoint from a ``--connect`` argument (comma-separated locators)."""
         locs = tuple(part.strip() for part in text.split(",") if part.strip())
-        return cls(connect=locs, mode=mode)
+        return cls(connect=locs, mode=mode, config_file=config_file)
 
     def describe(self) -> str:
         """The locators as one comma-separated string (for messages)."""
@@ -100,9 +102,16 @@ def zenoh_reason(exc: BaseException) -> str:
     return re.sub(r"\s*at \S+\.rs:\d+\.?", "", str(exc)).strip() or type(exc).__name__
 
 
-def _base_config(mode: str) -> zenoh.Config:
-    """A config in ``mode`` with every form of discovery switched off."""
-    cfg = zenoh.Config()
+def _base_config(mode: str, config_file: str | None = None) -> zenoh.Config:
+    """A config in ``mode`` with every form of discovery switched off, on top of
+    ``config_file`` (a Zenoh JSON5 configuration: credentials, ACL, lease, TLS ...) if given."""
+    if config_file is None:
+        cfg = zenoh.Config()
+    else:
+        try:
+            cfg = zenoh.Config.from_file(str(config_file))
+        except (zenoh.ZError, OSError, ValueError) as exc:
+            raise ConnectionError(f"Zenoh config {config_file}: {zenoh_reason(exc)}") from None
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("scouting/gossip/enabled", "false")
@@ -115,18 +124,19 @@ def client_config(endpoint: ZenohEndpoint, timeout_s: float = DEFAULT_CONNECT_TI
     ``timeout_s`` bounds how long opening retries to reach a router that is not
     listening yet (0 tries exactly once).
     """
-    cfg = _base_config(endpoint.mode)
+    cfg = _base_config(endpoint.mode, endpoint.config_file)
     cfg.insert_json5("connect/endpoints", json.dumps(list(endpoint.connect)))
     cfg.insert_json5("connect/timeout_ms", str(max(0, int(timeout_s * 1000))))
     cfg.insert_json5("listen/endpoints", "[]")
     return cfg
 
 
-def router_config(listen: tuple[str, ...]) -> zenoh.Config:
-    """The Zenoh configuration of the embedded router listening on ``listen``."""
+def router_config(listen: tuple[str, ...], config_file: str | None = None) -> zenoh.Config:
+    """The Zenoh configuration of the embedded router listening on ``listen`` (on top of
+    ``config_file``: users, access control, lease)."""
     if not listen:
         raise ValueError("a router needs at least one listen endpoint")
-    cfg = _base_config("router")
+    cfg = _base_config("router", config_file)
     cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
     cfg.insert_json5("connect/endpoints", "[]")
     return cfg
@@ -142,7 +152,10 @@ def open_session(endpoint: ZenohEndpoint = ZenohEndpoint(),
     try:
         return zenoh.open(client_config(endpoint, timeout_s))
     except zenoh.ZError as exc:
-        raise ConnectionError(f"no Zenoh router at {endpoint.describe()}: {zenoh_reason(exc)}") from exc
+        why = zenoh_reason(exc)
+        if endpoint.config_file is not None:
+            why += " (a router refuses wrong or missing credentials like this)"
+        raise ConnectionError(f"no Zenoh router at {endpoint.describe()}: {why}") from exc
 
 
 class Bus:
@@ -181,6 +194,13 @@ class Bus:
     def closed(self) -> bool:
         """Whether :meth:`close` has been called."""
         return self._closed
+
+    def connected(self) -> bool:
+        """Is the session still attached to a router (its lease not expired)?"""
+        try:
+            return not self._closed and bool(self._session.info.routers_zid())
+        except zenoh.ZError:
+            return False
 
     def _check_open(self) -> None:
         if self._closed:

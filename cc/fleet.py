@@ -1,0 +1,329 @@
+"""The vehicles as the CC sees them over standard MAVLink, and how it brings them into the mission.
+
+For each UAV_A (one per link, whatever its system id) the CC follows the autopilot's HEARTBEAT
+(flavour from its ``autopilot`` field, flight mode, armed state, system status) and its
+GLOBAL_POSITION_INT, and drives it with standard commands only, the way a ground station
+drives ArduCopter or PX4:
+
+Flight phase, before slot 0 (:class:`FlightPlan`)
+    ArduCopter (https://ardupilot.org/dev/docs/copter-commands-in-guided-mode.html): GUIDED,
+    arm, MAV_CMD_NAV_TAKEOFF to the scenario altitude, then position targets
+    (SET_POSITION_TARGET_GLOBAL_INT) to the hovering point. PX4
+    (https://docs.px4.io/main/en/flight_modes/offboard.html): arm, MAV_CMD_NAV_TAKEOFF, then
+    position targets streamed *before* switching to OFFBOARD, as PX4 requires. The vehicle is
+    ready when it hovers within ``sil.arrival_tolerance_m`` of its hovering point. This is the
+    only time the CC reads an autopilot's own position: the slot loop's state comes from the
+    ranging reports alone (eq. 4-9).
+
+Mission watch (:meth:`Fleet.watch`)
+    A vehicle that leaves the CC's mode (a failsafe, a pilot or another ground station) is
+    re-engaged: the mode is set again (setpoints keep streaming, so PX4 accepts OFFBOARD), and
+    a vehicle found disarmed flies the flight phase again. A vehicle that is not back in
+    control, or silent, for ``sil.vehicle_lost_s`` is reported lost. Failsafes,
+    re-engagements, losses and the time out of control are counted per vehicle.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from scc.sil import flavours
+from scc.sil import mavlink_map as mm
+from scc.sil.geodesy import Origin
+
+from .links import FrameBuilder
+
+RETRY_S = 1.0
+"""How often an unanswered command of the flight phase or of a re-engagement is sent again."""
+
+ALTITUDE_TOLERANCE_M = 1.0
+SPEED_TOLERANCE_MPS = 0.5
+PX4_STREAM_BEFORE_OFFBOARD_S = 1.0
+"""PX4 refuses OFFBOARD unless setpoints arrive at > 2 Hz; the CC streams this long first."""
+
+#: SET_POSITION_TARGET_GLOBAL_INT type_mask: position only (velocity, acceleration, yaw ignored).
+POSITION_ONLY_TYPE_MASK = (
+    mavlink2.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink2.POSITION_TARGET_TYPEMASK_VY_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_VZ_IGNORE | mavlink2.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AY_IGNORE | mavlink2.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_YAW_IGNORE | mavlink2.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+
+_FAILSAFE_STATES = (mavlink2.MAV_STATE_CRITICAL, mavlink2.MAV_STATE_EMERGENCY)
+
+
+class Phase(str, Enum):
+    """Where a vehicle is in the CC's procedure."""
+
+    CONNECTING = "connecting"      # no HEARTBEAT yet
+    MODE = "mode"                  # ArduCopter: asking for GUIDED before arming
+    ARMING = "arming"
+    TAKEOFF = "takeoff"
+    TRANSIT = "transit"            # position targets to the hovering point
+    READY = "ready"                # hovering at its point, in the CC's mode
+    REENGAGING = "reengaging"      # left the CC's mode during the mission
+
+
+class FleetError(RuntimeError):
+    """A vehicle cannot be brought into the mission; the message names it and why."""
+
+
+@dataclass
+class VehicleView:
+    """Everything the CC knows of the vehicle on link ``uav``."""
+
+    uav: int
+    expected_sysid: int | None = None
+    sysid: int | None = None
+    flavour: flavours.Flavour | None = None
+    mode: str = ""
+    armed: bool = False
+    status: int = 0
+    last_heartbeat: float = -math.inf
+    position: mm.Message | None = None        # latest GLOBAL_POSITION_INT
+    phase: Phase = Phase.CONNECTING
+    phase_since: float = 0.0
+    last_try: float = -math.inf
+    acks: dict[int, int] = field(default_factory=dict)   # command -> latest MAV_RESULT
+    refusals: list[str] = field(default_factory=list)     # STATUSTEXTs while being refused
+    # mission bookkeeping
+    failsafes: int = 0
+    takeovers: int = 0
+    reengagements: int = 0
+    losses: int = 0
+    lost: bool = False
+    out_since: float | None = None
+    out_of_control_s: float = 0.0
+
+    @property
+    def in_control(self) -> bool:
+        """Armed and in the flavour's mission mode (GUIDED / OFFBOARD)."""
+        return self.flavour is not None and self.armed and self.mode == self.flavour.mission_mode
+
+    def summary(self) -> dict:
+        return {"sysid": self.sysid, "autopilot": self.flavour.name if self.flavour else None,
+                "mode": self.mode, "armed": self.armed, "phase": self.phase.value,
+                "failsafes": self.failsafes, "takeovers": self.takeovers,
+                "reengagements": self.reengagements, "losses": self.losses,
+                "out_of_control_s": round(self.out_of_control_s, 3)}
+
+
+class FlightPlan:
+    """Where each vehicle must go: its hovering point at the scenario altitude."""
+
+    def __init__(self, origin: Origin, hps, altitude_m: float, tolerance_m: float) -> None:
+        self.origin, self.altitude_m, self.tolerance_m = origin, float(altitude_m), tolerance_m
+        self.hps = [(float(n), float(e)) for n, e in hps]
+        self.targets_e7 = [origin.to_global_e7(n, e) for n, e in self.hps]
+
+    def arrived(self, uav: int, pos: mm.Message | None) -> bool:
+        """Within tolerance of the hovering point, at altitude, and nearly still."""
+        if pos is None:
+            return False
+        north, east = self.origin.to_local_e7(pos.lat, pos.lon)
+        hp_n, hp_e = self.hps[uav - 1]
+        close = math.hypot(north - hp_n, east - hp_e) <= self.tolerance_m
+        height = abs(pos.relative_alt / 1000.0 - self.altitude_m) <= ALTITUDE_TOLERANCE_M
+        still = math.hypot(pos.vx, pos.vy) / 100.0 <= SPEED_TOLERANCE_MPS
+        return close and height and still
+
+    def at_altitude(self, pos: mm.Message | None) -> bool:
+        return pos is not None and pos.relative_alt / 1000.0 >= self.altitude_m - ALTITUDE_TOLERANCE_M
+
+    def position_target(self, uav: int, sysid: int, time_ms: int) -> FrameBuilder:
+        """SET_POSITION_TARGET_GLOBAL_INT to the hovering point at the scenario altitude."""
+        lat, lon = self.targets_e7[uav - 1]
+
+        def build(mav: mm.Mav) -> bytes:
+            return mm.pack(mav, mav.set_position_target_global_int_encode(
+                time_ms & 0xFFFFFFFF, sysid, mm.AUTOPILOT_COMPONENT_ID,
+                mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, POSITION_ONLY_TYPE_MASK,
+                lat, lon, self.altitude_m, 0, 0, 0, 0, 0, 0, 0, 0))
+        return build
+
+    def takeoff(self, view: VehicleView) -> FrameBuilder:
+        """MAV_CMD_NAV_TAKEOFF: ArduCopter takes param7 relative to home, PX4 AMSL."""
+        alt = self.altitude_m
+        if view.flavour is flavours.PX4:
+            alt += self.origin.alt_m
+        return _command(view.sysid, mavlink2.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan,
+                        math.nan, alt)
+
+
+def _command(sysid: int, command: int, *params: float) -> FrameBuilder:
+    values = list(params) + [0.0] * (7 - len(params))
+    return lambda mav: mm.pack(mav, mav.command_long_encode(
+        sysid, mm.AUTOPILOT_COMPONENT_ID, command, 0, *values))
+
+
+def set_mode(view: VehicleView, name: str) -> FrameBuilder:
+    """MAV_CMD_DO_SET_MODE for mode ``name`` in the vehicle's own encoding."""
+    cmd = view.flavour.command(name)
+    return _command(view.sysid, mavlink2.MAV_CMD_DO_SET_MODE, cmd.base_mode, cmd.main, cmd.sub)
+
+
+def arm(view: VehicleView) -> FrameBuilder:
+    return _command(view.sysid, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+
+
+def request_message(view: VehicleView, msg_id: int) -> FrameBuilder:
+    return _command(view.sysid, mavlink2.MAV_CMD_REQUEST_MESSAGE, msg_id)
+
+
+def message_interval(view: VehicleView, msg_id: int, interval_s: float) -> FrameBuilder:
+    return _command(view.sysid, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_s * 1e6)
+
+
+class Fleet:
+    """Every vehicle's view, the flight phase and the mission watch (transport-free)."""
+
+    def __init__(self, n_uav: int, plan: FlightPlan, lost_s: float,
+                 expected_sysids: dict[int, int] | None = None) -> None:
+        self.plan, self.lost_s = plan, lost_s
+        self.views = {j: VehicleView(j, (expected_sysids or {}).get(j)) for j in range(1, n_uav + 1)}
+
+    # --- what the vehicles say -------------------------------------------------------------
+    def on_message(self, j: int, msg: mm.Message, now: float) -> None:
+        """Take one message from link j's autopilot (the payload's are not for the fleet)."""
+        view = self.views[j]
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            self._on_heartbeat(view, msg, now)
+        elif kind == "GLOBAL_POSITION_INT":
+            view.position = msg
+        elif kind == "COMMAND_ACK":
+            view.acks[msg.command] = msg.result
+
+    def _on_heartbeat(self, view: VehicleView, msg: mm.Message, now: float) -> None:
+        if msg.type == mavlink2.MAV_TYPE_GCS or msg.get_srcComponent() == mm.SENSING_COMPONENT_ID:
+            return
+        flavour = flavours.of_heartbeat(msg)
+        if flavour is None:
+            raise FleetError(f"UAV_A {view.uav}: autopilot {msg.autopilot} (MAV_AUTOPILOT) is "
+                             f"neither ArduPilot ({flavours.ARDUPILOT.autopilot}) nor PX4 "
+                             f"({flavours.PX4.autopilot})")
+        sysid = msg.get_srcSystem()
+        if view.expected_sysid is not None and sysid != view.expected_sysid:
+            raise FleetError(f"UAV_A {view.uav}: HEARTBEAT from system {sysid}, but sil.vehicles "
+                             f"says its system id is {view.expected_sysid}")
+        view.sysid, view.flavour = sysid, flavour
+        view.mode = flavour.name_of(msg.custom_mode, msg.base_mode)
+        view.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+        view.status = msg.system_status
+        view.last_heartbeat = now
+        if view.phase is Phase.CONNECTING:
+            self._enter(view, Phase.ARMING if flavour is flavours.PX4 or view.mode == flavour.mission_mode
+                        else Phase.MODE, now)
+
+    # --- flight phase ----------------------------------------------------------------------
+    @staticmethod
+    def _enter(view: VehicleView, phase: Phase, now: float) -> None:
+        view.phase, view.phase_since, view.last_try = phase, now, -math.inf
+
+    def _due(self, view: VehicleView, now: float) -> bool:
+        if now - view.last_try < RETRY_S:
+            return False
+        view.last_try = now
+        return True
+
+    def fly(self, view: VehicleView, now: float) -> list[FrameBuilder]:
+        """One step of the flight phase of ``view``: the commands to send now."""
+        f, plan = view.flavour, self.plan
+        if view.phase is Phase.MODE:
+            if view.mode == f.mission_mode:
+                self._enter(view, Phase.ARMING, now)
+            elif self._due(view, now):
+                return [set_mode(view, f.mission_mode)]
+        if view.phase is Phase.ARMING:
+            if view.armed:
+                self._enter(view, Phase.TRANSIT if plan.at_altitude(view.position) else Phase.TAKEOFF, now)
+            elif self._due(view, now):
+                return [arm(view)]
+        if view.phase is Phase.TAKEOFF:
+            if plan.at_altitude(view.position):
+                self._enter(view, Phase.TRANSIT, now)
+            elif self._due(view, now) and view.acks.get(mavlink2.MAV_CMD_NAV_TAKEOFF) != 0:
+                return [plan.takeoff(view)]
+        if view.phase is Phase.TRANSIT:
+            if view.mode == f.mission_mode and plan.arrived(view.uav, view.position):
+                self._enter(view, Phase.READY, now)
+                self._back_in_control(view, now)
+            elif self._due(view, now):
+                streamed = now - view.phase_since >= PX4_STREAM_BEFORE_OFFBOARD_S or f is not flavours.PX4
+                if view.mode != f.mission_mode and streamed:
+                    return [set_mode(view, f.mission_mode)]
+        return []
+
+    def step(self, view: VehicleView, now: float, wall: float) -> list[FrameBuilder]:
+        """The commands to send now: the flight phase, or the mission watch once ready."""
+        if view.phase in (Phase.READY, Phase.REENGAGING):
+            return self.watch(view, now, wall)
+        if view.phase is Phase.CONNECTING:
+            return []
+        return self.fly(view, now)
+
+    def streams_position(self, view: VehicleView) -> bool:
+        """Does the vehicle need position targets now (transit, or re-flying the phase)?"""
+        return view.phase is Phase.TRANSIT
+
+    def all_ready(self) -> bool:
+        return all(v.phase is Phase.READY for v in self.views.values())
+
+    def waiting_for(self) -> str:
+        """The vehicles not ready yet and where they are (for a time-out message)."""
+        return ", ".join(f"UAV_A {v.uav} {v.phase.value} (mode {v.mode or '?'}, "
+                         f"{'armed' if v.armed else 'disarmed'})"
+                         for v in self.views.values() if v.phase is not Phase.READY)
+
+    # --- mission watch -----------------------------------------------------------------------
+    def watch(self, view: VehicleView, now: float, wall: float) -> list[FrameBuilder]:
+        """During the mission: notice a vehicle leaving the CC's mode, re-engage it, report it
+        lost. ``now`` is the mission clock (sim time in lockstep), ``wall`` the wall clock."""
+        silent = wall - view.last_heartbeat > self.lost_s
+        if view.phase is Phase.READY and not view.in_control:
+            if view.status in _FAILSAFE_STATES:
+                view.failsafes += 1
+            else:
+                view.takeovers += 1
+            view.out_since = now
+            self._enter(view, Phase.REENGAGING, now)
+        if view.phase is Phase.REENGAGING and view.in_control:
+            self._enter(view, Phase.READY, now)
+            self._back_in_control(view, now)
+        out_too_long = view.out_since is not None and now - view.out_since > self.lost_s
+        if (silent or out_too_long) and not view.lost:
+            view.lost = True
+            view.losses += 1
+        if view.phase is Phase.REENGAGING and not silent:
+            if not view.armed:                      # landed or disarmed: fly the phase again
+                self._enter(view, Phase.MODE if view.flavour is flavours.ARDUPILOT else Phase.ARMING, now)
+                return self.fly(view, now)
+            if self._due(view, now):
+                return [set_mode(view, view.flavour.mission_mode)]
+        return []
+
+    @staticmethod
+    def _back_in_control(view: VehicleView, now: float) -> None:
+        if view.out_since is None:
+            return
+        view.reengagements += 1
+        view.out_of_control_s += now - view.out_since
+        view.out_since, view.lost = None, False
+
+    def close_mission(self, now: float) -> None:
+        """End of the run: count the time still out of control."""
+        for view in self.views.values():
+            if view.out_since is not None:
+                view.out_of_control_s += now - view.out_since
+                view.out_since = None
+
+    def summary(self) -> dict:
+        views = self.views.values()
+        return {"failsafes": sum(v.failsafes for v in views),
+                "takeovers": sum(v.takeovers for v in views),
+                "reengagements": sum(v.reengagements for v in views),
+                "vehicles_lost": sum(1 for v in views if v.losses),
+                "out_of_control_s": round(sum(v.out_of_control_s for v in views), 3),
+                "per_vehicle": {str(v.uav): v.summary() for v in views}}

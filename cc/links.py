@@ -1,0 +1,87 @@
+"""The CC's MAVLink links to its vehicles: one pymavlink connection over Zenoh per UAV_A.
+
+Vehicles are told apart by their link (the UAV_A index j of the keys ``cc/tx/j``,
+``cc/rx/j``), never by their system id: several ArduPilot SITLs all default to system id 1.
+With a key ring every link is signed with its vehicle's key (:mod:`scc.sil.signing`). The CC
+is one MAVLink component (system 255, component 190), so all its links share one
+sequence counter: every frame it sends, to whichever vehicle, takes the next number, and the
+telemetry log it keeps of all links (``cc.tlog``) shows an unbroken sequence for it (a vehicle
+sees only its share of the numbers, so it cannot measure the CC's loss from them).
+"""
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Iterable
+
+from scc.sil import mavlink_map as mm
+from scc.sil.keys import Keys
+from scc.sil.mavzenoh import MavZenoh
+from scc.sil.signing import KeyRing, secure
+from scc.sil.transport import Bus
+
+from .tlog import TlogWriter
+
+FrameBuilder = Callable[[mm.Mav], bytes]
+"""Builds one or several frames with the given packer (e.g. ``lambda mav: mm.encode_arm(...)``)."""
+
+
+class VehicleLinks:
+    """Links to UAV_A ``uavs`` with one shared sequence counter, every frame logged to ``tlog``."""
+
+    def __init__(self, bus: Bus, keys: Keys, uavs: Iterable[int], tlog: TlogWriter,
+                 ring: KeyRing | None = None) -> None:
+        self.tlog = tlog
+        self.links: dict[int, MavZenoh] = {
+            j: MavZenoh(bus, keys.cc_tx(j), source_system=mm.CC_SYSTEM_ID,
+                        source_component=mm.CC_COMPONENT_ID) for j in uavs}
+        if ring is not None:                       # MAVLink 2 signing, one key per vehicle
+            for j, link in self.links.items():
+                secure(link.mav, ring.key(j), link_id=j)
+        self._seq = 0
+        self._lock = threading.Lock()
+
+    def __getitem__(self, j: int) -> MavZenoh:
+        return self.links[j]
+
+    def __contains__(self, j: int) -> bool:
+        return j in self.links
+
+    def __iter__(self):
+        return iter(self.links)
+
+    def send(self, j: int, build: FrameBuilder) -> None:
+        """Build frames with link j's packer at the shared sequence number, send and log them."""
+        link = self.links[j]
+        with self._lock:
+            link.mav.seq = self._seq
+            frames = build(link.mav)
+            self._seq = link.mav.seq
+            link.write(frames)
+            self.tlog.write(_split(frames))
+
+    def receive(self, j: int, data: bytes) -> list[mm.Message]:
+        """Parse one datagram from link j (errors counted on the link), log the good frames."""
+        msgs = self.links[j].messages(data)
+        self.tlog.write([m.get_msgbuf() for m in msgs])
+        return msgs
+
+    def parse_errors(self) -> dict[str, int]:
+        """Parse errors summed over every link, by reason."""
+        out: dict[str, int] = {}
+        for link in self.links.values():
+            for name, n in link.counters.items():
+                out[name] = out.get(name, 0) + n
+        return out
+
+
+_V2_OVERHEAD, _SIGNATURE_LEN, _IFLAG_SIGNED = 12, 13, 0x01
+
+
+def _split(frames: bytes) -> list[bytes]:
+    """Concatenated MAVLink 2 frames (as our encoders build them) -> one bytes per frame."""
+    out, i = [], 0
+    while i + 3 <= len(frames):
+        n = _V2_OVERHEAD + frames[i + 1] + (_SIGNATURE_LEN if frames[i + 2] & _IFLAG_SIGNED else 0)
+        out.append(frames[i:i + n])
+        i += n
+    return out

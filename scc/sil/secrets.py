@@ -1,0 +1,136 @@
+"""A run's secrets: MAVLink signing keys and Zenoh credentials, per process of the graph.
+
+``scc sil`` (and, in docker-compose, the one-shot ``secrets`` service) writes into one
+directory of mode 0700:
+
+* ``mavlink-keys.json``: the run's signing passphrase of every UAV_A (or a copy of
+  ``sil.signing_key_file``), and one ``mavlink-<service>.json`` per process holding only the
+  keys that process needs (the CC all of them, vehicle J its own; the link emulator, the
+  bridges and the evaluator none: they never parse MAVLink or only forward it);
+* ``zenoh-router.json5`` (users dictionary, access control, lease) and one
+  ``zenoh-<service>.json5`` per process with its credentials (:mod:`scc.sil.access`).
+
+:func:`with_secrets` adds ``--zenoh-config`` and ``--key-file`` to each service's command line;
+the file names are the same locally and in the containers, only the directory differs.
+
+``python -m scc.sil.secrets --config CFG --out DIR [--keep]`` writes them for the graph of a
+scenario (docker-compose runs it before any other service; ``--keep`` leaves existing secrets).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from . import access
+from .keys import Keys
+from .signing import KeyFileError, KeyRing
+from .supervisor import Service
+
+ROUTER_SERVICE = "router"
+KEYS_NAME = "mavlink-keys.json"
+
+
+def _signs(name: str) -> bool:
+    """Does this service sign and check MAVLink (the CC and the vehicles' own processes)?"""
+    return name == "cc" or name.startswith(("uav-", "payload-"))
+
+
+def _uavs_of(name: str, all_uavs: Sequence[int]) -> list[int]:
+    return list(all_uavs) if name == "cc" else access.uav_ids_of(name)
+
+
+@dataclass(frozen=True)
+class RunSecrets:
+    """Where the run's secrets are; ``signing`` / ``auth`` say what is on."""
+
+    directory: Path
+    signing: bool
+    auth: bool
+
+    def zenoh(self, user: str) -> Path:
+        return self.directory / f"zenoh-{user}.json5"
+
+    def router(self) -> Path:
+        return self.directory / "zenoh-router.json5"
+
+    def keys(self, service: str) -> Path:
+        return self.directory / f"mavlink-{service}.json"
+
+
+def write(directory: Path, services: Sequence[Service], keys: Keys, uavs: Sequence[int],
+          listen: Sequence[str], lease_ms: int, *, signing: bool = True, auth: bool = True,
+          key_file: Path | None = None, keep: bool = False) -> RunSecrets:
+    """Generate (or, with ``keep``, reuse) the secrets of a run of ``services``."""
+    directory.mkdir(parents=True, exist_ok=True, mode=0o700)
+    directory.chmod(0o700)
+    out = RunSecrets(directory, signing, auth)
+    names = [s.name for s in services]
+    if signing:
+        master = directory / KEYS_NAME
+        if key_file is not None:
+            ring = KeyRing.read(key_file, uavs)
+        elif keep and master.exists():
+            ring = KeyRing.read(master, uavs)
+        else:
+            ring = KeyRing.generate(uavs)
+        ring.write(master)
+        for name in names:
+            if _signs(name):
+                KeyRing({j: ring.passphrases[j] for j in _uavs_of(name, uavs)}).write(out.keys(name))
+    if auth and not (keep and out.router().exists()):
+        access.write_secrets(directory, access.roles(names, keys), listen, lease_ms)
+    return out
+
+
+def with_secrets(services: Sequence[Service], secrets: RunSecrets | None,
+                 directory: str | None = None) -> list[Service]:
+    """``services`` with their ``--zenoh-config`` / ``--key-file`` (paths under ``directory``,
+    default the secrets' own; compose passes the container path)."""
+    if secrets is None:
+        return list(services)
+    base = Path(directory) if directory is not None else secrets.directory
+    at = RunSecrets(base, secrets.signing, secrets.auth)
+    out = []
+    for s in services:
+        extra: list[str] = []
+        if s.name == ROUTER_SERVICE:
+            if secrets.auth:
+                extra = ["--config", str(at.router())]
+        else:
+            if secrets.auth:
+                extra += ["--zenoh-config", str(at.zenoh(s.name))]
+            if secrets.signing and _signs(s.name):
+                extra += ["--key-file", str(at.keys(s.name))]
+        out.append(replace(s, argv=(*s.argv, *extra)))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write the secrets of a scenario's process graph (docker-compose's ``secrets`` service)."""
+    from ..config import ConfigError, load_scenario
+    from .graph import COMPOSE_ROUTER_LISTEN, compose_services
+
+    ap = argparse.ArgumentParser(prog="python -m scc.sil.secrets", description=__doc__.splitlines()[0])
+    ap.add_argument("--config", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--keep", action="store_true", help="keep secrets that exist already")
+    args = ap.parse_args(argv)
+    try:
+        sc = load_scenario(args.config)
+        services = compose_services(args.config, sc)
+        write(Path(args.out), services, Keys(sc.sil.key_prefix), list(range(1, sc.n_uav + 1)),
+              (COMPOSE_ROUTER_LISTEN,), access.lease_ms(sc.sil.lockstep_timeout_s),
+              key_file=Path(sc.sil.signing_key_file) if sc.sil.signing_key_file else None,
+              keep=args.keep)
+    except (ConfigError, KeyFileError, OSError) as err:
+        print(f"secrets: error: {err}", file=sys.stderr)
+        return 2
+    print(f"secrets written to {args.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
