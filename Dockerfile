@@ -22,4 +22,8 @@ COPY configs ./configs
 RUN pip install . \
     && python -c "import zenoh, pymavlink, numpy, scc"
 
+# Compile the models into the image (numba's on-disk cache): containers start without
+# compiling, and never a dozen of them at once.
+RUN python -m scc.warmup configs/*.yaml
+
 CMD ["scc", "--help"]

@@ -3,12 +3,13 @@ VENV ?= .venv
 PYTHON ?= python3
 STAMP := $(VENV)/.installed
 
-.PHONY: run sim test bench clean
+.PHONY: run sim test bench compose clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --upgrade pip
 	$(VENV)/bin/pip install --quiet -e '.[test]'
+	$(VENV)/bin/python -m scc.warmup   # compile the models now: the first run is then fast
 	touch $(STAMP)
 
 run: $(STAMP)  ## full SIL run of the paper's scenario (embedded Zenoh router, separate processes)
@@ -22,6 +23,11 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/python bench/bench_engine.py
+
+compose: $(STAMP)  ## the paper's scenario through docker-compose (needs a Docker daemon)
+	docker-compose build
+	docker-compose up --abort-on-container-exit --exit-code-from cc
+	docker-compose down --volumes
 
 clean:
 	rm -rf $(VENV) runs

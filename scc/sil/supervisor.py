@@ -9,6 +9,8 @@ the early death of any other process into one clear :class:`ChildDied` error.
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import os
 import signal
 import subprocess
@@ -62,6 +64,21 @@ def _describe_code(returncode: int) -> str:
         except ValueError:
             return f"was killed by signal {-returncode}"
     return f"exited with code {returncode}"
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent: int) -> None:
+    """In the child, before exec: get SIGKILL when the supervisor dies, however it dies
+    (Linux PR_SET_PDEATHSIG), so that a ``kill -9`` of ``scc sil`` leaves no process behind."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the children outlive a killed supervisor
+        pass
+    if os.getppid() != parent:         # the supervisor died before prctl: do not start at all
+        os._exit(1)
 
 
 class SupervisorError(RuntimeError):
@@ -200,11 +217,11 @@ class Supervisor:
             raise
 
     def _spawn(self, service: Service, env: dict[str, str], log_path: Path) -> _Child:
-        log: IO[bytes] = log_path.open("wb")
+        log: IO[bytes] = log_path.open("ab")
         try:
             proc = subprocess.Popen(
                 list(service.argv), stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                env=env, start_new_session=True, close_fds=True,
+                env=env, start_new_session=True, close_fds=True, preexec_fn=functools.partial(_die_with_parent, os.getpid()),
             )
         finally:
             log.close()

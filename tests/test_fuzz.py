@@ -1,0 +1,133 @@
+"""Property-based fuzzing (Hypothesis) of everything that takes input from outside a process:
+the Zenoh payload decoders, MAVLink parsing on a (signed) link, the autopilot and the payload
+fed arbitrary MAVLink, and the scenario loader. Random and mutated inputs: the only way out
+is the documented error (ProtocolError, ConfigError) or a clean drop, never another exception."""
+from __future__ import annotations
+
+import json
+import struct
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from scc.config import ConfigError, load_scenario, scenario_to_dict
+from scc.sil import mavlink_map as mm
+from scc.sil import protocol, signing
+from scc.sil.mavzenoh import MavZenoh
+from tests.conftest import CONFIGS
+
+FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats(allow_nan=False)
+    | st.text(max_size=12),
+    lambda inner: st.lists(inner, max_size=6) | st.dictionaries(st.text(max_size=8), inner, max_size=6),
+    max_leaves=30)
+
+
+def _valid_payloads() -> list[bytes]:
+    return [protocol.Tick(3, 2).encode(), protocol.Csi(3, np.ones(8)).encode(),
+            protocol.Alloc(3, ((1, 0, 120.0), (1, 1, 80.5))).encode(),
+            protocol.SlotDone(3, {"sense_delivered": 3}).encode(),
+            protocol.Truth(3, np.arange(6.0)).encode(), protocol.UeErrors(3, np.ones(15)).encode(),
+            protocol.EvalSummary(3, 1.5, 2.0, 45).encode(), protocol.encode_counters({"a": 1})]
+
+
+DECODERS = [
+    lambda d: protocol.Tick.decode(d, "k"),
+    lambda d: protocol.Csi.decode(d, "k", 8),
+    lambda d: protocol.Alloc.decode(d, "k", 8, 2000.0),
+    lambda d: protocol.SlotDone.decode(d, "k"),
+    lambda d: protocol.Truth.decode(d, "k"),
+    lambda d: protocol.UeErrors.decode(d, "k", 15),
+    lambda d: protocol.EvalSummary.decode(d, "k"),
+    lambda d: protocol.decode_counters(d, "k"),
+    lambda d: protocol.decode_slot_attachment(d, "k"),
+    lambda d: protocol.json_object(d, "k"),
+]
+
+
+def _mutate(data: bytes, flips: list[tuple[int, int]], cut: int) -> bytes:
+    buf = bytearray(data)
+    for pos, val in flips:
+        if buf:
+            buf[pos % len(buf)] = val
+    return bytes(buf[: max(0, len(buf) - cut)])
+
+
+@FUZZ
+@given(data=st.binary(max_size=400) | json_values.map(lambda v: json.dumps(v).encode()),
+       which=st.integers(0, len(DECODERS) - 1))
+def test_payload_decoders_raise_only_protocol_errors(data, which):
+    try:
+        DECODERS[which](data)
+    except protocol.ProtocolError:
+        pass
+
+
+@FUZZ
+@given(which=st.integers(0, len(DECODERS) - 1), base=st.integers(0, 7),
+       flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)), max_size=6),
+       cut=st.integers(0, 8))
+def test_mutated_valid_payloads_raise_only_protocol_errors(which, base, flips, cut):
+    data = _mutate(_valid_payloads()[base], flips, cut)
+    try:
+        DECODERS[which](data)
+    except protocol.ProtocolError:
+        pass
+
+
+def _frames() -> list[bytes]:
+    mav = mm.make_mav(3, 1)
+    return [mm.encode_heartbeat(mav, 0, 4, 3), mm.encode_accel_target(mav, 3, 1000, 0.5, -0.5),
+            mm.encode_statustext(mav, 4, "x" * 120), mm.encode_arm(mav, 3, True)]
+
+
+@FUZZ
+@given(base=st.integers(0, 3), flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)),
+                                             max_size=8),
+       cut=st.integers(0, 20), junk=st.binary(max_size=64), signed=st.booleans())
+def test_mavlink_links_drop_garbage_without_raising(base, flips, cut, junk, signed):
+    link = MavZenoh(None, "tx", source_system=255, source_component=190)
+    if signed:
+        signing.secure(link.mav, signing.key_of("fuzzing passphrase"))
+    frame = _mutate(_frames()[base], flips, cut)
+    for data in (frame, junk + frame, frame + junk, junk):
+        msgs = link.messages(data)
+        assert all(m.get_type() != "BAD_DATA" for m in msgs)
+    parser = mm.FrameParser()
+    parser.feed(junk + frame)
+
+
+@FUZZ
+@given(doc=st.dictionaries(st.sampled_from(["name", "slots", "seed", "geometry", "radio", "scheme",
+                                            "sil", "faults", "dynamics", "bogus"]),
+                           json_values, max_size=6))
+def test_config_loader_raises_only_config_errors(tmp_path_factory, doc):
+    base = scenario_to_dict(load_scenario(CONFIGS / "paper.yaml"))
+    base.update(doc)
+    path = tmp_path_factory.mktemp("cfg") / "c.yaml"
+    path.write_text(json.dumps(base))
+    try:
+        load_scenario(path)
+    except ConfigError:
+        pass
+
+
+@FUZZ
+@given(raw=st.binary(max_size=300))
+def test_config_loader_on_arbitrary_bytes(tmp_path_factory, raw):
+    path = tmp_path_factory.mktemp("raw") / "c.yaml"
+    path.write_bytes(raw)
+    with pytest.raises(ConfigError):
+        load_scenario(path)
+
+
+def test_truth_codec_round_trip_is_exact():
+    x = np.array([1e-300, -2.5, np.pi, 1e300, -0.0, 7.0])
+    back = protocol.Truth.decode(protocol.Truth(5, x).encode(), "k")
+    assert back.slot == 5 and np.array_equal(back.x, x)
+    with pytest.raises(protocol.ProtocolError):
+        protocol.Truth.decode(struct.pack("<q6d", 1, *([np.nan] * 6)), "k")
