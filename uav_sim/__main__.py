@@ -1,18 +1,18 @@
 """`python -m uav_sim --config CFG --uav 3 [--uav 1,2,3] --connect ROUTER --seed S [--mavlink URL]`
 
-Without ``--connect``: one standalone, free-running vehicle on a MAVLink connection
-(:mod:`uav_sim.standalone`), what a GCS or the CC connects to.
+One OS process hosting one (or several) simulated UAV_A of a SIL run. Each vehicle follows the
+SIL clock (ticks on the Zenoh key ``clock/air``: never a MAVLink message), publishes its truth
+(evaluation and payload only) and runs its ranging payload, whose reports go out over the beacon
+link keys ``uav/j/sense/k`` with the slot in the attachment. The autopilot's MAVLink link is the
+vehicle's Zenoh keys ``uav/j/tx`` / ``uav/j/rx`` by default or, with ``--mavlink URL``, a real
+MAVLink connection (e.g. ``udpout:127.0.0.1:14560``) that the bridge (``python -m
+link_emulator.bridge``) carries into the SIL, as an external autopilot's would be; the clock
+still comes from the SIL, as in PX4's SITL lockstep.
 
-With ``--connect``: one OS process hosting one (or several) simulated UAV_A. Each follows the SIL clock and
-publishes its truth (evaluation only) on Zenoh. Its MAVLink side is either Zenoh (the default:
-frames on the vehicle's keys, through the link emulator) or, with `--mavlink`, a real MAVLink
-connection (e.g. `udpout:127.0.0.1:14560`), as an external autopilot would run; the link
-emulator then bridges that endpoint. As in PX4's SITL lockstep, the simulator clock still
-comes from the SIL.
+Without ``--connect`` the vehicle runs standalone (see :mod:`uav_sim.standalone`).
 """
 from __future__ import annotations
 
-import json
 import queue
 import select
 import sys
@@ -21,58 +21,19 @@ import time
 
 from pymavlink import mavutil
 
-from scc.sil import mavlink_map as mm
-from scc.sil.process import ProcessError, loads, pack_truth, parser, run_main, setup
+from scc.sil import protocol
+from scc.sil.process import ProcessError, parser, run_main, setup
+from scc.sil.signing import KeyFileError, KeyRing
+from scc.sil.transport import Sample
 
+from .payload import RangingPayload
 from .vehicle import SimVehicle
 
 SETPOINT_WAIT_S = 2.0
 
 
-class LegacySensing:
-    """The sensing report of one UAV_A, served where the CC requests it today (REQUEST_MESSAGE
-    251 to the autopilot's component). Stand-in until the ranging payload (uav_sim/payload.py,
-    component 158) takes this over; it only reads the truth and the sensor stream."""
-
-    def __init__(self, world, v: SimVehicle, seed: int) -> None:
-        from scc import streams
-        self.world, self.v = world, v
-        self.sensor = streams.sensor_noise(seed, v.uav)
-        self.mav = mm.make_mav(v.sysid, mm.SENSING_COMPONENT_ID)
-        self.parser = mm.FrameParser()
-        self.beacon_ids = [int(b) + 1 for b in world.triples[v.j]]
-        self.requested: set[int] = set()
-        import numpy as np
-        self.ranges, self.kin = np.zeros(3), np.zeros(4)
-
-    def sense(self) -> None:
-        """Measure the slot the vehicle just moved to (one sensor draw per slot)."""
-        import numpy as np
-        from scc.slot import vehicle_sense
-        s = self.world.scenario.sensing
-        vehicle_sense(self.v.x, self.world.hps[self.v.j], self.world.beacons_of(self.v.j),
-                      np.sqrt(s.range_variance_m2), s.velocity_std_mps, s.acceleration_std_mps2,
-                      self.sensor.next(), self.ranges, self.kin)
-
-    def requests(self, data: bytes) -> None:
-        for msg in self.parser.feed(data):
-            slot_ms = mm.decode_sensing_request(msg)
-            if slot_ms is not None:
-                self.requested.add(slot_ms)
-
-    def serve(self) -> list[bytes]:
-        now = self.v.slot_ms(self.v.slot)
-        blobs = []
-        if now in self.requested:
-            blobs = mm.encode_sensing_report(self.mav, now, self.beacon_ids, list(self.ranges),
-                                             (self.kin[0], self.kin[1]), (self.kin[2], self.kin[3]),
-                                             self.world.scenario.geometry.altitude_m)
-        self.requested = {ms for ms in self.requested if ms > now}
-        return blobs
-
-
 class ZenohLink:
-    """MAVLink frames on the vehicle's Zenoh keys."""
+    """The autopilot's MAVLink link on the vehicle's Zenoh keys."""
 
     def __init__(self, ctx, j: int, q: queue.Queue) -> None:
         self.ctx, self.j = ctx, j
@@ -82,34 +43,18 @@ class ZenohLink:
         for f in frames:
             self.ctx.bus.put(self.ctx.keys.uav_tx(self.j), f)
 
-    def send_sensing(self, blobs: list[bytes]) -> None:
-        for k, blob in enumerate(blobs):
-            self.ctx.bus.put(self.ctx.keys.uav_sense(self.j, k), blob)
-
 
 class UdpLink:
-    """MAVLink over a pymavlink connection; a reader thread feeds the process queue."""
+    """The autopilot's MAVLink link over a pymavlink connection; a reader thread feeds the
+    process queue with samples keyed ``udp/{j}``."""
 
-    def __init__(self, url: str, j: int, q: queue.Queue, rx_key: str, clock_key: str,
-                 slot_ms: int) -> None:
+    def __init__(self, url: str, j: int, sysid: int, q: queue.Queue) -> None:
         try:
-            self.conn = mavutil.mavlink_connection(url, source_system=j, source_component=1)
+            self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=1)
         except Exception as err:  # noqa: BLE001 - pymavlink raises many kinds
             raise ProcessError(f"--mavlink {url}: cannot open: {err}") from None
-        self.q, self.rx_key, self.clock_key, self.slot_ms = q, rx_key, clock_key, slot_ms
-        self.parser = mm.FrameParser()
+        self.q, self.key = q, f"udp/{j}"
         threading.Thread(target=self._read, daemon=True).start()
-
-    def _route(self, data: bytes) -> None:
-        """SYSTEM_TIME from the CC side is the SIL clock (see link_emulator.bridge); the rest
-        goes to the autopilot as it came (bad frames included: the autopilot counts them)."""
-        msgs = self.parser.feed(data)
-        if msgs and all(m.get_type() == "SYSTEM_TIME" for m in msgs):
-            for m in msgs:
-                tick = {"slot": m.time_boot_ms // self.slot_ms, "final": bool(m.time_unix_usec)}
-                self.q.put((self.clock_key, json.dumps(tick).encode()))
-            return
-        self.q.put((self.rx_key, data))
 
     def _read(self) -> None:
         while True:
@@ -120,14 +65,11 @@ class UdpLink:
             except OSError:
                 continue
             if data:
-                self._route(bytes(data))
+                self.q.put(Sample(self.key, bytes(data), None))
 
     def send(self, frames: list[bytes]) -> None:
         for f in frames:
             self.conn.write(f)
-
-    def send_sensing(self, blobs: list[bytes]) -> None:
-        self.send(blobs)
 
 
 def serve(args):
@@ -141,65 +83,95 @@ def serve(args):
             raise ProcessError(f"--uav {j}: the scenario has UAV_A 1..{ctx.world.n_uav}")
     if args.mavlink and len(ids) != 1:
         raise ProcessError("--mavlink serves exactly one UAV_A (give a single --uav)")
-    k = ctx.keys
+    k, bus = ctx.keys, ctx.bus
     q: queue.Queue = queue.Queue()
-    if not args.mavlink:                          # a bridged endpoint gets the clock over MAVLink
-        ctx.bus.subscribe_queue(k.clock_air(), q)
+    bus.subscribe_queue(k.clock_air(), q)
     vehicles = {j: SimVehicle(ctx.world, j, ctx.seed) for j in ids}
-    sensing = {j: LegacySensing(ctx.world, v, ctx.seed) for j, v in vehicles.items()}
-    links = {j: (UdpLink(args.mavlink, j, q, k.uav_rx(j), k.clock_air(), ctx.slot_ms)
-                 if args.mavlink else ZenohLink(ctx, j, q)) for j in ids}
+    payloads = {j: RangingPayload(ctx.world, j, ctx.seed, vehicles[j].sysid) for j in ids}
+    if args.key_file:                              # MAVLink 2 signing with each vehicle's key
+        try:
+            ring = KeyRing.read(args.key_file, ids)
+        except KeyFileError as err:
+            raise ProcessError(str(err)) from None
+        for j in ids:
+            vehicles[j].sign_with(ring.key(j))
+            payloads[j].sign_with(ring.key(j))
+    links = {j: (UdpLink(args.mavlink, j, vehicles[j].sysid, q) if args.mavlink
+                 else ZenohLink(ctx, j, q)) for j in ids}
+    if args.mavlink:                               # the payload still hears the CC on the radio
+        for j in ids:
+            bus.subscribe_queue(k.uav_rx(j), q)
+    rx_of = {k.uav_rx(j): j for j in ids}
+    udp_of = {f"udp/{j}": j for j in ids}
+    clock = {"sim_s": 0.0}                         # lockstep: the time of the last tick
     slot_s = ctx.scenario.dynamics.slot_s
+    subs = protocol.subticks(ctx.scenario.sil.command_rate_hz, slot_s)
     print(f"uav_sim {ids} ready", file=sys.stderr, flush=True)
 
-    def do_tick(msg: dict) -> bool:
-        t = msg["slot"]
-        for j, v in vehicles.items():
-            moved = t > v.slot
-            links[j].send(v.tick(t, t * slot_s))
-            if moved:
-                sensing[j].sense()
-            ctx.bus.put(k.truth(j), pack_truth(v.slot, v.x))
-            links[j].send(v.poll(time.monotonic()))
-            links[j].send_sensing(sensing[j].serve())
-        if msg["final"]:
-            for j, v in vehicles.items():
-                ctx.bus.put_json(f"{k.prefix}/uav/{j}/stats", v.autopilot.counters)
-        return msg["final"]
+    def send_reports(j: int) -> None:
+        for kk, slot, blob in payloads[j].reports():
+            bus.put(k.uav_sense(j, kk), blob, attachment=protocol.slot_attachment(slot))
 
-    deferred: list = []                          # ticks waiting for the previous setpoint
+    def do_tick(tick: protocol.Tick) -> bool:
+        clock["sim_s"] = protocol.tick_time_s(tick, slot_s, subs)
+        for j, v in vehicles.items():
+            if tick.sub == 0 or tick.final:
+                links[j].send(v.tick(tick.slot, clock["sim_s"]))
+                bus.put(k.truth(j), protocol.Truth(v.slot, v.x).encode())
+                payloads[j].measure(v.slot, v.x)
+                send_reports(j)
+            else:
+                links[j].send(v.tick(tick.slot, clock["sim_s"]))   # the autopilot's timers run
+        if tick.final:
+            for j, v in vehicles.items():
+                counters = {**v.autopilot.counters, **payloads[j].counts}
+                bus.put(k.uav_stats(j), protocol.encode_counters(counters))
+        return tick.final
+
+    deferred: list = []                          # slot ticks waiting for the previous setpoint
     idle_since = time.monotonic()
     while True:
         if deferred:
-            msg, since = deferred[0]
-            waiting = not args.realtime and any(v.awaits_setpoint(msg["slot"]) for v in vehicles.values())
+            tick, since = deferred[0]
+            waiting = (not args.realtime and tick.sub == 0
+                       and any(v.awaits_setpoint(tick.slot) for v in vehicles.values()))
             if not waiting or time.monotonic() - since > SETPOINT_WAIT_S:
                 deferred.pop(0)
-                if do_tick(msg):
+                if do_tick(tick):
                     return ctx
                 continue
-        for j, v in vehicles.items():
-            links[j].send(v.poll(time.monotonic()))
+        wall = time.monotonic()
+        for j, v in vehicles.items():             # housekeeping on the wall clock
+            links[j].send(v.poll(wall))
         try:
-            key, data = q.get(timeout=0.05)
+            key, data, _ = q.get(timeout=0.05)
         except queue.Empty:
-            if not deferred and time.monotonic() - idle_since > ctx.scenario.sil.lockstep_timeout_s * 10:
+            if time.monotonic() - idle_since > ctx.scenario.sil.lockstep_timeout_s * 10:
                 raise ProcessError("no clock tick from the control centre") from None
             continue
         idle_since = time.monotonic()
         if key == k.clock_air():
-            deferred.append((loads(data, key), time.monotonic()))
+            try:
+                deferred.append((protocol.Tick.decode(data, key), time.monotonic()))
+            except protocol.ProtocolError as err:
+                print(f"uav_sim: dropped {err}", file=sys.stderr, flush=True)
             continue
-        j = k.parse_uav_key(key)[0]
-        links[j].send(vehicles[j].handle(data, time.monotonic()))
-        sensing[j].requests(data)
-        links[j].send_sensing(sensing[j].serve())
+        if key in udp_of:                        # autopilot frames from the MAVLink link
+            j = udp_of[key]
+            links[j].send(vehicles[j].handle(data, time.monotonic()))
+            continue
+        j = rx_of[key]                           # from the radio: autopilot (Zenoh link) and payload
+        if args.mavlink is None:
+            links[j].send(vehicles[j].handle(data, time.monotonic()))
+        for ack in payloads[j].handle(data):
+            bus.put(k.uav_tx(j), ack)
+        send_reports(j)
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not any(a == "--connect" or a.startswith("--connect=") for a in argv):
-        from .standalone import main as standalone_main
+        from .standalone import main as standalone_main   # its own options (--autopilot, --set)
         return standalone_main(argv)
     args = parser("uav_sim", uav=True).parse_args(argv)
     return run_main("uav_sim", lambda: serve(args))

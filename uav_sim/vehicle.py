@@ -104,6 +104,12 @@ class SimVehicle:
         self.autopilot.take_guidance_log()
         self._observe(wall)
 
+    def sign_with(self, key: bytes) -> None:
+        """MAVLink 2 signing on the autopilot's link: its one packer and its parser."""
+        from scc.sil.signing import secure
+        secure(self.autopilot.mav, key)
+        secure(self.autopilot.parser.mav, key)
+
     # --- truth -------------------------------------------------------------------------------
     @property
     def x(self) -> np.ndarray:

@@ -56,9 +56,15 @@ def _check_ids(uav_ids: Sequence[int]) -> list[int]:
     return ids
 
 
+def bridge_service_name(uav: int) -> str:
+    """``bridge-3``: the bridge of the external endpoint flying UAV_A 3."""
+    return f"bridge-{uav}"
+
+
 def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, out_dir: str,
                   realtime: bool, slots: int | None, *, with_router: bool = True,
-                  vehicles_per_process: int = 1) -> list[Service]:
+                  vehicles_per_process: int = 1,
+                  endpoints: Sequence[tuple[int, str]] = ()) -> list[Service]:
     """The SIL services in start order.
 
     Order: ``router`` (only with ``with_router``, i.e. for the local launcher;
@@ -71,13 +77,16 @@ def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, 
         uav_ids: 1-based UAV_A indices to simulate.
         seed: seed of all random streams of the run.
         router: Zenoh locator every process connects to.
-        out_dir: run output directory (evaluator and CC write there).
+        out_dir: run output directory (the CC writes there).
         realtime: pace slots by the wall clock instead of lockstep.
         slots: number of slots (``None``: the scenario's).
         with_router: prepend the embedded router service.
         vehicles_per_process: how many UAV_A one ``uav_sim`` process hosts.
+        endpoints: ``(uav, url)`` of real MAVLink endpoints; each gets a ``bridge-{uav}``.
     """
-    ids = _check_ids(uav_ids)
+    ids = _check_ids(uav_ids) if uav_ids else []
+    if not ids and not endpoints:
+        raise ValueError("the graph needs at least one UAV_A")
     if slots is not None and (isinstance(slots, bool) or not isinstance(slots, int) or slots < 1):
         raise ValueError(f"slots must be a positive integer or None, got {slots!r}")
     if vehicles_per_process < 1:
@@ -91,6 +100,10 @@ def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, 
         services.append(Service(ROUTER, (PYTHON, "-m", "link_emulator.router", "--listen", router),
                                 ready_line=ROUTER_READY_PREFIX, persistent=True))
     services.append(Service(LINK_EMULATOR, (PYTHON, "-m", "link_emulator", *common, *slot_args, *rt_args)))
+    for uav, url in endpoints:
+        services.append(Service(bridge_service_name(uav), (
+            PYTHON, "-m", "link_emulator.bridge", *common, "--uav", str(uav), "--mavlink", url,
+            *rt_args)))
     for start in range(0, len(ids), vehicles_per_process):
         group = ids[start:start + vehicles_per_process]
         uav_arg = ",".join(str(j) for j in group)
@@ -98,7 +111,7 @@ def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, 
             uav_service_name(group),
             (PYTHON, "-m", "uav_sim", "--config", config_path, "--uav", uav_arg, "--connect", router,
              "--seed", str(seed), *rt_args)))
-    services.append(Service(EVALUATOR, (PYTHON, "-m", "ue_sim", *common, "--out", out_dir)))
+    services.append(Service(EVALUATOR, (PYTHON, "-m", "ue_sim", *common)))
     services.append(Service(CC, (PYTHON, "-m", "cc", *common, "--out", out_dir, *slot_args, *rt_args)))
     return services
 
@@ -109,28 +122,74 @@ def with_executable(services: Sequence[Service], executable: str = sys.executabl
 
 
 # --- docker-compose ---------------------------------------------------------
+SECRETS = "secrets"
+SECRETS_DIR = "/secrets"
+COMPOSE_ROUTER_LISTEN = "tcp/0.0.0.0:7447"
+"""Inside the compose network only: no port is published to the host."""
+
+
 def _flow(items: Sequence[str]) -> str:
     """A YAML flow sequence of strings (JSON is valid YAML)."""
     return json.dumps(list(items))
 
 
-def compose_text(config_path: str, uav_ids: list[int], seed: int = COMPOSE_SEED,
-                 router: str = COMPOSE_ROUTER, out_dir: str | None = None, realtime: bool = False,
-                 slots: int | None = None, *, command_line: str | None = None) -> str:
-    """The ``docker-compose.yml`` text for this graph (router = the ``zenohd`` image)."""
+def compose_services(config_path: str, sc, seed: int = COMPOSE_SEED, router: str = COMPOSE_ROUTER,
+                     out_dir: str | None = None, realtime: bool = False,
+                     slots: int | None = None, secure: bool = True) -> list[Service]:
+    """The graph's services as docker-compose runs them (no embedded router: the zenohd image),
+    each with its secrets under /secrets when ``secure``."""
+    from scc.sil import secrets as run_secrets
+
     out = out_dir if out_dir is not None else f"/runs/{Path(config_path).stem}"
-    services = process_graph(config_path, uav_ids, seed, router, out, realtime, slots, with_router=False)
+    endpoints = [(v.uav, v.mavlink) for v in sc.sil.vehicles if v.mavlink]
+    external = {uav for uav, _ in endpoints}
+    uav_ids = [j for j in range(1, sc.n_uav + 1) if j not in external]
+    services = process_graph(config_path, uav_ids, seed, router, out, realtime, slots,
+                             with_router=False, vehicles_per_process=sc.sil.vehicles_per_process,
+                             endpoints=endpoints)
+    if not secure:
+        return services
+    marker = run_secrets.RunSecrets(Path(SECRETS_DIR), signing=True, auth=True)
+    return run_secrets.with_secrets(services, marker)
+
+
+def compose_text(config_path: str, sc, seed: int = COMPOSE_SEED, router: str = COMPOSE_ROUTER,
+                 out_dir: str | None = None, realtime: bool = False, slots: int | None = None,
+                 *, command_line: str | None = None) -> str:
+    """The ``docker-compose.yml`` text for this graph (router = the ``zenohd`` image).
+
+    A one-shot ``secrets`` service writes the run's MAVLink keys and Zenoh credentials into the
+    ``secrets`` volume (keeping them across runs); every other service starts after it.
+    """
+    services = compose_services(config_path, sc, seed, router, out_dir, realtime, slots)
     generator = command_line or f"python -m scc.sil.graph --compose {config_path}"
+    router_cfg = f"{SECRETS_DIR}/zenoh-router.json5"
     lines = [
         f"# Generated by `{generator} > docker-compose.yml`.",
         "# Do not edit by hand: tests/test_compose.py checks that it matches scc/sil/graph.py.",
         "# Run: docker-compose up --build --abort-on-container-exit --exit-code-from cc",
-        'version: "3.8"',
+        "# (make compose). MAVLink signing and Zenoh authentication are on: the secrets service",
+        "# writes the keys and credentials into the `secrets` volume before anything else starts.",
         "",
         "services:",
+        f"  {SECRETS}:",
+        "    build: .",
+        f"    image: {COMPOSE_IMAGE}",
+        f"    command: {_flow([PYTHON, '-m', 'scc.sil.secrets', '--config', config_path, '--out', SECRETS_DIR, '--keep'])}",
+        "    volumes:",
+        f"      - {SECRETS}:{SECRETS_DIR}",
+        "    restart: \"no\"",
+        "",
         f"  {ROUTER}:",
         f"    image: {ZENOHD_IMAGE}",
-        f"    command: {_flow(ZENOHD_COMMAND)}",
+        f"    command: {_flow(['-c', router_cfg, '--listen', COMPOSE_ROUTER_LISTEN])}",
+        "    environment:",
+        f'      ROUTER_MODULE_CMD: "python -m link_emulator.router --config {router_cfg}"',
+        "    volumes:",
+        f"      - {SECRETS}:{SECRETS_DIR}:ro",
+        "    depends_on:",
+        f"      {SECRETS}:",
+        "        condition: service_completed_successfully",
         "    restart: \"no\"",
     ]
     earlier: list[str] = []
@@ -146,11 +205,15 @@ def compose_text(config_path: str, uav_ids: list[int], seed: int = COMPOSE_SEED,
             '      PYTHONUNBUFFERED: "1"',
             "    volumes:",
             "      - ./runs:/runs",
+            f"      - {SECRETS}:{SECRETS_DIR}:ro",
             "    depends_on:",
-            *(f"      - {d}" for d in deps),
+            f"      {SECRETS}:",
+            "        condition: service_completed_successfully",
+            *(line for d in deps for line in (f"      {d}:", "        condition: service_started")),
             "    restart: \"no\"",
         ]
         earlier.append(svc.name)
+    lines += ["", "volumes:", f"  {SECRETS}: {{}}"]
     return "\n".join(lines) + "\n"
 
 
@@ -188,12 +251,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--uavs must be >= 1")
 
     if args.compose is not None:
-        n = _uav_count(args.compose, args.uavs)
-        extra = "" if args.uavs is None else f" --uavs {args.uavs}"
-        sys.stdout.write(compose_text(
-            args.compose, list(range(1, n + 1)), args.seed, args.router or COMPOSE_ROUTER, args.out,
-            args.realtime, args.slots,
-            command_line=None if not extra else f"python -m scc.sil.graph --compose {args.compose}{extra}"))
+        from scc.config import ConfigError, load_scenario
+        try:
+            sc = load_scenario(args.compose)
+        except ConfigError as err:
+            raise SystemExit(f"scc.sil.graph: {err}") from None
+        sys.stdout.write(compose_text(args.compose, sc, args.seed, args.router or COMPOSE_ROUTER,
+                                      args.out, args.realtime, args.slots))
         return 0
 
     n = _uav_count(args.config, args.uavs)

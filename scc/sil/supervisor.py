@@ -9,12 +9,14 @@ the early death of any other process into one clear :class:`ChildDied` error.
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import os
 import signal
 import subprocess
 import threading
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType, TracebackType
@@ -62,6 +64,21 @@ def _describe_code(returncode: int) -> str:
         except ValueError:
             return f"was killed by signal {-returncode}"
     return f"exited with code {returncode}"
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent: int) -> None:
+    """In the child, before exec: get SIGKILL when the supervisor dies, however it dies
+    (Linux PR_SET_PDEATHSIG), so that a ``kill -9`` of ``scc sil`` leaves no process behind."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the children outlive a killed supervisor
+        pass
+    if os.getppid() != parent:         # the supervisor died before prctl: do not start at all
+        os._exit(1)
 
 
 class SupervisorError(RuntimeError):
@@ -160,12 +177,14 @@ class Supervisor:
 
     # --- starting ----------------------------------------------------------
     def start(self, services: Iterable[Service], env: Mapping[str, str] | None = None,
-              log_dir: Path | str | None = None, *, ready_timeout_s: float = 30.0) -> None:
+              log_dir: Path | str | None = None, *, ready_timeout_s: float = 30.0,
+              on_spawn: Callable[[], None] | None = None) -> None:
         """Start ``services`` in order, each in its own process group.
 
         ``log_dir`` (required) receives one ``<name>.log`` per service, holding
         its stdout and stderr.
 
+        ``on_spawn`` is called after each service is spawned (e.g. to record the PIDs).
         ``env`` is added on top of the supervisor's environment (and
         ``PYTHONUNBUFFERED=1``, so that logs are written as they happen).
         If a service has a ``ready_line``, waits for it (at most
@@ -188,6 +207,8 @@ class Supervisor:
                     if service.name in self._children:
                         raise ValueError(f"service {service.name!r} started twice")
                 child = self._spawn(service, child_env, log_dir / f"{service.name}.log")
+                if on_spawn is not None:
+                    on_spawn()
                 if service.ready_line is not None:
                     self._wait_ready(child, service.ready_line, ready_timeout_s)
                 self._check_others(main=None)
@@ -196,11 +217,11 @@ class Supervisor:
             raise
 
     def _spawn(self, service: Service, env: dict[str, str], log_path: Path) -> _Child:
-        log: IO[bytes] = log_path.open("wb")
+        log: IO[bytes] = log_path.open("ab")
         try:
             proc = subprocess.Popen(
                 list(service.argv), stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                env=env, start_new_session=True, close_fds=True,
+                env=env, start_new_session=True, close_fds=True, preexec_fn=functools.partial(_die_with_parent, os.getpid()),
             )
         finally:
             log.close()

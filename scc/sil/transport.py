@@ -29,7 +29,7 @@ import time
 import uuid
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import zenoh
 
@@ -40,11 +40,19 @@ _LOG = logging.getLogger(__name__)
 Payload = bytes | bytearray | memoryview | str
 """What :meth:`Bus.put` accepts; ``str`` is sent UTF-8 encoded."""
 
-Callback = Callable[[str, bytes], Any]
-"""Subscriber callback: ``callback(key, payload)``."""
+Callback = Callable[..., Any]
+"""Subscriber callback: ``callback(key, payload)`` (``callback(sample)`` with ``samples=True``)."""
 
-Message = tuple[str, bytes]
-"""One received sample as ``(key, payload)``."""
+class Sample(NamedTuple):
+    """One received sample: its concrete key, its payload and its attachment (None if none)."""
+
+    key: str
+    payload: bytes
+    attachment: bytes | None = None
+
+
+Message = Sample
+"""What a queue from :meth:`Bus.subscribe_queue` holds."""
 
 ROUTER_READY_PREFIX = "zenoh router listening on "
 """What the embedded router prints on stderr once it listens (the launcher waits for it)."""
@@ -60,10 +68,12 @@ class ZenohEndpoint:
     Attributes:
         connect: Zenoh locators to connect to, e.g. ``("tcp/127.0.0.1:7447",)``.
         mode: Zenoh session mode, ``"client"`` for every SIL process.
+        config_file: a Zenoh JSON5 configuration underneath (credentials, lease, TLS).
     """
 
     connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     mode: str = "client"
+    config_file: str | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.connect, str):
@@ -77,10 +87,10 @@ class ZenohEndpoint:
             raise ValueError(f"mode must be 'client' or 'peer', got {self.mode!r}")
 
     @classmethod
-    def parse(cls, text: str, mode: str = "client") -> ZenohEndpoint:
+    def parse(cls, text: str, mode: str = "client", config_file: str | None = None) -> ZenohEndpoint:
         """Build an endpoint from a ``--connect`` argument (comma-separated locators)."""
         locs = tuple(part.strip() for part in text.split(",") if part.strip())
-        return cls(connect=locs, mode=mode)
+        return cls(connect=locs, mode=mode, config_file=config_file)
 
     def describe(self) -> str:
         """The locators as one comma-separated string (for messages)."""
@@ -92,9 +102,16 @@ def zenoh_reason(exc: BaseException) -> str:
     return re.sub(r"\s*at \S+\.rs:\d+\.?", "", str(exc)).strip() or type(exc).__name__
 
 
-def _base_config(mode: str) -> zenoh.Config:
-    """A config in ``mode`` with every form of discovery switched off."""
-    cfg = zenoh.Config()
+def _base_config(mode: str, config_file: str | None = None) -> zenoh.Config:
+    """A config in ``mode`` with every form of discovery switched off, on top of
+    ``config_file`` (a Zenoh JSON5 configuration: credentials, ACL, lease, TLS ...) if given."""
+    if config_file is None:
+        cfg = zenoh.Config()
+    else:
+        try:
+            cfg = zenoh.Config.from_file(str(config_file))
+        except (zenoh.ZError, OSError, ValueError) as exc:
+            raise ConnectionError(f"Zenoh config {config_file}: {zenoh_reason(exc)}") from None
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("scouting/gossip/enabled", "false")
@@ -107,18 +124,19 @@ def client_config(endpoint: ZenohEndpoint, timeout_s: float = DEFAULT_CONNECT_TI
     ``timeout_s`` bounds how long opening retries to reach a router that is not
     listening yet (0 tries exactly once).
     """
-    cfg = _base_config(endpoint.mode)
+    cfg = _base_config(endpoint.mode, endpoint.config_file)
     cfg.insert_json5("connect/endpoints", json.dumps(list(endpoint.connect)))
     cfg.insert_json5("connect/timeout_ms", str(max(0, int(timeout_s * 1000))))
     cfg.insert_json5("listen/endpoints", "[]")
     return cfg
 
 
-def router_config(listen: tuple[str, ...]) -> zenoh.Config:
-    """The Zenoh configuration of the embedded router listening on ``listen``."""
+def router_config(listen: tuple[str, ...], config_file: str | None = None) -> zenoh.Config:
+    """The Zenoh configuration of the embedded router listening on ``listen`` (on top of
+    ``config_file``: users, access control, lease)."""
     if not listen:
         raise ValueError("a router needs at least one listen endpoint")
-    cfg = _base_config("router")
+    cfg = _base_config("router", config_file)
     cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
     cfg.insert_json5("connect/endpoints", "[]")
     return cfg
@@ -134,7 +152,10 @@ def open_session(endpoint: ZenohEndpoint = ZenohEndpoint(),
     try:
         return zenoh.open(client_config(endpoint, timeout_s))
     except zenoh.ZError as exc:
-        raise ConnectionError(f"no Zenoh router at {endpoint.describe()}: {zenoh_reason(exc)}") from exc
+        why = zenoh_reason(exc)
+        if endpoint.config_file is not None:
+            why += " (a router refuses wrong or missing credentials like this)"
+        raise ConnectionError(f"no Zenoh router at {endpoint.describe()}: {why}") from exc
 
 
 class Bus:
@@ -174,26 +195,39 @@ class Bus:
         """Whether :meth:`close` has been called."""
         return self._closed
 
+    def connected(self) -> bool:
+        """Is the session still attached to a router (its lease not expired)?"""
+        try:
+            return not self._closed and bool(self._session.info.routers_zid())
+        except zenoh.ZError:
+            return False
+
     def _check_open(self) -> None:
         if self._closed:
             raise RuntimeError("Bus is closed")
 
-    def put(self, key: str, payload: Payload) -> None:
-        """Publish ``payload`` (bytes, or str sent as UTF-8) on ``key``."""
+    def put(self, key: str, payload: Payload, attachment: bytes | None = None) -> None:
+        """Publish ``payload`` (bytes, or str sent as UTF-8) on ``key``, with an optional attachment."""
         self._check_open()
         data = payload.encode("utf-8") if isinstance(payload, str) else bytes(payload)
-        self._session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK)
+        if attachment is None:
+            self._session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK)
+        else:
+            self._session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK,
+                              attachment=bytes(attachment))
 
     def put_json(self, key: str, obj: Any) -> None:
         """Publish ``obj`` as compact UTF-8 JSON on ``key``."""
         self.put(key, json.dumps(obj, separators=(",", ":"), allow_nan=False))
 
-    def _declare(self, key: str, on_message: Callable[[str, bytes], None]) -> zenoh.Subscriber:
+    def _declare(self, key: str, on_message: Callable[[Sample], None]) -> zenoh.Subscriber:
         """Subscribe with ``on_message`` run on the Zenoh receive thread (must not block)."""
         self._check_open()
 
         def on_sample(sample: zenoh.Sample) -> None:
-            on_message(str(sample.key_expr), sample.payload.to_bytes())
+            att = sample.attachment
+            on_message(Sample(str(sample.key_expr), sample.payload.to_bytes(),
+                              None if att is None else att.to_bytes()))
 
         # indirect=False: run on the receive thread, so that samples of all the
         # subscriptions of this session are handled in arrival order.
@@ -217,28 +251,28 @@ class Bus:
                 self._dispatcher = threading.Thread(target=self._dispatch, name="bus-dispatch", daemon=True)
                 self._dispatcher.start()
         inbox = self._inbox
-        return self._declare(key, lambda k, p: inbox.put((callback, k, p)))
+        return self._declare(key, lambda s: inbox.put((callback, s)))
 
     def _dispatch(self) -> None:
         while True:
             item = self._inbox.get()
             if item is self._STOP:
                 return
-            callback, key, data = item
+            callback, sample = item
             try:
-                callback(key, data)
+                callback(sample.key, sample.payload)
             except Exception:  # noqa: BLE001 - one bad message must not stop the dispatcher
-                _LOG.exception("subscriber callback for %s failed", key)
+                _LOG.exception("subscriber callback for %s failed", sample.key)
 
     def subscribe_queue(self, key: str, q: queue.Queue[Message] | None = None) -> queue.Queue[Message]:
-        """Queue every sample matching ``key`` as ``(key, payload)``.
+        """Queue every sample matching ``key`` as a :class:`Sample` ``(key, payload, attachment)``.
 
         The queue is unbounded and filled on the Zenoh receive thread. Passing
         the same ``q`` for several keys merges them into one queue in arrival
         order (FIFO across keys from one publishing session).
         """
         target: queue.Queue[Message] = queue.Queue() if q is None else q
-        self._declare(key, lambda k, p: target.put((k, p)))
+        self._declare(key, target.put)
         return target
 
     def close(self, timeout_s: float = 5.0) -> None:
