@@ -394,6 +394,24 @@ def test_ardupilot_ignores_setpoints_outside_guided(quiet_world, gcs):
     assert abs(v.x[2]) < 0.3 and v.autopilot.counters["denied_mode"] == 1
 
 
+@pytest.mark.parametrize(("name", "frame"), [("ardupilot", M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT),
+                                             ("px4", M.MAV_FRAME_GLOBAL_INT)])
+def test_global_position_targets_fly_to_that_place(quiet_world, gcs, name, frame):
+    v, wall = flying(quiet_world, gcs, name)
+    origin, hp = Origin.of(quiet_world.scenario), quiet_world.hps[UAV - 1]
+    lat, lon = origin.to_global_e7(hp[0] + 20.0, hp[1] - 10.0)
+    alt = 15.0 + (origin.alt_m if frame == M.MAV_FRAME_GLOBAL_INT else 0.0)
+    msg = gcs.set_position_target_global_int_encode(0, UAV, 1, frame, POS_MASK, lat, lon, alt,
+                                                    0, 0, 0, 0, 0, 0, 0, 0)
+    v.autopilot.params.set_key("failsafe_timeout_s", 60.0)
+    v.handle(mm.pack(gcs, msg), wall)
+    if name == "px4":
+        assert set_mode(v, gcs, "OFFBOARD", wall) == 0
+    run(v, wall, 40.0)
+    assert (v.x[0], v.x[1]) == pytest.approx((20.0, -10.0), abs=0.3)
+    assert v.altitude_m == pytest.approx(15.0, abs=0.1)
+
+
 def test_offset_frame_targets_are_relative_to_the_vehicle(paper_world, gcs):
     v, wall = flying(paper_world, gcs, "ardupilot")
     x0, y0 = float(v.x[0]), float(v.x[1])

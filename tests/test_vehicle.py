@@ -138,3 +138,25 @@ def test_tick_on_a_free_running_vehicle_is_an_error(paper_world):
     v = SimVehicle(paper_world, UAV, SEED, clocked=False, boot_wall_s=BOOT)
     with pytest.raises(RuntimeError):
         v.tick(0, 0.0)
+
+
+def test_flight_phase_ticks_fly_on_the_sil_clock_without_noise(paper_world, cc):
+    """The CC's lockstep flight phase: ticks of slot -1 carry sim time; the vehicle takes off on
+    it (not on the wall clock), stays exactly at its HP, then slot 0 restarts the clock."""
+    v = SimVehicle(paper_world, UAV, SEED, boot_wall_s=BOOT)
+    v.handle(mm.encode_set_mode(cc, UAV, mm.MODE_OFFBOARD), BOOT)
+    v.handle(mm.encode_arm(cc, UAV, True), BOOT)
+    v.tick(-1, -1.0)
+    v.handle(mm.pack(cc, cc.command_long_encode(UAV, 1, 22, 0, 0, 0, 0, 0, 0, 0, 50.0)), BOOT + 0.1)
+    v.poll(BOOT + 500.0)                                   # the wall clock does not fly it
+    assert v.altitude_m == 0.0
+    for n in range(1, 301):
+        v.tick(-1, -1.0 + n * 0.1)
+    assert v.altitude_m == pytest.approx(50.0, abs=0.05)
+    assert np.array_equal(v.x, np.zeros(6)) and v.slot == -1
+    v.tick(0, 0.0)
+    v.handle(mm.encode_accel_target(cc, UAV, 0, 0.3, 0.0), BOOT + 600)
+    v.tick(1, 1.0)
+    assert np.array_equal(v.x, batch_step(paper_world, np.zeros(6), (0.3, 0.0),
+                                          streams.process_noise(SEED, UAV).next()))
+    assert v.autopilot.mode == "GUIDED"                    # no failsafe from the clock restart

@@ -60,6 +60,12 @@ VALID_TARGETS = frozenset({(True, False, False), (False, True, False), (True, Tr
 FRAMES = {M.MAV_FRAME_LOCAL_NED: False, M.MAV_FRAME_LOCAL_OFFSET_NED: True,
           M.MAV_FRAME_BODY_NED: True, M.MAV_FRAME_BODY_OFFSET_NED: True}
 
+#: Frames of SET_POSITION_TARGET_GLOBAL_INT: True when the altitude is AMSL, False when it is
+#: relative to home (terrain-relative is taken as home-relative: the scenario is flat).
+GLOBAL_FRAMES = {M.MAV_FRAME_GLOBAL_INT: True, M.MAV_FRAME_GLOBAL: True,
+                 M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: False, M.MAV_FRAME_GLOBAL_RELATIVE_ALT: False,
+                 M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: False, M.MAV_FRAME_GLOBAL_TERRAIN_ALT: False}
+
 REJECT_REASONS = (
     *mm.PARSER_ERRORS,
     "wrong_sysid", "other_component", "unhandled_message",
@@ -156,6 +162,7 @@ class Autopilot:
             "COMMAND_INT": self._on_command,
             "SET_MODE": self._on_set_mode,
             "SET_POSITION_TARGET_LOCAL_NED": self._on_position_target,
+            "SET_POSITION_TARGET_GLOBAL_INT": self._on_global_target,
             "PARAM_REQUEST_LIST": self._on_param_request_list,
             "PARAM_REQUEST_READ": self._on_param_request_read,
             "PARAM_SET": self._on_param_set,
@@ -548,6 +555,23 @@ class Autopilot:
             self._update_guidance(now)
         return []
 
+    def _on_global_target(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+        """SET_POSITION_TARGET_GLOBAL_INT (ArduCopter GUIDED / PX4 OFFBOARD take it too): the
+        position (degE7, m) turned into the local frame, then handled as a local target."""
+        amsl = GLOBAL_FRAMES.get(msg.coordinate_frame)
+        if amsl is None:
+            self._count("unsupported_frame")
+            return self._text(M.MAV_SEVERITY_WARNING,
+                              f"Setpoint ignored: unsupported coordinate_frame {msg.coordinate_frame}",
+                              "unsupported_frame", wall)
+        ident = self.telemetry.ident
+        north, east = self.telemetry.from_home_e7(msg.lat_int, msg.lon_int)
+        height = msg.alt - ident.origin.alt_m if amsl else msg.alt
+        local = _LocalTarget(M.MAV_FRAME_LOCAL_NED, msg.type_mask, north, east, -height,
+                             msg.vx, msg.vy, msg.vz,
+                             msg.afx, msg.afy, msg.afz, msg.time_boot_ms)
+        return self._on_position_target(local, now, wall)
+
     def _target_refusal(self, msg: mm.Message) -> tuple[str, str] | None:
         """(counter, STATUSTEXT) for a target the autopilot cannot fly, None if it can."""
         if msg.coordinate_frame not in FRAMES:
@@ -714,6 +738,24 @@ class Autopilot:
         if sp.vel is not None:
             return Guidance("velocity", ff, **vertical)
         return Guidance("accel", sp.acc, **vertical)
+
+
+@dataclass(frozen=True)
+class _LocalTarget:
+    """The fields of a SET_POSITION_TARGET_LOCAL_NED that the setpoint handling reads."""
+
+    coordinate_frame: int
+    type_mask: int
+    x: float
+    y: float
+    z: float
+    vx: float
+    vy: float
+    vz: float
+    afx: float
+    afy: float
+    afz: float
+    time_boot_ms: int
 
 
 class _CommandParams:

@@ -106,6 +106,16 @@ class TelemetryEncoder:
             M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: self._hil_state_quaternion,
         }
 
+    def from_home_e7(self, lat_e7: int, lon_e7: int) -> tuple[float, float]:
+        """North/east (m) of a degE7 position from home, from the integer differences as
+        ArduPilot's ``Location::get_distance_NE`` computes them: home itself is exactly 0."""
+        lat0, lon0 = self._home_e7
+        north, east = self.ident.origin.to_local_e7(lat_e7, lon_e7)
+        hn, he = self.ident.origin.to_local_e7(lat0, lon0)
+        if lat_e7 == lat0 and lon_e7 == lon0:
+            return 0.0, 0.0
+        return north - hn, east - he
+
     def supports(self, msg_id: int) -> bool:
         """True if the autopilot can send message ``msg_id`` (HEARTBEAT included)."""
         return msg_id == M.MAVLINK_MSG_ID_HEARTBEAT or msg_id in self.builders

@@ -95,7 +95,8 @@ class SimVehicle:
         self.process = streams.process_noise(seed, uav)
         self.slot = -1
         self._slot_s = sc.dynamics.slot_s
-        self._ticked = False
+        self._ticked = False                     # a tick of slot >= 0 came: the paper's slots
+        self._prelude = False                    # ticks of slot < 0 came: flight phase on sim time
         self._sim_s = 0.0
         self._wall = wall
         self._phys_s = wall                      # flight-clock time the physics reached
@@ -136,9 +137,17 @@ class SimVehicle:
         return self.autopilot.poll(now, wall_s)
 
     def tick(self, t: int, sim_s: float) -> list[bytes]:
-        """SIL clock: sim time ``sim_s`` in slot ``t``; a new ``t`` moves the truth to slot t."""
+        """SIL clock: sim time ``sim_s`` in slot ``t``; a new ``t`` moves the truth to slot t.
+
+        Ticks of a slot t < 0 (the CC's flight phase before slot 0 in lockstep) run the
+        free-flight physics on the SIL clock instead of the wall clock, without noise.
+        """
         if not self.clocked:
             raise RuntimeError(f"UAV_A {self.uav}: tick() on a free-running vehicle")
+        if t < 0:
+            if not self._ticked:
+                self._prelude_tick(sim_s)
+            return self.autopilot.poll(self._sim_s, self._wall)
         if not self._ticked:
             self._first_tick(t, sim_s)
         elif t > self.slot:
@@ -159,14 +168,28 @@ class SimVehicle:
 
     # --- clocks ----------------------------------------------------------------------------------
     def _catch_up(self, wall_s: float) -> float:
-        """Advance the free-run physics to ``wall_s``; the autopilot's flight clock."""
+        """Advance the free-run physics to the flight clock (the wall clock before any tick,
+        the SIL clock in the flight phase); return the autopilot's flight clock."""
         self._wall = max(self._wall, wall_s)
         if self._ticked:
             return self._sim_s
-        steps = int((self._wall - self._phys_s) / SUBSTEP_S + 1e-6)
+        target = self._sim_s if self._prelude else self._wall
+        steps = int((target - self._phys_s) / SUBSTEP_S + 1e-6)
         if steps > 0:
             self._free_run(steps)
-        return self._wall
+        return target
+
+    def _prelude_tick(self, sim_s: float) -> None:
+        """A flight-phase tick: the first switches the flight clock to the SIL's."""
+        if not self._prelude:
+            self._catch_up(self._wall)
+            self._apply_log(self.autopilot.take_guidance_log())
+            self._prelude = True
+            self._sim_s = self._phys_s = sim_s
+            self.autopilot.rebase(sim_s)
+            return
+        self._sim_s = max(self._sim_s, sim_s)
+        self._catch_up(self._wall)
 
     def _free_run(self, steps: int) -> None:
         """``steps`` physics steps of SUBSTEP_S on the guidance in force (changes take effect
@@ -188,7 +211,8 @@ class SimVehicle:
             self._guidance = log[-1][1]
 
     def _first_tick(self, t: int, sim_s: float) -> None:
-        """Switch to the SIL clock: noise draws of slots before ``t`` skipped, timers rebased."""
+        """Switch to the SIL slots: noise draws of slots before ``t`` skipped, timers rebased
+        (the slot clock may restart below the flight phase's)."""
         self._catch_up(self._wall)
         self._apply_log(self.autopilot.take_guidance_log())
         self._ticked = True
