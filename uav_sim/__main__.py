@@ -115,7 +115,7 @@ def serve(args):
     def do_tick(tick: protocol.Tick) -> bool:
         clock["sim_s"] = protocol.tick_time_s(tick, slot_s, subs)
         for j, v in vehicles.items():
-            if tick.sub == 0 or tick.final:
+            if (tick.sub == 0 or tick.final) and tick.slot >= 0:   # slot < 0: the flight phase
                 links[j].send(v.tick(tick.slot, clock["sim_s"]))
                 bus.put(k.truth(j), protocol.Truth(v.slot, v.x).encode())
                 payloads[j].measure(v.slot, v.x)
