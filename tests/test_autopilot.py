@@ -216,6 +216,16 @@ def test_one_sequence_counter_for_the_autopilot(paper_world, gcs):
     assert {m.get_srcComponent() for m in msgs(frames)} == {1}
 
 
+def test_a_failsafe_noticed_by_handle_goes_out_before_the_replies(quiet_world, gcs):
+    v, wall = flying(quiet_world, gcs, "ardupilot")
+    v.handle(target(gcs, ACC_MASK, acc=(0.1, 0.0, 0.0)), wall)
+    frames = v.handle(cmd(gcs, M.MAV_CMD_REQUEST_MESSAGE, 0), wall + 5.0)   # past the timeout
+    kinds = [m.get_type() for m in msgs(frames)]
+    assert kinds == ["STATUSTEXT", "COMMAND_ACK", "HEARTBEAT"]
+    seqs = [m.get_seq() for m in msgs(frames)]
+    assert seqs == sorted(seqs)
+
+
 @pytest.mark.parametrize("name", FLAVOURS)
 def test_set_message_interval_and_data_streams(paper_world, gcs, name):
     v = vehicle(paper_world, name)

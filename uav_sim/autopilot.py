@@ -236,12 +236,13 @@ class Autopilot:
                                    f.custom_mode(self.mode), self._system_status(), f.autopilot)
 
     def handle(self, data: bytes, now: float, wall: float) -> list[bytes]:
-        """MAVLink bytes in -> immediate replies (and anything queued)."""
+        """MAVLink bytes in -> anything queued, then the immediate replies (packing order, so
+        sequence numbers and signing timestamps go out increasing)."""
         self.check_failsafe(now, wall)
-        replies: list[bytes] = []
+        replies = self._take_outbox()
         for msg in self.parser.feed(data):
             replies.extend(self._dispatch(msg, now, wall))
-        return replies + self._take_outbox()
+        return replies
 
     def poll(self, now: float, wall: float) -> list[bytes]:
         """Frames due at ``wall`` (HEARTBEAT, streams) and queued ones (failsafe notice).
