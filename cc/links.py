@@ -49,14 +49,15 @@ class VehicleLinks:
     def __iter__(self):
         return iter(self.links)
 
-    def send(self, j: int, build: FrameBuilder) -> None:
-        """Build frames with link j's packer at the shared sequence number, send and log them."""
+    def send(self, j: int, build: FrameBuilder, attachment: bytes | None = None) -> None:
+        """Build frames with link j's packer at the shared sequence number, send and log them
+        (with ``attachment`` for the radio, if given)."""
         link = self.links[j]
         with self._lock:
             link.mav.seq = self._seq
             frames = build(link.mav)
             self._seq = link.mav.seq
-            link.write(frames)
+            link.write_with(frames, attachment)
             self.tlog.write(_split(frames))
 
     def receive(self, j: int, data: bytes) -> list[mm.Message]:

@@ -48,8 +48,15 @@ from .tlog import TlogWriter
 
 HEARTBEAT_PERIOD_S = 1.0
 HOUSEKEEPING_PERIOD_S = 0.05
+FLIGHT_REPORT_S = 10.0
+"""How often the CC says on stderr which vehicles the flight phase still waits for."""
 POSITION_STREAM_S = 0.2
 """Real time: the GLOBAL_POSITION_INT interval the CC asks for during the flight phase."""
+
+GROUND_TRUTH_MSG = {"ardupilot": mavlink2.MAVLINK_MSG_ID_SIM_STATE,
+                    "px4": mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION}
+"""What ArduPilot SITL and PX4 SITL send as their ground truth."""
+GROUND_TRUTH_INTERVAL_S = 0.1
 
 EXIT_VEHICLE_LOST = 3
 """Exit code of the CC (and of ``scc sil``) when a vehicle was lost, unless allowed."""
@@ -99,6 +106,7 @@ class ControlCentre:
                            sc.sil.vehicle_lost_s,
                            {v.uav: v.sysid for v in sc.sil.vehicles if v.sysid is not None})
         self.gcs = GcsOutput(gcs, self.from_gcs) if gcs else None
+        self.external_autopilots = [v.uav for v in sc.sil.vehicles if v.mavlink and v.clock == "wall"]
         self.subs = protocol.subticks(sc.sil.command_rate_hz, sc.dynamics.slot_s)
         self.texts = mm.StatusTextAssembler()
         self.assembler = mm.SensingAssembler(
@@ -122,6 +130,7 @@ class ControlCentre:
         self.t0 = time.monotonic()
         self.last_beat = -HEARTBEAT_PERIOD_S
         self.last_housekeeping = -HOUSEKEEPING_PERIOD_S
+        self.last_report = time.monotonic()
         self.in_mission = False
         self._stop = threading.Event()
 
@@ -135,8 +144,8 @@ class ControlCentre:
         self.ctx.bus.put(self.ctx.keys.clock(), protocol.Tick(slot, sub, final).encode())
 
     # ---- transport ------------------------------------------------------------------------
-    def send(self, j: int, build: FrameBuilder) -> None:
-        self.links.send(j, build)
+    def send(self, j: int, build: FrameBuilder, attachment: bytes | None = None) -> None:
+        self.links.send(j, build, attachment)
 
     def pump(self, timeout: float, what: str, until) -> None:
         """Handle incoming messages (and housekeeping) until ``until()`` holds (or time out)."""
@@ -220,6 +229,11 @@ class ControlCentre:
                 self.gcs.heartbeat()
         if self.realtime or self.in_mission:
             self.step_fleet()
+        if not self.in_mission and wall - self.last_report >= FLIGHT_REPORT_S:
+            self.last_report = wall
+            waiting = self.fleet.waiting_for()
+            if waiting:
+                print(f"cc: flight phase: waiting for {waiting}", file=sys.stderr, flush=True)
 
     def step_fleet(self) -> None:
         now, wall = self.now(), time.monotonic()
@@ -230,12 +244,16 @@ class ControlCentre:
     # ---- connect and fly ------------------------------------------------------------------
     def connect(self) -> None:
         """Wait for every vehicle's HEARTBEAT; ask for position telemetry for the flight."""
-        self.pump(self.sc.sil.lockstep_timeout_s, "a HEARTBEAT from every UAV_A",
+        self.pump(self.sc.sil.connect_timeout_s, "a HEARTBEAT from every UAV_A",
                   lambda: all(v.flavour is not None for v in self.fleet.views.values()))
         if self.realtime:
             for j, view in self.fleet.views.items():
                 self.send(j, message_interval(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                               POSITION_STREAM_S))
+        for j in self.external_autopilots:      # their SITL's ground truth, for the bridge's tap
+            view = self.fleet.views[j]
+            msg_id = GROUND_TRUTH_MSG[view.flavour.name]
+            self.send(j, message_interval(view, msg_id, GROUND_TRUTH_INTERVAL_S))
 
     def fly(self) -> None:
         """The flight phase: every vehicle armed, airborne and at its hovering point."""
@@ -328,7 +346,8 @@ class ControlCentre:
             uav = int(j) + 1
             sysid = self.fleet.views[uav].sysid
             self.send(uav, lambda mav, s=sysid: mm.encode_request_sensing(
-                mav, s, slot_ms, target_component=mm.SENSING_COMPONENT_ID))
+                mav, s, slot_ms, target_component=mm.SENSING_COMPONENT_ID),
+                attachment=protocol.slot_attachment(t))      # the radio knows a lost request
         if self.realtime:
             deadline = t0 + (t + sc.sil.report_deadline_fraction) * sc.dynamics.slot_s
             try:
@@ -359,6 +378,7 @@ class ControlCentre:
         self.targets, self.mission_t = u, t
         if not self.realtime:
             self.stream(time_ms=slot_ms)
+            self.poll_heartbeats()
         ty = self.tally
         ty.schedules += phi
         ty.successes += success
@@ -377,6 +397,13 @@ class ControlCentre:
                 "symbols": theta.sum(axis=1), "kappa": kap, "gamma": w.mean_snr * gain,
                 "u": u.copy(), "qc_diag": np.diagonal(qc, axis1=1, axis2=2).copy(),
                 "qo_diag": np.diagonal(qo, axis1=1, axis2=2).copy(), "exp_mse": exp_mse}
+
+    def poll_heartbeats(self) -> None:
+        """Lockstep: ask every vehicle for its HEARTBEAT each slot, so the mission watch sees a
+        mode change within a slot of sim time however fast the run goes (housekeeping HEARTBEATs
+        come on the wall clock)."""
+        for j, view in self.fleet.views.items():
+            self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
 
     def substeps(self, t: int) -> None:
         """Lockstep: the rest of slot t in sim time, one tick and one setpoint per sub-slot, so

@@ -59,8 +59,13 @@ def serve(args):
                 model.control(protocol.json_object(data, key))
             elif key.startswith(prefix_cc_tx):
                 j = k.parse_cc_tx_key(key)
-                if j <= w.n_uav and model.command(j - 1):
+                if j > w.n_uav:
+                    raise ValueError(f"no UAV_A {j}")
+                if model.command(j - 1):
                     deliver(k.uav_rx(j), data)
+                elif attachment is not None:            # a sensing request lost on the way
+                    model.request_lost(j - 1, protocol.decode_slot_attachment(attachment, key))
+                    done_if_complete()
             elif key.startswith(prefix_uav):
                 j, kind, idx = k.parse_uav_key(key)
                 if j > w.n_uav:

@@ -20,25 +20,41 @@ import select
 import socket
 import sys
 import threading
+import time
 from collections import Counter
 
+import numpy as np
+from pymavlink import mavutil
+
+from scc.sil import mavlink_map as mm
+from scc.sil import protocol
+from scc.sil.geodesy import Origin
 from scc.sil.mavzenoh import classify
 from scc.sil.process import ProcessError, parser, run_main, setup
 from scc.sil.transport import Sample
 
-from pymavlink import mavutil
-
 SCHEMES = ("udpin:", "udpout:", "tcp:", "tcpin:")
 
 
-def open_endpoint(url: str):
-    """The pymavlink connection for ``url``; ProcessError naming the URL if it cannot open."""
+CONNECT_TIMEOUT_S = 60.0
+"""How long ``tcp:`` keeps trying to reach an endpoint that is not listening yet."""
+
+
+def open_endpoint(url: str, timeout_s: float = CONNECT_TIMEOUT_S):
+    """The pymavlink connection for ``url``; ProcessError naming the URL if it cannot open.
+    A ``tcp:`` endpoint that refuses is tried again (an autopilot may still be booting)."""
     if not url.startswith(SCHEMES):
         raise ProcessError(f"--mavlink {url!r}: expected one of {', '.join(SCHEMES)}HOST:PORT")
-    try:
-        return mavutil.mavlink_connection(url, source_system=255, source_component=0)
-    except (OSError, ValueError) as err:
-        raise ProcessError(f"--mavlink {url}: cannot open: {err}") from None
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return mavutil.mavlink_connection(url, source_system=255, source_component=0, retries=0)
+        except ConnectionRefusedError as err:
+            if not url.startswith("tcp:") or time.monotonic() > deadline:
+                raise ProcessError(f"--mavlink {url}: cannot open: {err}") from None
+            time.sleep(0.5)
+        except (OSError, ValueError) as err:
+            raise ProcessError(f"--mavlink {url}: cannot open: {err}") from None
 
 
 class Endpoint:
@@ -113,6 +129,31 @@ class Endpoint:
             self.counts["write_error"] += 1
 
 
+class TruthTap:
+    """The endpoint's ground truth (SIM_STATE from ArduPilot SITL, HIL_STATE_QUATERNION from PX4
+    SITL) as the paper's state x of UAV_A j relative to its hovering point, for the evaluator
+    and the ranging payload (``--truth``). A real autopilot in a real aircraft has no such
+    stream: there the payload would range for real and no evaluator would run."""
+
+    def __init__(self, world, j: int) -> None:
+        self.origin = Origin.of(world.scenario)
+        self.hp = world.hps[j - 1]
+        self.parser = mavutil.mavlink.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.latest: np.ndarray | None = None
+
+    def feed(self, frame: bytes) -> None:
+        try:
+            msgs = self.parser.parse_buffer(frame) or []
+        except Exception:  # noqa: BLE001 - never stop the bridge
+            return
+        for msg in msgs:
+            gt = mm.ground_truth(msg, self.origin)
+            if gt is not None:
+                self.latest = np.array([gt.north_m - self.hp[0], gt.east_m - self.hp[1],
+                                        gt.vn, gt.ve, gt.an, gt.ae])
+
+
 def serve(args):
     ctx = setup("bridge", args)
     j = int(args.uav)
@@ -121,29 +162,36 @@ def serve(args):
     k, bus = ctx.keys, ctx.bus
     q: queue.Queue = queue.Queue()
     endpoint = Endpoint(args.mavlink, q, "endpoint")
+    tap = TruthTap(ctx.world, j) if args.truth else None
     bus.subscribe_queue(k.uav_rx(j), q)
     bus.subscribe_queue(k.clock_air(), q)
     print(f"bridge UAV_A {j} <-> {args.mavlink} ready", file=sys.stderr, flush=True)
-    from scc.sil import protocol
     while True:
         key, data, _ = q.get()
         if key == "endpoint":
             bus.put(k.uav_tx(j), data)
+            if tap is not None:
+                tap.feed(data)
         elif key == k.uav_rx(j):
             endpoint.write(data)
         else:
             try:
-                if protocol.Tick.decode(data, key).final:
-                    print(f"bridge UAV_A {j}: {dict(endpoint.counts)}", file=sys.stderr, flush=True)
-                    return ctx
+                tick = protocol.Tick.decode(data, key)
             except protocol.ProtocolError:
-                pass
+                continue
+            if tap is not None and tick.sub == 0 and tick.slot >= 0 and tap.latest is not None:
+                bus.put(k.truth(j), protocol.Truth(tick.slot, tap.latest).encode())
+            if tick.final:
+                print(f"bridge UAV_A {j}: {dict(endpoint.counts)}", file=sys.stderr, flush=True)
+                return ctx
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = parser("link_emulator.bridge")
     ap.add_argument("--uav", required=True, type=int, help="the UAV_A this endpoint flies")
     ap.add_argument("--mavlink", required=True, help="the endpoint, e.g. udpin:0.0.0.0:14550")
+    ap.add_argument("--truth", action="store_true",
+                    help="publish the endpoint's SITL ground truth as UAV_A J's truth")
     args = ap.parse_args(argv)
     return run_main("bridge", lambda: serve(args))
 

@@ -26,10 +26,12 @@ from scc.world import World
 
 @dataclass
 class RuntimeFaults:
-    """Faults set through the control key: {"block": {"uav": 4, "slots": 5}}, {"forced_loss_rate": x},
+    """Faults set through the control key: {"block": {"uav": 4, "slots": 5}} (sensing links),
+    {"block_commands": {"uav": 4, "slots": 5}} (the CC -> UAV_A link), {"forced_loss_rate": x},
     {"command_loss_rate": x}, {"latency_ms": x}, {"clear": true}."""
 
     blocked_until: dict[int, int] = field(default_factory=dict)   # uav (1-based) -> last slot
+    commands_blocked_until: dict[int, int] = field(default_factory=dict)
     forced_loss_rate: float | None = None
     command_loss_rate: float | None = None
     latency_ms: float | None = None
@@ -121,8 +123,21 @@ class LinkModel:
         self.counts[f"sense_dropped_{reason}"] += 1
         return False
 
+    def request_lost(self, j: int, slot: int) -> None:
+        """The CC's sensing request to UAV_A j (0-based) for ``slot`` was dropped on the command
+        link: its report will never come, so its scheduled parts count as dropped now."""
+        if slot != self.slot:
+            return
+        for k in range(3):
+            if (j, k) in self.expected and (j, k) not in self.handled:
+                self.handled.add((j, k))
+                self.counts["sense_dropped_no_request"] += 1
+
     def command(self, j: int) -> bool:
         """Deliver (True) or drop one CC -> UAV_A frame blob of UAV_A j (0-based)."""
+        if self.faults.commands_blocked_until.get(j + 1, -2) >= self.slot:
+            self.counts["command_dropped_blocked"] += 1
+            return False
         rate = self.faults.command_loss_rate
         rate = self.world.scenario.faults.command_loss_rate if rate is None else rate
         if rate > 0 and self.command_loss[j].next()[0] < rate:
@@ -131,27 +146,36 @@ class LinkModel:
         self.counts["command_delivered"] += 1
         return True
 
+    CONTROL_KEYS = ("clear", "block", "block_commands", "forced_loss_rate", "command_loss_rate",
+                    "latency_ms")
+
     def control(self, msg: dict) -> None:
-        """Apply a run-time fault command (see RuntimeFaults)."""
+        """Apply a run-time fault command (see RuntimeFaults); ValueError says what is wrong."""
+        unknown = sorted(set(msg) - set(self.CONTROL_KEYS))
+        if unknown or not msg:
+            raise ValueError(f"fault command: unknown field {unknown[0]!r}" if unknown
+                             else "fault command: empty")
+        if "clear" in msg and not isinstance(msg["clear"], bool):
+            raise ValueError("clear must be true or false")
         if msg.get("clear"):
             self.faults = RuntimeFaults()
-        if "block" in msg:
-            b = msg["block"]
-            uav, slots = int(b["uav"]), int(b.get("slots", 1))
-            if not 1 <= uav <= self.world.n_uav or slots < 1:
-                raise ValueError(f"block: uav must be 1..{self.world.n_uav}, slots >= 1")
-            self.faults.blocked_until[uav] = self.slot + slots
-        for key in ("forced_loss_rate", "command_loss_rate"):
+        for kind, until in (("block", self.faults.blocked_until),
+                            ("block_commands", self.faults.commands_blocked_until)):
+            if kind in msg:
+                b = msg[kind]
+                if not isinstance(b, dict):
+                    raise ValueError(f"{kind}: expected {{\"uav\": j, \"slots\": n}}")
+                uav, slots = b.get("uav"), b.get("slots", 1)
+                if (isinstance(uav, bool) or not isinstance(uav, int) or not 1 <= uav <= self.world.n_uav
+                        or isinstance(slots, bool) or not isinstance(slots, int) or slots < 1):
+                    raise ValueError(f"{kind}: uav must be an integer 1..{self.world.n_uav}, slots >= 1")
+                until[uav] = self.slot + slots
+        for key, high in (("forced_loss_rate", 1.0), ("command_loss_rate", 1.0), ("latency_ms", 60_000.0)):
             if key in msg:
-                v = float(msg[key])
-                if not 0 <= v <= 1:
-                    raise ValueError(f"{key} must be in [0, 1]")
-                setattr(self.faults, key, v)
-        if "latency_ms" in msg:
-            v = float(msg["latency_ms"])
-            if v < 0:
-                raise ValueError("latency_ms must be >= 0")
-            self.faults.latency_ms = v
+                v = msg[key]
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= high:
+                    raise ValueError(f"{key} must be a number in [0, {high:g}], got {v!r}")
+                setattr(self.faults, key, float(v))
         self.counts["control_applied"] += 1
 
     def latency_s(self) -> float:

@@ -83,7 +83,7 @@ def cmd_sil(args) -> int:
     try:
         m = run_sil(args.config, sc, slots=args.slots, seed=args.seed, realtime=args.realtime,
                     out=args.out, overrides=args.set, gcs=args.gcs, insecure=args.insecure,
-                    allow_lost=args.allow_lost)
+                    allow_lost=args.allow_lost, secrets=args.secrets)
     except SilError as err:
         if err.metrics is not None:
             print(json.dumps(err.metrics)) if args.json else print_summary(err.metrics)
@@ -126,6 +126,9 @@ def parser() -> argparse.ArgumentParser:
                      help="forward the fleet's telemetry to a ground station, e.g. udpout:127.0.0.1:14550")
     sil.add_argument("--insecure", action="store_true",
                      help="no MAVLink signing and no Zenoh authentication / access control")
+    sil.add_argument("--secrets", default=None, metavar="DIR",
+                     help="use (and complete) the secrets in DIR instead of fresh ones in OUT/secrets; "
+                          "write them first with python -m scc.sil.secrets to hand them to external processes")
     sil.add_argument("--allow-lost", action="store_true",
                      help="exit 0 even if a vehicle was lost (default: exit 3)")
     sil.set_defaults(func=cmd_sil)

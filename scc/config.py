@@ -169,6 +169,8 @@ class Sil(_Strict):
     report_deadline_fraction: float = Field(0.5, gt=0, lt=1, description="of a slot, real-time mode")
     lockstep_timeout_s: float = Field(20.0, gt=0)
     failsafe_timeout_s: float = Field(3.0, gt=0)
+    connect_timeout_s: float = Field(
+        60.0, gt=0, description="every vehicle's first HEARTBEAT within this (wall clock)")
     arrival_tolerance_m: float = Field(
         1.0, gt=0, description="flight phase: a vehicle is at its hovering point within this")
     flight_timeout_s: float = Field(

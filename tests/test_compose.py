@@ -1,18 +1,24 @@
-"""docker-compose.yml is valid and is exactly what scc/sil/graph.py generates."""
+"""docker-compose.yml is valid, is exactly what scc/sil/graph.py generates, and (when a Docker
+daemon answers) really runs: `docker-compose up` finishes and its metrics equal `scc sim`."""
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 import yaml
 
-from scc.sil.graph import (CC, COMPOSE_IMAGE, COMPOSE_ROUTER, COMPOSE_SEED, PYTHON, ROUTER, ZENOHD_COMMAND,
-                           ZENOHD_IMAGE, compose_text, process_graph, with_executable)
+from scc import engine
+from scc.config import load_scenario
+from scc.sil.graph import (CC, COMPOSE_IMAGE, COMPOSE_ROUTER, COMPOSE_SEED, PYTHON, ROUTER, SECRETS,
+                           SECRETS_DIR, ZENOHD_IMAGE, compose_services, compose_text, process_graph,
+                           with_executable)
 
 REPO = Path(__file__).resolve().parents[1]
 COMPOSE = REPO / "docker-compose.yml"
@@ -36,69 +42,77 @@ def normalised() -> dict[str, Any]:
 
 
 def graph() -> list[Any]:
-    return process_graph(CONFIG, UAVS, COMPOSE_SEED, COMPOSE_ROUTER, OUT, False, None, with_router=False)
+    return compose_services(CONFIG, load_scenario(REPO / CONFIG))
 
 
 def test_services_are_exactly_the_graph(normalised: dict[str, Any]) -> None:
-    expected = {ROUTER, "link-emulator", *(f"uav-{j}" for j in UAVS), "evaluator", CC}
+    expected = {SECRETS, ROUTER, "link-emulator", *(f"uav-{j}" for j in UAVS), "evaluator", CC}
     assert set(normalised["services"]) == expected
     assert [s.name for s in graph()] == ["link-emulator", *(f"uav-{j}" for j in UAVS), "evaluator", CC]
 
 
-def test_commands_match_process_graph(normalised: dict[str, Any]) -> None:
+def test_commands_match_process_graph_with_their_secrets(normalised: dict[str, Any]) -> None:
     services = normalised["services"]
     for svc in graph():
-        assert services[svc.name]["command"] == list(svc.argv), svc.name
+        command = services[svc.name]["command"]
+        assert command == list(svc.argv), svc.name
+        assert command[command.index("--zenoh-config") + 1] == f"{SECRETS_DIR}/zenoh-{svc.name}.json5"
+        signs = svc.name == CC or svc.name.startswith("uav-")
+        assert ("--key-file" in command) == signs, svc.name
     router = services[ROUTER]
-    assert router["image"] == ZENOHD_IMAGE
-    assert router["command"] == list(ZENOHD_COMMAND)
-    assert "build" not in router
+    assert router["image"] == ZENOHD_IMAGE and "build" not in router
+    assert router["command"][:2] == ["-c", f"{SECRETS_DIR}/zenoh-router.json5"]
+    # the project's stand-in for the zenohd image runs our router with the same configuration
+    assert f"--config {SECRETS_DIR}/zenoh-router.json5" in router["environment"]["ROUTER_MODULE_CMD"]
+    assert "ports" not in router                       # the router is not published to the host
+    assert services[SECRETS]["command"][:3] == [PYTHON, "-m", "scc.sil.secrets"]
 
 
-def test_one_image_and_build_context(normalised: dict[str, Any]) -> None:
+def test_one_image_secrets_first_cc_last(normalised: dict[str, Any]) -> None:
     services = normalised["services"]
-    others = [v for k, v in services.items() if k != ROUTER]
-    assert {s["image"] for s in others} == {COMPOSE_IMAGE}
-    assert {Path(s["build"]["context"]).resolve() for s in others} == {REPO}
+    ours = {k: v for k, v in services.items() if k != ROUTER}
+    assert {s["image"] for s in ours.values()} == {COMPOSE_IMAGE}
+    assert {Path(s["build"]["context"]).resolve() for s in ours.values()} == {REPO}
     for name, s in services.items():
-        if name == ROUTER:
+        if name == SECRETS:
             continue
-        assert ROUTER in s["depends_on"], name
-        assert [v for v in s["volumes"] if v.startswith(f"{REPO / 'runs'}:/runs")], name
-    # cc starts last, after every other process.
+        assert s["depends_on"][SECRETS]["condition"] == "service_completed_successfully", name
+        assert any(v.startswith(f"{SECRETS}:{SECRETS_DIR}") or v.get("target") == SECRETS_DIR
+                   if isinstance(v, dict) else v.startswith(f"{SECRETS}:{SECRETS_DIR}")
+                   for v in s["volumes"]), name
+        if name not in (ROUTER,):
+            assert ROUTER in s["depends_on"], name
     assert set(services[CC]["depends_on"]) == set(services) - {CC}
 
 
 def test_committed_file_is_up_to_date() -> None:
-    assert COMPOSE.read_text() == compose_text(CONFIG, UAVS), (
+    assert COMPOSE.read_text() == compose_text(CONFIG, load_scenario(REPO / CONFIG)), (
         "docker-compose.yml is stale: run `python -m scc.sil.graph --compose configs/paper.yaml > docker-compose.yml`")
     proc = subprocess.run([sys.executable, "-m", "scc.sil.graph", "--compose", CONFIG], cwd=REPO,
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout == COMPOSE.read_text()
-    proc = subprocess.run([sys.executable, "-m", "scc.sil.graph", "--compose", CONFIG, "--uavs", "8"], cwd=REPO,
-                          capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0, proc.stderr
-    assert yaml.safe_load(proc.stdout) == yaml.safe_load(COMPOSE.read_text())
 
 
 def test_local_graph_options() -> None:
-    services = process_graph("c.yaml", [2, 5], 7, "tcp/127.0.0.1:7500", "runs/x", True, 30)
+    services = process_graph("c.yaml", [2, 5], 7, "tcp/127.0.0.1:7500", "runs/x", True, 30,
+                             endpoints=[(3, "udpin:0.0.0.0:14550", "wall"), (4, "udpin:0.0.0.0:14551", "sil")])
     by_name = {s.name: s for s in services}
-    assert [s.name for s in services] == [ROUTER, "link-emulator", "uav-2", "uav-5", "evaluator", CC]
+    assert [s.name for s in services] == [ROUTER, "link-emulator", "bridge-3", "payload-3", "bridge-4",
+                                          "uav-2", "uav-5", "evaluator", CC]
     assert by_name[ROUTER].argv == (PYTHON, "-m", "link_emulator.router", "--listen", "tcp/127.0.0.1:7500")
     assert by_name[ROUTER].persistent and by_name[ROUTER].ready_line
-    assert by_name["link-emulator"].argv == (
-        PYTHON, "-m", "link_emulator", "--config", "c.yaml", "--connect", "tcp/127.0.0.1:7500", "--seed", "7",
-        "--slots", "30", "--realtime")
+    common = ("--config", "c.yaml", "--connect", "tcp/127.0.0.1:7500", "--seed", "7")
+    assert by_name["link-emulator"].argv == (PYTHON, "-m", "link_emulator", *common, "--slots", "30", "--realtime")
     assert by_name["uav-5"].argv == (
         PYTHON, "-m", "uav_sim", "--config", "c.yaml", "--uav", "5", "--connect", "tcp/127.0.0.1:7500",
         "--seed", "7", "--realtime")
-    assert by_name["evaluator"].argv == (
-        PYTHON, "-m", "ue_sim", "--config", "c.yaml", "--connect", "tcp/127.0.0.1:7500", "--seed", "7")
-    assert by_name[CC].argv == (
-        PYTHON, "-m", "cc", "--config", "c.yaml", "--connect", "tcp/127.0.0.1:7500", "--seed", "7",
-        "--out", "runs/x", "--slots", "30", "--realtime")
+    assert by_name["bridge-3"].argv == (PYTHON, "-m", "link_emulator.bridge", *common, "--uav", "3",
+                                        "--mavlink", "udpin:0.0.0.0:14550", "--truth", "--realtime")
+    assert "--truth" not in by_name["bridge-4"].argv           # our own vehicle publishes its truth
+    assert by_name["payload-3"].argv == (PYTHON, "-m", "uav_sim.payload", *common, "--uav", "3", "--realtime")
+    assert by_name["evaluator"].argv == (PYTHON, "-m", "ue_sim", *common)
+    assert by_name[CC].argv == (PYTHON, "-m", "cc", *common, "--out", "runs/x", "--slots", "30", "--realtime")
     grouped = process_graph("c.yaml", [1, 2, 3], 1, "tcp/127.0.0.1:7447", "o", False, None,
                             vehicles_per_process=2)
     assert [(s.name, s.argv[s.argv.index("--uav") + 1]) for s in grouped if s.name.startswith("uav")] == [
@@ -108,3 +122,51 @@ def test_local_graph_options() -> None:
     for bad in ([], [0], [1, 1]):
         with pytest.raises(ValueError):
             process_graph("c.yaml", bad, 1, "tcp/127.0.0.1:7447", "o", False, None)
+
+
+def _docker_answers() -> bool:
+    if shutil.which("docker") is None or shutil.which("docker-compose") is None:
+        return False
+    try:
+        return subprocess.run(["docker", "info"], capture_output=True, timeout=20).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+
+
+def _have_images() -> list[str]:
+    missing = []
+    for image in (ZENOHD_IMAGE, "python:3.11-slim"):
+        if subprocess.run(["docker", "image", "inspect", image], capture_output=True).returncode != 0:
+            missing.append(image)
+    return missing
+
+
+@pytest.mark.skipif(not _docker_answers(), reason="no Docker daemon answers (CI need not start one)")
+def test_compose_really_runs_and_equals_the_batch_engine(tmp_path: Path) -> None:
+    """`docker-compose up` of the checked-in file: every container exits, cc with 0, and its
+    metrics.json equals `scc sim` of the same scenario and seed. With no registry, the
+    eclipse/zenoh image is the project's stand-in (see docs/performance.md)."""
+    missing = _have_images()
+    if missing:
+        pytest.skip(f"images not available offline: {missing} (see docs/performance.md: compose)")
+    project = f"scct{int(time.time())}"
+    work = tmp_path / "compose"
+    shutil.copytree(REPO, work, ignore=shutil.ignore_patterns(".venv", ".git", "runs", "__pycache__"))
+    dc = ["docker-compose", "-p", project, "-f", str(work / "docker-compose.yml")]
+    try:
+        build = subprocess.run([*dc, "build"], cwd=work, capture_output=True, text=True, timeout=1800)
+        assert build.returncode == 0, build.stderr[-2000:]
+        t0 = time.monotonic()
+        up = subprocess.run([*dc, "up", "--abort-on-container-exit", "--exit-code-from", CC],
+                            cwd=work, capture_output=True, text=True, timeout=1200)
+        elapsed = time.monotonic() - t0
+        assert up.returncode == 0, up.stdout[-3000:]
+    finally:
+        subprocess.run([*dc, "down", "--volumes"], cwd=work, capture_output=True, timeout=300)
+    m = json.loads((work / "runs" / "paper" / "metrics.json").read_text())
+    sc = load_scenario(REPO / CONFIG)
+    batch = engine.run(sc, seed=COMPOSE_SEED).metrics.data
+    for key in ("schedules", "successes", "service_failure_rate", "max_expected_mse",
+                "max_position_error", "rms_position_error"):
+        assert m[key] == pytest.approx(batch[key], rel=1e-9, abs=1e-12), key
+    print(f"docker-compose up: {elapsed:.1f} s")

@@ -12,7 +12,7 @@ from scc import engine
 from scc.config import load_scenario, scenario_from_dict, scenario_to_dict
 from scc.sil import mavlink_map as mm
 from scc.sil.keys import Keys
-from scc.sil.launch import free_port, run_sil
+from scc.sil.launch import free_port, operator_endpoint, run_sil
 from scc.sil.transport import Bus, ZenohEndpoint
 from tests.conftest import CONFIGS, ROOT
 from tests.test_mavlink import craft_v2_frame
@@ -26,15 +26,27 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-def paper_run_in_background(tmp_path):
-    """Start a lockstep SIL run of paper.yaml in a thread; return it and a bus on its router."""
+def write_secrets(cfg, router: str, out) -> str:
+    """The run's secrets written beforehand (python -m scc.sil.secrets), to hand to processes
+    the test starts itself; the run then uses them (--secrets)."""
+    subprocess.run([sys.executable, "-m", "scc.sil.secrets", "--config", str(cfg), "--out", str(out),
+                    "--listen", router], cwd=ROOT, check=True, capture_output=True)
+    return str(out)
+
+
+def paper_run_in_background(tmp_path, insecure: bool = False):
+    """Start a lockstep SIL run of paper.yaml in a thread; return it and an operator's bus on
+    its router (secured runs: with the operator's credentials)."""
     sc = load_scenario(CONFIGS / "paper.yaml")
     router = f"tcp/127.0.0.1:{free_port()}"
+    secrets = None if insecure else write_secrets(CONFIGS / "paper.yaml", router, tmp_path / "secrets")
     result: dict = {}
     runner = threading.Thread(target=lambda: result.update(
-        run_sil(str(CONFIGS / "paper.yaml"), sc, slots=SLOTS, out=str(tmp_path), router=router)))
+        run_sil(str(CONFIGS / "paper.yaml"), sc, slots=SLOTS, out=str(tmp_path), router=router,
+                insecure=insecure, secrets=secrets)))
     runner.start()
-    return sc, runner, result, Bus.connect(ZenohEndpoint(connect=(router,)), timeout_s=60)
+    endpoint = operator_endpoint(tmp_path / "secrets", router)
+    return sc, runner, result, Bus.connect(endpoint, timeout_s=60)
 
 
 def test_udp_vehicle_through_the_bridge(tmp_path):
@@ -47,11 +59,14 @@ def test_udp_vehicle_through_the_bridge(tmp_path):
     cfg = tmp_path / "udp.yaml"
     cfg.write_text(yaml.safe_dump(base))
     router = f"tcp/127.0.0.1:{free_port()}"
+    secrets = write_secrets(cfg, router, tmp_path / "secrets")
     vehicle = subprocess.Popen(
         [sys.executable, "-m", "uav_sim", "--config", str(cfg), "--uav", "3", "--connect", router,
-         "--mavlink", f"udpout:127.0.0.1:{port}"], cwd=ROOT, stderr=subprocess.PIPE, text=True)
+         "--mavlink", f"udpout:127.0.0.1:{port}", "--zenoh-config", f"{secrets}/zenoh-uav-3.json5",
+         "--key-file", f"{secrets}/mavlink-uav-3.json"], cwd=ROOT, stderr=subprocess.PIPE, text=True)
     try:
-        sil = run_sil(str(cfg), sc, slots=SLOTS, out=str(tmp_path / "run"), router=router)
+        sil = run_sil(str(cfg), sc, slots=SLOTS, out=str(tmp_path / "run"), router=router,
+                      secrets=secrets)
         assert vehicle.wait(timeout=30) == 0
     finally:
         vehicle.kill()
@@ -66,8 +81,9 @@ def test_udp_vehicle_through_the_bridge(tmp_path):
 def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
     """Bad CRC, unknown message id, wrong system id, NaN/inf/over-limit accelerations to a
     vehicle; duplicated and late report parts to the CC: all dropped or denied, counted,
-    no process crashes, and the run is still exactly the batch run."""
-    sc, runner, result, bus = paper_run_in_background(tmp_path)
+    no process crashes, and the run is still exactly the batch run. (Insecure run: with access
+    control on, the router refuses these puts before anyone sees them, tests/test_access.py.)"""
+    sc, runner, result, bus = paper_run_in_background(tmp_path, insecure=True)
     keys = Keys()
     clock = bus.subscribe_queue(keys.clock())
     parts = bus.subscribe_queue(keys.uav_sense_all())

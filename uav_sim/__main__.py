@@ -26,6 +26,7 @@ from scc.sil.process import ProcessError, parser, run_main, setup
 from scc.sil.signing import KeyFileError, KeyRing
 from scc.sil.transport import Sample
 
+from .mavconn import read_frames, socket_of, write_frames
 from .payload import RangingPayload
 from .vehicle import SimVehicle
 
@@ -45,8 +46,8 @@ class ZenohLink:
 
 
 class UdpLink:
-    """The autopilot's MAVLink link over a pymavlink connection; a reader thread feeds the
-    process queue with samples keyed ``udp/{j}``."""
+    """The autopilot's MAVLink link over a pymavlink connection (UDP or TCP); a reader thread
+    feeds the process queue with whole frames keyed ``udp/{j}``."""
 
     def __init__(self, url: str, j: int, sysid: int, q: queue.Queue) -> None:
         try:
@@ -58,18 +59,17 @@ class UdpLink:
 
     def _read(self) -> None:
         while True:
-            if not select.select([self.conn.port], [], [], 0.5)[0]:
+            if not select.select([socket_of(self.conn)], [], [], 0.5)[0]:
                 continue
             try:
-                data = self.conn.recv()
+                frames = read_frames(self.conn)
             except OSError:
                 continue
-            if data:
-                self.q.put(Sample(self.key, bytes(data), None))
+            for data in frames:
+                self.q.put(Sample(self.key, data, None))
 
     def send(self, frames: list[bytes]) -> None:
-        for f in frames:
-            self.conn.write(f)
+        write_frames(self.conn, frames)
 
 
 def serve(args):
@@ -133,7 +133,9 @@ def serve(args):
     while True:
         if deferred:
             tick, since = deferred[0]
-            waiting = (not args.realtime and tick.sub == 0
+            # a setpoint over --mavlink takes another path than the tick (the bridge) and may be
+            # overtaken by it; on the Zenoh link both pass the link emulator in order
+            waiting = (args.mavlink is not None and not args.realtime and tick.sub == 0
                        and any(v.awaits_setpoint(tick.slot) for v in vehicles.values()))
             if not waiting or time.monotonic() - since > SETPOINT_WAIT_S:
                 deferred.pop(0)

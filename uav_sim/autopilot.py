@@ -671,6 +671,7 @@ class Autopilot:
         self.setpoint = None if not px4 else self.setpoint
         self._enter_mode(target, at)
         self.in_failsafe = True
+        self._outbox.append(self.heartbeat())    # a mode change of its own: say so at once
 
     def _takeoff_complete(self, now: float) -> None:
         """PX4's AUTO.TAKEOFF ends in Hold; ArduCopter's GUIDED holds where it got to; both
@@ -679,6 +680,7 @@ class Autopilot:
         self._takeoff = None
         if self.flavour.name == "px4" and self.mode == "TAKEOFF":
             self._enter_mode("LOITER", now, keep_hold_alt=True)
+            self._outbox.append(self.heartbeat())
             return
         self._update_guidance(now)
 

@@ -29,15 +29,19 @@ from scc.sil.signing import secure
 from scc.slot import vehicle_sense
 from scc.world import World
 
-REQUEST_REASONS = ("request_accepted", "request_late", "request_bad_param", "request_duplicate")
+REQUEST_REASONS = ("request_accepted", "request_late", "request_bad_param", "request_duplicate",
+                   "bad_input")
 
 
 class RangingPayload:
     """The ranging payload of UAV_A ``uav`` (1-based), MAVLink system ``sysid``, component 158."""
 
-    def __init__(self, world: World, uav: int, seed: int, sysid: int) -> None:
+    def __init__(self, world: World, uav: int, seed: int, sysid: int | None) -> None:
+        """``sysid``: the vehicle's system id; None next to an external autopilot whose id is
+        not configured (its link tells it apart: every request on it is for this payload)."""
         self.world, self.uav, self.j, self.sysid = world, uav, uav - 1, sysid
-        self.mav = mm.make_mav(sysid, mm.SENSING_COMPONENT_ID)
+        own = sysid if sysid is not None else ((uav - 1) % 254) + 1
+        self.mav = mm.make_mav(own, mm.SENSING_COMPONENT_ID)
         self.parser = mm.FrameParser()
         self.sensor = streams.sensor_noise(seed, uav)
         self.beacon_ids = [int(b) + 1 for b in world.triples[self.j]]
@@ -74,7 +78,7 @@ class RangingPayload:
         for msg in self.parser.feed(data):
             if msg.get_type() != "COMMAND_LONG" or msg.target_component != mm.SENSING_COMPONENT_ID:
                 continue                            # the autopilot's business
-            if msg.target_system not in (mm.BROADCAST_ID, self.sysid):
+            if self.sysid is not None and msg.target_system not in (mm.BROADCAST_ID, self.sysid):
                 continue
             acks.append(mm.encode_command_ack(self.mav, msg.command, self._request(msg),
                                               msg.get_srcSystem(), msg.get_srcComponent()))
@@ -109,3 +113,68 @@ class RangingPayload:
             self.mav, now, self.beacon_ids, list(self.ranges), (self.kin[0], self.kin[1]),
             (self.kin[2], self.kin[3]), self.world.scenario.geometry.altitude_m)
         return [(k, self.slot, blob) for k, blob in enumerate(blobs)]
+
+
+# --- the payload as its own process (next to an external autopilot) -------------------------
+
+def serve(args):
+    """`python -m uav_sim.payload --uav J ...`: the ranging payload of an external autopilot's
+    UAV_A J. It measures at each slot on the truth the bridge publishes for J (that SITL's
+    ground truth) and answers the CC's sensing requests like the payload of a simulated vehicle."""
+    import queue
+    import sys
+
+    from scc.sil import protocol
+    from scc.sil.process import ProcessError, setup
+    from scc.sil.signing import KeyFileError, KeyRing
+
+    ctx = setup("payload", args)
+    j, k, bus = int(args.uav), ctx.keys, ctx.bus
+    if not 1 <= j <= ctx.world.n_uav:
+        raise ProcessError(f"--uav {j}: the scenario has UAV_A 1..{ctx.world.n_uav}")
+    payload = RangingPayload(ctx.world, j, ctx.seed, args.sysid)
+    if args.key_file:
+        try:
+            payload.sign_with(KeyRing.read(args.key_file, [j]).key(j))
+        except KeyFileError as err:
+            raise ProcessError(str(err)) from None
+    q: queue.Queue = queue.Queue()
+    for key in (k.clock_air(), k.truth(j), k.uav_rx(j)):
+        bus.subscribe_queue(key, q)
+    print(f"payload {j} ready", file=sys.stderr, flush=True)
+    while True:
+        key, data, _ = q.get()
+        try:
+            if key == k.clock_air():
+                if protocol.Tick.decode(data, key).final:
+                    bus.put(k.uav_stats(j), protocol.encode_counters(payload.counts))
+                    return ctx
+                continue
+            if key == k.truth(j):
+                truth = protocol.Truth.decode(data, key)
+                if truth.slot > payload.slot:
+                    payload.measure(truth.slot, truth.x)
+            else:
+                for ack in payload.handle(data):
+                    bus.put(k.uav_tx(j), ack)
+            for kk, slot, blob in payload.reports():
+                bus.put(k.uav_sense(j, kk), blob, attachment=protocol.slot_attachment(slot))
+        except protocol.ProtocolError as err:
+            payload.counts["bad_input"] += 1
+            print(f"payload {j}: dropped {err}", file=sys.stderr, flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import sys
+
+    from scc.sil.process import parser, run_main
+    ap = parser("uav_sim.payload")
+    ap.add_argument("--uav", required=True, type=int, help="the UAV_A whose payload this is")
+    ap.add_argument("--sysid", type=int, default=None, help="its autopilot's system id (default: J)")
+    args = ap.parse_args(argv)
+    return run_main("payload", lambda: serve(args))
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())

@@ -18,8 +18,10 @@ import time
 from pymavlink import mavutil
 
 from scc.config import ConfigError, load_scenario
+from scc.sil.signing import KeyFileError, KeyRing
 from scc.world import World
 
+from .mavconn import read_frames, socket_of, write_frames
 from .vehicle import SimVehicle
 
 POLL_S = 0.02
@@ -38,6 +40,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                     help="autopilot flavour (default: sil.autopilot)")
     ap.add_argument("--set", action="append", default=[], metavar="dotted.key=value",
                     help="scenario override (repeatable)")
+    ap.add_argument("--key-file", default=None, metavar="FILE",
+                    help="MAVLink 2 signing: the passphrase of UAV_A J in this key file (as a "
+                         "real autopilot has a key installed); unsigned without it")
     return ap.parse_args(argv)
 
 
@@ -56,6 +61,11 @@ def run(args: argparse.Namespace) -> None:
     seed = sc.seed if args.seed is None else args.seed
     vehicle = SimVehicle(world, args.uav, seed, sysid=args.sysid, flavour=args.autopilot,
                          clocked=False)
+    if args.key_file:
+        try:
+            vehicle.sign_with(KeyRing.read(args.key_file, [args.uav]).key(args.uav))
+        except KeyFileError as err:
+            raise ConfigError(f"--key-file: {err}") from None
     try:
         conn = mavutil.mavlink_connection(args.mavlink, source_system=vehicle.sysid,
                                           source_component=1)
@@ -66,27 +76,18 @@ def run(args: argparse.Namespace) -> None:
 
 
 def serve(vehicle: SimVehicle, conn) -> None:
-    """Pump bytes between the connection and the vehicle; poll it every POLL_S."""
-    port = conn.port
+    """Pump frames between the connection and the vehicle; poll it every POLL_S."""
     while True:
-        readable = select.select([port], [], [], POLL_S)[0]
+        readable = select.select([socket_of(conn)], [], [], POLL_S)[0]
         now = time.monotonic()
         if readable:
             try:
-                data = conn.recv()
+                frames = read_frames(conn)
             except OSError:
-                data = b""
-            if data:
-                _write(conn, vehicle.handle(bytes(data), now))
-        _write(conn, vehicle.poll(time.monotonic()))
-
-
-def _write(conn, frames: list[bytes]) -> None:
-    for frame in frames:
-        try:
-            conn.write(frame)
-        except OSError:
-            pass                                  # no peer yet (udpin before the first packet)
+                frames = []
+            for data in frames:
+                write_frames(conn, vehicle.handle(data, now))
+        write_frames(conn, vehicle.poll(time.monotonic()))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -61,10 +61,21 @@ def bridge_service_name(uav: int) -> str:
     return f"bridge-{uav}"
 
 
+def endpoints_of(sc) -> list[tuple[int, str, str]]:
+    """``(uav, url, clock)`` of the scenario's real MAVLink endpoints (``sil.vehicles``)."""
+    return [(v.uav, v.mavlink, v.clock) for v in sc.sil.vehicles if v.mavlink]
+
+
+def external_sil_vehicles(sc) -> list[str]:
+    """Service names of the endpoints that are our own uav_sim on the SIL clock, started by
+    the user: they need a vehicle's credentials though the launcher does not start them."""
+    return [uav_service_name([v.uav]) for v in sc.sil.vehicles if v.mavlink and v.clock == "sil"]
+
+
 def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, out_dir: str,
                   realtime: bool, slots: int | None, *, with_router: bool = True,
                   vehicles_per_process: int = 1,
-                  endpoints: Sequence[tuple[int, str]] = ()) -> list[Service]:
+                  endpoints: Sequence[tuple[int, str, str]] = ()) -> list[Service]:
     """The SIL services in start order.
 
     Order: ``router`` (only with ``with_router``, i.e. for the local launcher;
@@ -82,7 +93,8 @@ def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, 
         slots: number of slots (``None``: the scenario's).
         with_router: prepend the embedded router service.
         vehicles_per_process: how many UAV_A one ``uav_sim`` process hosts.
-        endpoints: ``(uav, url)`` of real MAVLink endpoints; each gets a ``bridge-{uav}``.
+        endpoints: ``(uav, url, clock)`` of real MAVLink endpoints; each gets a ``bridge-{uav}``
+            and, on the wall clock (an external autopilot), a ranging ``payload-{uav}``.
     """
     ids = _check_ids(uav_ids) if uav_ids else []
     if not ids and not endpoints:
@@ -100,10 +112,14 @@ def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, 
         services.append(Service(ROUTER, (PYTHON, "-m", "link_emulator.router", "--listen", router),
                                 ready_line=ROUTER_READY_PREFIX, persistent=True))
     services.append(Service(LINK_EMULATOR, (PYTHON, "-m", "link_emulator", *common, *slot_args, *rt_args)))
-    for uav, url in endpoints:
+    for uav, url, clock in endpoints:
+        truth = ("--truth",) if clock == "wall" else ()
         services.append(Service(bridge_service_name(uav), (
             PYTHON, "-m", "link_emulator.bridge", *common, "--uav", str(uav), "--mavlink", url,
-            *rt_args)))
+            *truth, *rt_args)))
+        if clock == "wall":
+            services.append(Service(f"payload-{uav}", (
+                PYTHON, "-m", "uav_sim.payload", *common, "--uav", str(uav), *rt_args)))
     for start in range(0, len(ids), vehicles_per_process):
         group = ids[start:start + vehicles_per_process]
         uav_arg = ",".join(str(j) for j in group)
@@ -128,6 +144,10 @@ COMPOSE_ROUTER_LISTEN = "tcp/0.0.0.0:7447"
 """Inside the compose network only: no port is published to the host."""
 
 
+_BUILD = ("    build:", "      context: .", "      network: host")
+"""The image builds with the host's network (pip reaches the package index from there)."""
+
+
 def _flow(items: Sequence[str]) -> str:
     """A YAML flow sequence of strings (JSON is valid YAML)."""
     return json.dumps(list(items))
@@ -141,8 +161,8 @@ def compose_services(config_path: str, sc, seed: int = COMPOSE_SEED, router: str
     from scc.sil import secrets as run_secrets
 
     out = out_dir if out_dir is not None else f"/runs/{Path(config_path).stem}"
-    endpoints = [(v.uav, v.mavlink) for v in sc.sil.vehicles if v.mavlink]
-    external = {uav for uav, _ in endpoints}
+    endpoints = endpoints_of(sc)
+    external = {uav for uav, _, _ in endpoints}
     uav_ids = [j for j in range(1, sc.n_uav + 1) if j not in external]
     services = process_graph(config_path, uav_ids, seed, router, out, realtime, slots,
                              with_router=False, vehicles_per_process=sc.sil.vehicles_per_process,
@@ -173,7 +193,7 @@ def compose_text(config_path: str, sc, seed: int = COMPOSE_SEED, router: str = C
         "",
         "services:",
         f"  {SECRETS}:",
-        "    build: .",
+        *_BUILD,
         f"    image: {COMPOSE_IMAGE}",
         f"    command: {_flow([PYTHON, '-m', 'scc.sil.secrets', '--config', config_path, '--out', SECRETS_DIR, '--keep'])}",
         "    volumes:",
@@ -198,7 +218,7 @@ def compose_text(config_path: str, sc, seed: int = COMPOSE_SEED, router: str = C
         lines += [
             "",
             f"  {svc.name}:",
-            "    build: .",
+            *_BUILD,
             f"    image: {COMPOSE_IMAGE}",
             f"    command: {_flow(svc.argv)}",
             "    environment:",

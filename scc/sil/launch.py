@@ -19,11 +19,11 @@ import yaml
 from ..config import Scenario, scenario_to_dict
 from ..world import World
 from . import access, secrets as run_secrets
-from .graph import CC, process_graph, with_executable
+from .graph import CC, endpoints_of, external_sil_vehicles, process_graph, with_executable
 from .keys import Keys
 from .process import warm_up
 from .signing import KeyFileError
-from .supervisor import ChildDied, Supervisor, SupervisorError
+from .supervisor import ChildDied, Service, Supervisor, SupervisorError
 from .transport import ZenohEndpoint
 
 EXIT_VEHICLE_LOST = 3
@@ -64,6 +64,7 @@ class RunOptions:
     gcs: str | None = None
     insecure: bool = False
     allow_lost: bool = False
+    secrets: str | None = None
 
 
 def router_locator(sc: Scenario, router: str | None) -> str:
@@ -76,6 +77,10 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
             timeout_s: float | None = None, router: str | None = None, **options) -> dict:
     """Run the SIL and return the CC's metrics (the same keys as `scc sim`)."""
     opts = RunOptions(slots, seed, realtime, out, timeout_s, router, **options)
+    for i, v in enumerate(sc.sil.vehicles):
+        if v.mavlink and v.clock == "wall" and not opts.realtime:
+            raise SilError(f"sil: sil.vehicles[{i}] (UAV_A {v.uav}) is an autopilot on its own clock "
+                           f"(clock: wall): it runs only with --realtime", exit_code=2)
     out_dir = Path(opts.out or f"runs/sil-{sc.name}")
     out_dir.mkdir(parents=True, exist_ok=True)
     for stale in ("metrics.json", "cc.tlog"):
@@ -83,8 +88,8 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
     resolved = out_dir / "config.yaml"                 # every process reads the same config
     resolved.write_text(yaml.safe_dump(scenario_to_dict(sc), sort_keys=False))
     locator = router_locator(sc, opts.router)
-    endpoints = [(v.uav, v.mavlink) for v in sc.sil.vehicles if v.mavlink]  # not ours to start
-    external = {uav for uav, _ in endpoints}
+    endpoints = endpoints_of(sc)                       # real endpoints: not ours to start
+    external = {uav for uav, _, _ in endpoints}
     uav_ids = [j for j in range(1, sc.n_uav + 1) if j not in external]
     services = process_graph(
         str(resolved), uav_ids, sc.seed if opts.seed is None else opts.seed, locator, str(out_dir),
@@ -93,11 +98,14 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
     services = [_with_cc_options(s, opts) for s in services]
     secrets = None
     if not opts.insecure:
+        extra = [Service(name, ("-",)) for name in external_sil_vehicles(sc)]
         try:
             secrets = run_secrets.write(
-                out_dir / "secrets", services, Keys(sc.sil.key_prefix), list(range(1, sc.n_uav + 1)),
-                (locator,), access.lease_ms(sc.sil.lockstep_timeout_s),
-                key_file=Path(sc.sil.signing_key_file) if sc.sil.signing_key_file else None)
+                Path(opts.secrets) if opts.secrets else out_dir / "secrets", [*services, *extra],
+                Keys(sc.sil.key_prefix), list(range(1, sc.n_uav + 1)), (locator,),
+                access.lease_ms(sc.sil.lockstep_timeout_s),
+                key_file=Path(sc.sil.signing_key_file) if sc.sil.signing_key_file else None,
+                keep=opts.secrets is not None)
         except KeyFileError as err:
             raise SilError(f"sil: sil.signing_key_file: {err}", exit_code=2) from None
     services = with_executable(run_secrets.with_secrets(services, secrets))
@@ -137,7 +145,7 @@ def _with_cc_options(service, opts: RunOptions):
     return replace(service, argv=(*service.argv, *extra))
 
 
-def operator_endpoint(out_dir: Path, locator: str) -> ZenohEndpoint:
-    """How an operator (fault injection, monitoring) joins a secured run's router."""
-    cfg = out_dir / "secrets" / f"zenoh-{access.OPERATOR}.json5"
+def operator_endpoint(secrets_dir: Path, locator: str, user: str = access.OPERATOR) -> ZenohEndpoint:
+    """How an operator (fault injection, monitoring) or another user joins a secured run."""
+    cfg = Path(secrets_dir) / f"zenoh-{user}.json5"
     return ZenohEndpoint(connect=(locator,), config_file=str(cfg) if cfg.exists() else None)

@@ -169,6 +169,8 @@ RANGE_NAME_PREFIX = "RNG_B"
 _NAME_LEN = 10
 _UINT32_MAX = 2**32 - 1
 BEACONS_PER_UAV = 3
+REPORT_LINK_ID_BASE = 1
+"""Signing link id of beacon link k's report parts: REPORT_LINK_ID_BASE + k (0 is the payload's own)."""
 
 # --- pymavlink object ----------------------------------------------------------------------
 
@@ -534,7 +536,10 @@ def encode_sensing_report(
 
     Blob k holds NAMED_VALUE_FLOAT ``RNG_B{beacon_ids[k]}`` = ``ranges[k]``; blob 0 also holds
     LOCAL_POSITION_NED (velocity) and HIGHRES_IMU (acceleration). ``mav`` must be the
-    vehicle's ranging payload, component :data:`SENSING_COMPONENT_ID`.
+    vehicle's ranging payload, component :data:`SENSING_COMPONENT_ID`. Frames are packed in the
+    order the blobs go out, so their sequence numbers increase on the wire; a signed report
+    uses signing link id ``REPORT_LINK_ID_BASE + k`` for blob k: each beacon link is its own
+    signing stream, so parts of different links arriving out of order are not replays.
     """
     if mav.srcComponent != SENSING_COMPONENT_ID:
         raise ValueError(
@@ -542,9 +547,18 @@ def encode_sensing_report(
             f"got component {mav.srcComponent}; use make_mav(j, SENSING_COMPONENT_ID)"
         )
     _check_report_shape(beacon_ids, ranges)
-    blobs = [encode_range(mav, slot_ms, beacon, value) for beacon, value in zip(beacon_ids, ranges)]
-    blobs[0] += encode_local_position(mav, slot_ms, velocity, h_v)
-    blobs[0] += encode_imu_acceleration(mav, slot_ms, acceleration)
+    own_link = mav.signing.link_id
+    blobs = []
+    try:
+        for k, (beacon, value) in enumerate(zip(beacon_ids, ranges)):
+            mav.signing.link_id = REPORT_LINK_ID_BASE + k      # a signing stream per beacon link
+            blob = encode_range(mav, slot_ms, beacon, value)
+            if k == 0:
+                blob += encode_local_position(mav, slot_ms, velocity, h_v)
+                blob += encode_imu_acceleration(mav, slot_ms, acceleration)
+            blobs.append(blob)
+    finally:
+        mav.signing.link_id = own_link
     return blobs
 
 

@@ -89,6 +89,10 @@ class MavZenoh(mavutil.mavfile):
         """Publish one frame (or several concatenated) on the transmit key."""
         self._bus.put(self.tx_key, buf, attachment=self.attachment)
 
+    def write_with(self, buf: bytes, attachment: bytes | None) -> None:
+        """Publish frames with this attachment (e.g. the radio's marker of a sensing request)."""
+        self._bus.put(self.tx_key, buf, attachment=attachment)
+
     def select(self, timeout: float) -> bool:
         """True if a datagram is waiting (pymavlink's blocking helpers poll through this)."""
         if not self._inbox:

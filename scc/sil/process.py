@@ -3,6 +3,8 @@ opens, the one-line error it dies with, and the lockstep clock messages."""
 from __future__ import annotations
 
 import argparse
+import faulthandler
+import os
 import queue
 import signal
 import time
@@ -95,31 +97,49 @@ def warm_up(world: World) -> None:
 
 def setup(name: str, args: argparse.Namespace) -> Context:
     signal.signal(signal.SIGTERM, _term)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)   # kill -USR1 PID: stacks to the log
     sc = load_scenario(args.config)
     world = World.build(sc)
     warm_up(world)
     keys = Keys(sc.sil.key_prefix)
     bus = Bus.connect(ZenohEndpoint(connect=(args.connect,), config_file=args.zenoh_config))
+    _OPEN_BUSES.append(bus)
     seed = sc.seed if args.seed is None else args.seed
     return Context(name, args, sc, world, keys, bus, seed)
 
 
+_OPEN_BUSES: list[Bus] = []
+"""The process's Zenoh session(s), opened by :func:`setup`: :func:`run_main` closes them on
+every way out (process-wide by nature: one per OS process)."""
+
+
 def run_main(name: str, body) -> int:
-    """Run `body()`; turn expected failures into one line on stderr and exit code 1/2."""
+    """Run `body()`; turn expected failures into one line on stderr and exit code 1/2.
+
+    Whatever happens the Zenoh session is closed first, and the process then ends without
+    Python's finalisers: a session whose router is gone can panic in zenoh's destructor at
+    interpreter exit, which would print a Rust backtrace instead of our one line."""
+    code = 0
     try:
         ctx = body()
         if isinstance(ctx, Context):           # let the last puts leave before the session closes
             time.sleep(0.3)
-            ctx.bus.close()
-        return 0
     except ConfigError as err:
         print(f"{name}: error: {err}", file=sys.stderr)
-        return 2
+        code = 2
     except (ProcessError, ConnectionError) as err:
         print(f"{name}: error: {err}", file=sys.stderr)
-        return getattr(err, "exit_code", 1)
+        code = getattr(err, "exit_code", 1)
     except KeyboardInterrupt:
-        return 130
+        code = 130
+    for bus in _OPEN_BUSES:
+        try:
+            bus.close(timeout_s=2.0)
+        except Exception:  # noqa: BLE001 - closing is best effort on the way out
+            pass
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def get(q: "queue.Queue", timeout: float, what: str):

@@ -80,7 +80,8 @@ def write(directory: Path, services: Sequence[Service], keys: Keys, uavs: Sequen
         for name in names:
             if _signs(name):
                 KeyRing({j: ring.passphrases[j] for j in _uavs_of(name, uavs)}).write(out.keys(name))
-    if auth and not (keep and out.router().exists()):
+    reuse = keep and out.router().exists() and all(out.zenoh(n).exists() for n in names if n != ROUTER_SERVICE)
+    if auth and not reuse:
         access.write_secrets(directory, access.roles(names, keys), listen, lease_ms)
     return out
 
@@ -111,18 +112,21 @@ def with_secrets(services: Sequence[Service], secrets: RunSecrets | None,
 def main(argv: list[str] | None = None) -> int:
     """Write the secrets of a scenario's process graph (docker-compose's ``secrets`` service)."""
     from ..config import ConfigError, load_scenario
-    from .graph import COMPOSE_ROUTER_LISTEN, compose_services
+    from .graph import COMPOSE_ROUTER_LISTEN, compose_services, external_sil_vehicles
 
     ap = argparse.ArgumentParser(prog="python -m scc.sil.secrets", description=__doc__.splitlines()[0])
     ap.add_argument("--config", required=True)
     ap.add_argument("--out", required=True)
     ap.add_argument("--keep", action="store_true", help="keep secrets that exist already")
+    ap.add_argument("--listen", default=COMPOSE_ROUTER_LISTEN,
+                    help=f"where the router listens (default {COMPOSE_ROUTER_LISTEN}, docker-compose's)")
     args = ap.parse_args(argv)
     try:
         sc = load_scenario(args.config)
         services = compose_services(args.config, sc)
+        services += [Service(name, ("-",)) for name in external_sil_vehicles(sc)]
         write(Path(args.out), services, Keys(sc.sil.key_prefix), list(range(1, sc.n_uav + 1)),
-              (COMPOSE_ROUTER_LISTEN,), access.lease_ms(sc.sil.lockstep_timeout_s),
+              (args.listen,), access.lease_ms(sc.sil.lockstep_timeout_s),
               key_file=Path(sc.sil.signing_key_file) if sc.sil.signing_key_file else None,
               keep=args.keep)
     except (ConfigError, KeyFileError, OSError) as err:

@@ -1,0 +1,70 @@
+"""The CC watches its fleet: a vehicle whose command link goes silent falls into its setpoint-
+loss failsafe (as ArduCopter / PX4 do), the CC notices it in the vehicle's HEARTBEAT, re-engages
+it once the link is back, and counts it; a vehicle that stays out of control is reported lost
+and `scc sil` exits 3 (0 with --allow-lost), with metrics.json written either way."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+
+from scc.config import load_scenario
+from scc.sil.keys import Keys
+from scc.sil.launch import free_port, operator_endpoint, run_sil
+from scc.sil.transport import Bus
+from tests.conftest import CONFIGS, ROOT
+from tests.test_sil_endpoints import write_secrets
+
+K = Keys()
+
+
+def fault_at(router: str, secrets: str, slot: int, command: dict) -> threading.Thread:
+    """An operator that puts ``command`` on the fault key once the run reaches ``slot``."""
+    def run() -> None:
+        with Bus.connect(operator_endpoint(secrets, router), timeout_s=120) as bus:
+            clock = bus.subscribe_queue(K.clock())
+            while json.loads(clock.get(timeout=300).payload)["slot"] < slot:
+                pass
+            bus.put_json(K.link_control(), command)
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    return t
+
+
+def test_failsafe_is_noticed_and_the_vehicle_re_engaged(tmp_path):
+    sc = load_scenario(CONFIGS / "paper.yaml")
+    router = f"tcp/127.0.0.1:{free_port()}"
+    secrets = write_secrets(CONFIGS / "paper.yaml", router, tmp_path / "secrets")
+    op = fault_at(router, secrets, 3, {"block_commands": {"uav": 4, "slots": 8}})
+    m = run_sil(str(CONFIGS / "paper.yaml"), sc, slots=30, out=str(tmp_path / "run"),
+                router=router, secrets=secrets)
+    op.join(timeout=10)
+    fleet = m["sil"]["fleet"]
+    v4 = fleet["per_vehicle"]["4"]
+    assert v4["failsafes"] == 1 and v4["reengagements"] == 1 and v4["losses"] == 0
+    # 8 slots without commands: the failsafe after failsafe_timeout_s, then out of control until
+    # the link is back (sim time)
+    assert sc.sil.failsafe_timeout_s < 8 and 2.0 <= v4["out_of_control_s"] <= 8.0
+    assert v4["phase"] == "ready" and v4["mode"] == "GUIDED"
+    others = [v for j, v in fleet["per_vehicle"].items() if j != "4"]
+    assert all(v["failsafes"] == v["reengagements"] == 0 for v in others)
+    assert m["sil"]["link"]["command_dropped_blocked"] > 0
+    assert m["sil"]["vehicles"]["4"].get("failsafe", 0) == 1    # the autopilot's own count
+
+
+def test_a_vehicle_left_out_of_control_is_lost_and_the_run_exits_3(tmp_path):
+    router = f"tcp/127.0.0.1:{free_port()}"
+    secrets = write_secrets(CONFIGS / "paper.yaml", router, tmp_path / "secrets")
+    fault_at(router, secrets, 2, {"block_commands": {"uav": 6, "slots": 1000}})
+    out = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-m", "scc.cli", "sil", "configs/paper.yaml", "--slots", "20",
+                        "--out", str(out), "--json", "--secrets", secrets,
+                        "--set", f"sil.router_listen={router}", "--set", "sil.vehicle_lost_s=4"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 3, p.stderr
+    assert "1 vehicle(s) lost" in p.stderr and "Traceback" not in p.stderr
+    m = json.loads(p.stdout)
+    assert m == json.loads((out / "metrics.json").read_text())
+    v6 = m["sil"]["fleet"]["per_vehicle"]["6"]
+    assert v6["losses"] == 1 and v6["phase"] == "reengaging" and m["sil"]["fleet"]["vehicles_lost"] == 1
