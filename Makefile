@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)  ## full SIL run of the paper's scenario (embedded Zenoh router, separate processes)
-	$(VENV)/bin/scc sil configs/paper.yaml --out runs/paper
+	$(VENV)/bin/scc sil configs/paper.yaml --out runs/paper --force
 
 sim: $(STAMP)  ## the same scenario in the batch engine
 	$(VENV)/bin/scc sim configs/paper.yaml

@@ -10,9 +10,13 @@ services:
       context: .
       network: host
     image: scc-uav-positioning:latest
-    command: ["python", "-m", "scc.sil.secrets", "--config", "configs/paper.yaml", "--out", "/secrets", "--keep"]
+    command: ["python", "-m", "scc.sil.secrets", "--config", "configs/paper.yaml", "--out", "/secrets", "--keep", "--stay"]
     volumes:
       - secrets:/secrets
+    healthcheck:
+      test: ["CMD", "test", "-f", "/secrets/ready"]
+      interval: 1s
+      retries: 120
     restart: "no"
 
   router:
@@ -24,13 +28,10 @@ services:
       - secrets:/secrets:ro
     depends_on:
       secrets:
-        condition: service_completed_successfully
+        condition: service_healthy
     restart: "no"
 
   link-emulator:
-    build:
-      context: .
-      network: host
     image: scc-uav-positioning:latest
     command: ["python", "-m", "link_emulator", "--config", "configs/paper.yaml", "--connect", "tcp/router:7447", "--seed", "2", "--zenoh-config", "/secrets/zenoh-link-emulator.json5"]
     environment:
@@ -40,15 +41,12 @@ services:
       - secrets:/secrets:ro
     depends_on:
       secrets:
-        condition: service_completed_successfully
+        condition: service_healthy
       router:
         condition: service_started
     restart: "no"
 
   uav-1:
-    build:
-      context: .
-      network: host
     image: scc-uav-positioning:latest
     command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "1", "--connect", "tcp/router:7447", "--seed", "2", "--zenoh-config", "/secrets/zenoh-uav-1.json5", "--key-file", "/secrets/mavlink-uav-1.json"]
     environment:
@@ -58,15 +56,12 @@ services:
       - secrets:/secrets:ro
     depends_on:
       secrets:
-        condition: service_completed_successfully
+        condition: service_healthy
       router:
         condition: service_started
     restart: "no"
 
   uav-2:
-    build:
-      context: .
-      network: host
     image: scc-uav-positioning:latest
     command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "2", "--connect", "tcp/router:7447", "--seed", "2", "--zenoh-config", "/secrets/zenoh-uav-2.json5", "--key-file", "/secrets/mavlink-uav-2.json"]
     environment:
@@ -76,15 +71,12 @@ services:
       - secrets:/secrets:ro
     depends_on:
       secrets:
-        condition: service_completed_successfully
+        condition: service_healthy
       router:
         condition: service_started
     restart: "no"
 
   uav-3:
-    build:
-      context: .
-      network: host
     image: scc-uav-positioning:latest
     command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "3", "--connect", "tcp/router:7447", "--seed", "2", "--zenoh-config", "/secrets/zenoh-uav-3.json5", "--key-file", "/secrets/mavlink-uav-3.json"]
     environment:
@@ -94,15 +86,12 @@ services:
       - secrets:/secrets:ro
     depends_on:
       secrets:
-        condition: service_completed_successfully
+        condition: service_healthy
       router:
         condition: service_started
     restart: "no"
 
   uav-4:
-    build:
-      context: .
-      network: host
     image: scc-uav-positioning:latest
     command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "4", "--connect", "tcp/router:7447", "--seed", "2", "--zenoh-config", "/secrets/zenoh-uav-4.json5", "--key-file", "/secrets/mavlink-uav-4.json"]
     environment:
@@ -112,15 +101,12 @@ services:
       - secrets:/secrets:ro
     depends_on:
       secrets:
-        condition: service_completed_successfully
+        condition: service_healthy
       router:
         condition: service_started
     restart: "no"
 
   uav-5:
-    build:
-      context: .
-      network: host
     image: scc-uav-positioning:latest
     command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "5", "--connect", "tcp/router:7447", "--seed", "2", "--zenoh-config", "/secrets/zenoh-uav-5.json5", "--key-file", "/secrets/mavlink-uav-5.json"]
     environment:
@@ -130,15 +116,12 @@ services:
       - secrets:/secrets:ro
     depends_on:
       secrets:
-        condition: service_completed_successfully
+        condition: service_healthy
       router:
         condition: service_started
     restart: "no"
 
   uav-6:
-    build:
-      context: .
-      network: host
     image: scc-uav-positioning:latest
     command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "6", "--connect", "tcp/router:7447", "--seed", "2", "--zenoh-config", "/secrets/zenoh-uav-6.json5", "--key-file", "/secrets/mavlink-uav-6.json"]
     environment:
@@ -148,15 +131,12 @@ services:
       - secrets:/secrets:ro
     depends_on:
       secrets:
-        condition: service_completed_successfully
+        condition: service_healthy
       router:
         condition: service_started
     restart: "no"
 
   uav-7:
-    build:
-      context: .
-      network: host
     image: scc-uav-positioning:latest
     command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "7", "--connect", "tcp/router:7447", "--seed", "2", "--zenoh-config", "/secrets/zenoh-uav-7.json5", "--key-file", "/secrets/mavlink-uav-7.json"]
     environment:
@@ -166,15 +146,12 @@ services:
       - secrets:/secrets:ro
     depends_on:
       secrets:
-        condition: service_completed_successfully
+        condition: service_healthy
       router:
         condition: service_started
     restart: "no"
 
   uav-8:
-    build:
-      context: .
-      network: host
     image: scc-uav-positioning:latest
     command: ["python", "-m", "uav_sim", "--config", "configs/paper.yaml", "--uav", "8", "--connect", "tcp/router:7447", "--seed", "2", "--zenoh-config", "/secrets/zenoh-uav-8.json5", "--key-file", "/secrets/mavlink-uav-8.json"]
     environment:
@@ -184,15 +161,12 @@ services:
       - secrets:/secrets:ro
     depends_on:
       secrets:
-        condition: service_completed_successfully
+        condition: service_healthy
       router:
         condition: service_started
     restart: "no"
 
   evaluator:
-    build:
-      context: .
-      network: host
     image: scc-uav-positioning:latest
     command: ["python", "-m", "ue_sim", "--config", "configs/paper.yaml", "--connect", "tcp/router:7447", "--seed", "2", "--zenoh-config", "/secrets/zenoh-evaluator.json5"]
     environment:
@@ -202,15 +176,12 @@ services:
       - secrets:/secrets:ro
     depends_on:
       secrets:
-        condition: service_completed_successfully
+        condition: service_healthy
       router:
         condition: service_started
     restart: "no"
 
   cc:
-    build:
-      context: .
-      network: host
     image: scc-uav-positioning:latest
     command: ["python", "-m", "cc", "--config", "configs/paper.yaml", "--connect", "tcp/router:7447", "--seed", "2", "--out", "/runs/paper", "--zenoh-config", "/secrets/zenoh-cc.json5", "--key-file", "/secrets/mavlink-cc.json"]
     environment:
@@ -220,7 +191,7 @@ services:
       - secrets:/secrets:ro
     depends_on:
       secrets:
-        condition: service_completed_successfully
+        condition: service_healthy
       router:
         condition: service_started
       link-emulator:

@@ -37,7 +37,7 @@ from scc.scheduling import NONE, SCHEME_CODES
 from scc.sil import mavlink_map as mm
 from scc.sil import protocol
 from scc.sil.geodesy import Origin
-from scc.sil.process import Context, ProcessError
+from scc.sil.process import Context, ProcessError, timed_out
 from scc.sil.signing import KeyRing
 from scc.slot import cc_close, cc_plan
 
@@ -57,6 +57,8 @@ GROUND_TRUTH_MSG = {"ardupilot": mavlink2.MAVLINK_MSG_ID_SIM_STATE,
                     "px4": mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION}
 """What ArduPilot SITL and PX4 SITL send as their ground truth."""
 GROUND_TRUTH_INTERVAL_S = 0.1
+
+END_MISSION_WAIT_S = 5.0
 
 EXIT_VEHICLE_LOST = 3
 """Exit code of the CC (and of ``scc sil``) when a vehicle was lost, unless allowed."""
@@ -132,6 +134,7 @@ class ControlCentre:
         self.last_housekeeping = -HOUSEKEEPING_PERIOD_S
         self.last_report = time.monotonic()
         self.in_mission = False
+        self.mission_over = False
         self._stop = threading.Event()
 
     # ---- clocks ---------------------------------------------------------------------------
@@ -153,7 +156,7 @@ class ControlCentre:
         while not until():
             left = deadline - time.monotonic()
             if left <= 0:
-                raise ProcessError(f"timed out after {timeout:.0f} s waiting for {what}")
+                raise timed_out(timeout, what, self.ctx.bus)
             self.housekeeping()
             try:
                 sample = self.q.get(timeout=min(left, HOUSEKEEPING_PERIOD_S))
@@ -227,7 +230,7 @@ class ControlCentre:
                 self.send(j, _gcs_heartbeat)
             if self.gcs is not None:
                 self.gcs.heartbeat()
-        if self.realtime or self.in_mission:
+        if (self.realtime or self.in_mission) and not self.mission_over:
             self.step_fleet()
         if not self.in_mission and wall - self.last_report >= FLIGHT_REPORT_S:
             self.last_report = wall
@@ -452,8 +455,10 @@ class ControlCentre:
             self._stop.set()
         self.loop_s = time.monotonic() - t0
         self.fleet.close_mission(self.now())
-        self.tick(slots, final=True)
+        self.mission_over = True                        # no re-engagement from here on
+        self.tick(slots)                                # the last move, on u of the last slot
         self.end_mission()
+        self.tick(slots, final=True)                    # counters, and the processes end
         self.pump(self.sc.sil.lockstep_timeout_s, "the evaluator's summary",
                   lambda: self.eval_summary is not None)
         try:
@@ -463,10 +468,19 @@ class ControlCentre:
         return self.finish(slots, rows)
 
     def end_mission(self) -> None:
-        """Leave every vehicle hovering in its flavour's hold mode (LOITER / AUTO.LOITER)."""
-        for j, view in self.fleet.views.items():
-            if view.flavour is not None and view.sysid is not None:
-                self.send(j, set_mode(view, view.flavour.hold_mode))
+        """Leave every vehicle hovering in its flavour's hold mode (LOITER / AUTO.LOITER), as a
+        ground station would, and wait (a few seconds at most) until they say they are."""
+        views = {j: v for j, v in self.fleet.views.items() if v.flavour is not None and v.sysid is not None}
+        self.targets = None                             # no more acceleration targets
+        for j, view in views.items():
+            self.send(j, set_mode(view, view.flavour.hold_mode))
+            self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
+        try:
+            self.pump(END_MISSION_WAIT_S, "", lambda: all(v.mode == v.flavour.hold_mode for v in views.values()))
+        except ProcessError:
+            held = sum(v.mode == v.flavour.hold_mode for v in views.values())
+            print(f"cc: {held} of {len(views)} vehicles confirmed their hold mode at the end",
+                  file=sys.stderr, flush=True)
 
     def finish(self, slots: int, rows: list[dict]) -> dict:
         ev, ty = self.eval_summary, self.tally

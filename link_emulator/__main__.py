@@ -40,7 +40,7 @@ def serve(args):
 
     prefix_cc_tx, prefix_uav = f"{k.prefix}/cc/tx/", f"{k.prefix}/uav/"
     while True:
-        key, data, attachment = get(q, ctx.scenario.sil.lockstep_timeout_s * 10, "the control centre")
+        key, data, attachment = get(q, ctx.scenario.sil.lockstep_timeout_s * 10, "the control centre", bus)
         try:
             if key == k.clock():
                 tick = protocol.Tick.decode(data, key)

@@ -83,7 +83,8 @@ def cmd_sil(args) -> int:
     try:
         m = run_sil(args.config, sc, slots=args.slots, seed=args.seed, realtime=args.realtime,
                     out=args.out, overrides=args.set, gcs=args.gcs, insecure=args.insecure,
-                    allow_lost=args.allow_lost, secrets=args.secrets)
+                    allow_lost=args.allow_lost, secrets=args.secrets, force=args.force,
+                    resume=args.resume)
     except SilError as err:
         if err.metrics is not None:
             print(json.dumps(err.metrics)) if args.json else print_summary(err.metrics)
@@ -129,6 +130,9 @@ def parser() -> argparse.ArgumentParser:
     sil.add_argument("--secrets", default=None, metavar="DIR",
                      help="use (and complete) the secrets in DIR instead of fresh ones in OUT/secrets; "
                           "write them first with python -m scc.sil.secrets to hand them to external processes")
+    sil.add_argument("--force", action="store_true", help="overwrite the run that --out holds")
+    sil.add_argument("--resume", action="store_true",
+                     help="continue the run that --out holds from its last complete slot")
     sil.add_argument("--allow-lost", action="store_true",
                      help="exit 0 even if a vehicle was lost (default: exit 3)")
     sil.set_defaults(func=cmd_sil)

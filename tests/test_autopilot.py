@@ -629,3 +629,20 @@ def test_a_stalled_caller_gets_one_heartbeat_not_a_burst(paper_world):
     assert len(late) == 1
     assert of_type(v.poll(BOOT + 5.5), "HEARTBEAT") == []
     assert len(of_type(v.poll(BOOT + 6.01), "HEARTBEAT")) == 1
+
+
+@pytest.mark.parametrize("name", FLAVOURS)
+@pytest.mark.parametrize("bad", [math.nan, math.inf, 1e6])
+def test_refused_setpoints_do_not_feed_the_failsafe_timer(paper_world, gcs, name, bad):
+    """A stream of refused targets (NaN, inf, over the limit) is no setpoint stream: the
+    failsafe fires after the timeout from the last good one, as if nothing came."""
+    v, wall = flying(paper_world, gcs, name)
+    v.autopilot.params.set_key("failsafe_timeout_s", 1.5)
+    v.handle(target(gcs, ACC_MASK, acc=(0.5, 0.0, 0.0)), wall)
+    if name == "px4":
+        assert set_mode(v, gcs, "OFFBOARD", wall) == 0
+    for i in range(1, 15):                              # 10 Hz of garbage for 1.4 s
+        v.handle(target(gcs, ACC_MASK, acc=(bad, 0.0, 0.0)), wall + 0.1 * i)
+    assert mode_name(v) == flavour(name).mission_mode
+    run(v, wall + 1.4, 0.3, gcs_frames=lambda _: target(gcs, ACC_MASK, acc=(bad, 0.0, 0.0)))
+    assert v.autopilot.in_failsafe and v.autopilot.counters["failsafe"] == 1

@@ -72,11 +72,12 @@ def test_one_image_secrets_first_cc_last(normalised: dict[str, Any]) -> None:
     services = normalised["services"]
     ours = {k: v for k, v in services.items() if k != ROUTER}
     assert {s["image"] for s in ours.values()} == {COMPOSE_IMAGE}
-    assert {Path(s["build"]["context"]).resolve() for s in ours.values()} == {REPO}
+    assert Path(services[SECRETS]["build"]["context"]).resolve() == REPO    # built once
+    assert not [k for k, s in ours.items() if k != SECRETS and "build" in s]
     for name, s in services.items():
         if name == SECRETS:
             continue
-        assert s["depends_on"][SECRETS]["condition"] == "service_completed_successfully", name
+        assert s["depends_on"][SECRETS]["condition"] == "service_healthy", name
         assert any(v.startswith(f"{SECRETS}:{SECRETS_DIR}") or v.get("target") == SECRETS_DIR
                    if isinstance(v, dict) else v.startswith(f"{SECRETS}:{SECRETS_DIR}")
                    for v in s["volumes"]), name

@@ -3,6 +3,11 @@
 In lockstep, a run reproduces `scc sim` with the same seed exactly: schedule, sensing outcomes,
 summary metrics (MSE values to 1e-9)."""
 
+import re
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from pymavlink import mavutil
@@ -58,3 +63,32 @@ def test_lockstep_sil_reproduces_batch(tmp_path, name):
     assert kinds["COMMAND_ACK"] >= 2 * sc.n_uav
     resolved = (tmp_path / "config.yaml").read_text()
     assert f"name: {name}" in resolved
+    if name == "paper":
+        check_tlog_with_pymavlink_tools(tmp_path / "cc.tlog")
+
+
+def _tool(name: str, *args: str) -> str:
+    exe = Path(sys.executable).parent / name
+    p = subprocess.run([sys.executable, str(exe), *args], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    return p.stdout
+
+
+def check_tlog_with_pymavlink_tools(tlog: Path) -> None:
+    """pymavlink's own tools read the CC's log: no loss on the autopilots' and the CC's links
+    (mavloss.py; the payload's parts that the radio dropped are its only gaps), and the time
+    per flight mode adds up to the log's real duration (mavflightmodes.py)."""
+    for filt in (["--compid", "1"], ["--sysid", "255"]):
+        out = _tool("mavloss.py", *filt, str(tlog))
+        total = [ln for ln in out.splitlines() if ln.startswith("Total")][-1]
+        assert re.search(r"packets, 0 lost 0\.0%", total), total
+    log = mavutil.mavlink_connection(str(tlog))
+    first = last = None
+    while (msg := log.recv_match()) is not None:
+        first = msg._timestamp if first is None else first
+        last = msg._timestamp
+    out = _tool("mavflightmodes.py", str(tlog))
+    rows = re.findall(r"^(\w+)\s+(\d+):(\d\d):(\d\d) ([\d.]+)%$", out, re.M)
+    assert {r[0] for r in rows} >= {"GUIDED", "LOITER"}, out
+    total_s = sum(int(h) * 3600 + int(m) * 60 + int(s) for _, h, m, s, _ in rows)
+    assert abs(total_s - (last - first)) <= len(rows) + 0.1 * (last - first), (total_s, last - first)

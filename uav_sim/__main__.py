@@ -22,7 +22,7 @@ import time
 from pymavlink import mavutil
 
 from scc.sil import protocol
-from scc.sil.process import ProcessError, parser, run_main, setup
+from scc.sil.process import ProcessError, parser, run_main, setup, timed_out
 from scc.sil.signing import KeyFileError, KeyRing
 from scc.sil.transport import Sample
 
@@ -116,9 +116,11 @@ def serve(args):
         clock["sim_s"] = protocol.tick_time_s(tick, slot_s, subs)
         for j, v in vehicles.items():
             if (tick.sub == 0 or tick.final) and tick.slot >= 0:   # slot < 0: the flight phase
+                moved = tick.slot > v.slot
                 links[j].send(v.tick(tick.slot, clock["sim_s"]))
-                bus.put(k.truth(j), protocol.Truth(v.slot, v.x).encode())
-                payloads[j].measure(v.slot, v.x)
+                if moved:
+                    bus.put(k.truth(j), protocol.Truth(v.slot, v.x).encode())
+                    payloads[j].measure(v.slot, v.x)
                 send_reports(j)
             else:
                 links[j].send(v.tick(tick.slot, clock["sim_s"]))   # the autopilot's timers run
@@ -149,7 +151,7 @@ def serve(args):
             key, data, _ = q.get(timeout=0.05)
         except queue.Empty:
             if time.monotonic() - idle_since > ctx.scenario.sil.lockstep_timeout_s * 10:
-                raise ProcessError("no clock tick from the control centre") from None
+                raise timed_out(ctx.scenario.sil.lockstep_timeout_s * 10, "a clock tick", bus) from None
             continue
         idle_since = time.monotonic()
         if key == k.clock_air():

@@ -26,7 +26,7 @@ def serve(args):
     final_slot = None
     dropped = 0
     while True:
-        key, data, _ = get(q, ctx.scenario.sil.lockstep_timeout_s * 10, "truth samples")
+        key, data, _ = get(q, ctx.scenario.sil.lockstep_timeout_s * 10, "truth samples", ctx.bus)
         try:
             if key == k.clock_air():
                 tick = protocol.Tick.decode(data, key)

@@ -233,7 +233,7 @@ def run_sil_unit(unit: Unit) -> dict:
     try:
         with sigterm_as_interrupt():      # a cancelled run stops the SIL processes it started
             metrics = run_sil(unit.config_path, sc, slots=unit.slots, seed=unit.seed,
-                              out=unit.sil_out)
+                              out=unit.sil_out, force=True)
     except KeyboardInterrupt:
         if multiprocessing.parent_process() is not None:
             os._exit(130)                 # a pool worker: take no further (queued) SIL unit

@@ -145,7 +145,8 @@ COMPOSE_ROUTER_LISTEN = "tcp/0.0.0.0:7447"
 
 
 _BUILD = ("    build:", "      context: .", "      network: host")
-"""The image builds with the host's network (pip reaches the package index from there)."""
+"""The one image, built once (by the first service; the others run the same tag), with the
+host's network (pip reaches the package index from there)."""
 
 
 def _flow(items: Sequence[str]) -> str:
@@ -178,8 +179,9 @@ def compose_text(config_path: str, sc, seed: int = COMPOSE_SEED, router: str = C
                  *, command_line: str | None = None) -> str:
     """The ``docker-compose.yml`` text for this graph (router = the ``zenohd`` image).
 
-    A one-shot ``secrets`` service writes the run's MAVLink keys and Zenoh credentials into the
-    ``secrets`` volume (keeping them across runs); every other service starts after it.
+    A ``secrets`` service writes the run's MAVLink keys and Zenoh credentials into the
+    ``secrets`` volume (keeping them across runs) and stays up (healthy once they are written):
+    every other service starts after that.
     """
     services = compose_services(config_path, sc, seed, router, out_dir, realtime, slots)
     generator = command_line or f"python -m scc.sil.graph --compose {config_path}"
@@ -195,9 +197,13 @@ def compose_text(config_path: str, sc, seed: int = COMPOSE_SEED, router: str = C
         f"  {SECRETS}:",
         *_BUILD,
         f"    image: {COMPOSE_IMAGE}",
-        f"    command: {_flow([PYTHON, '-m', 'scc.sil.secrets', '--config', config_path, '--out', SECRETS_DIR, '--keep'])}",
+        f"    command: {_flow([PYTHON, '-m', 'scc.sil.secrets', '--config', config_path, '--out', SECRETS_DIR, '--keep', '--stay'])}",
         "    volumes:",
         f"      - {SECRETS}:{SECRETS_DIR}",
+        "    healthcheck:",
+        f"      test: {_flow(['CMD', 'test', '-f', f'{SECRETS_DIR}/ready'])}",
+        "      interval: 1s",
+        "      retries: 120",
         "    restart: \"no\"",
         "",
         f"  {ROUTER}:",
@@ -209,7 +215,7 @@ def compose_text(config_path: str, sc, seed: int = COMPOSE_SEED, router: str = C
         f"      - {SECRETS}:{SECRETS_DIR}:ro",
         "    depends_on:",
         f"      {SECRETS}:",
-        "        condition: service_completed_successfully",
+        "        condition: service_healthy",
         "    restart: \"no\"",
     ]
     earlier: list[str] = []
@@ -218,7 +224,6 @@ def compose_text(config_path: str, sc, seed: int = COMPOSE_SEED, router: str = C
         lines += [
             "",
             f"  {svc.name}:",
-            *_BUILD,
             f"    image: {COMPOSE_IMAGE}",
             f"    command: {_flow(svc.argv)}",
             "    environment:",
@@ -228,7 +233,7 @@ def compose_text(config_path: str, sc, seed: int = COMPOSE_SEED, router: str = C
             f"      - {SECRETS}:{SECRETS_DIR}:ro",
             "    depends_on:",
             f"      {SECRETS}:",
-            "        condition: service_completed_successfully",
+            "        condition: service_healthy",
             *(line for d in deps for line in (f"      {d}:", "        condition: service_started")),
             "    restart: \"no\"",
         ]

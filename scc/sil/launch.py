@@ -10,6 +10,7 @@ runs without signing and without Zenoh authentication.
 from __future__ import annotations
 
 import json
+import shutil
 import socket
 from dataclasses import dataclass
 from pathlib import Path
@@ -65,6 +66,28 @@ class RunOptions:
     insecure: bool = False
     allow_lost: bool = False
     secrets: str | None = None
+    force: bool = False
+    resume: bool = False
+
+
+RUN_FILES = ("metrics.json", "traces.npz", "slots.jsonl", "cc.tlog", "processes.json", "config.yaml")
+"""What a run leaves in its --out directory (with logs/ and, unless --secrets, secrets/)."""
+
+
+def prepare_out(out_dir: Path, opts: RunOptions) -> None:
+    """Refuse an --out that holds a run unless --force (start afresh) or --resume (continue)."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise SilError(f"sil: --out {out_dir}: not a directory", exit_code=2)
+    held = [name for name in RUN_FILES[:4] if (out_dir / name).exists()]
+    if held and not (opts.force or opts.resume):
+        raise SilError(f"sil: --out {out_dir} holds a run ({held[0]}); give --force to start it "
+                       f"afresh or --resume to continue it", exit_code=2)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if opts.force and not opts.resume:
+        for name in RUN_FILES:
+            (out_dir / name).unlink(missing_ok=True)
+        for sub in ("logs", "checkpoint") + (() if opts.secrets else ("secrets",)):
+            shutil.rmtree(out_dir / sub, ignore_errors=True)
 
 
 def router_locator(sc: Scenario, router: str | None) -> str:
@@ -82,9 +105,7 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
             raise SilError(f"sil: sil.vehicles[{i}] (UAV_A {v.uav}) is an autopilot on its own clock "
                            f"(clock: wall): it runs only with --realtime", exit_code=2)
     out_dir = Path(opts.out or f"runs/sil-{sc.name}")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for stale in ("metrics.json", "cc.tlog"):
-        (out_dir / stale).unlink(missing_ok=True)
+    prepare_out(out_dir, opts)
     resolved = out_dir / "config.yaml"                 # every process reads the same config
     resolved.write_text(yaml.safe_dump(scenario_to_dict(sc), sort_keys=False))
     locator = router_locator(sc, opts.router)

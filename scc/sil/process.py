@@ -142,8 +142,18 @@ def run_main(name: str, body) -> int:
     os._exit(code)
 
 
-def get(q: "queue.Queue", timeout: float, what: str):
+def get(q: "queue.Queue", timeout: float, what: str, bus: Bus | None = None):
+    """The next sample; ProcessError after ``timeout`` naming what was awaited, and saying
+    so when the reason is that the Zenoh session itself was dropped."""
     try:
         return q.get(timeout=timeout)
     except queue.Empty:
-        raise ProcessError(f"timed out after {timeout:.0f} s waiting for {what}") from None
+        raise timed_out(timeout, what, bus) from None
+
+
+def timed_out(timeout: float, what: str, bus: Bus | None) -> ProcessError:
+    """The error of a wait that timed out: a dropped Zenoh session is named as such."""
+    if bus is not None and not bus.connected():
+        return ProcessError(f"lost the Zenoh session to the router (lease expired or router gone) "
+                            f"while waiting for {what}")
+    return ProcessError(f"timed out after {timeout:.0f} s waiting for {what}")

@@ -19,6 +19,7 @@ scenario (docker-compose runs it before any other service; ``--keep`` leaves exi
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -31,6 +32,7 @@ from .supervisor import Service
 
 ROUTER_SERVICE = "router"
 KEYS_NAME = "mavlink-keys.json"
+READY_NAME = "ready"
 
 
 def _signs(name: str) -> bool:
@@ -118,9 +120,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", required=True)
     ap.add_argument("--out", required=True)
     ap.add_argument("--keep", action="store_true", help="keep secrets that exist already")
+    ap.add_argument("--stay", action="store_true",
+                    help="after writing, mark DIR/ready and wait for SIGTERM (docker-compose's "
+                         "secrets service: a one-shot container exiting would end an "
+                         "--abort-on-container-exit run)")
     ap.add_argument("--listen", default=COMPOSE_ROUTER_LISTEN,
                     help=f"where the router listens (default {COMPOSE_ROUTER_LISTEN}, docker-compose's)")
     args = ap.parse_args(argv)
+    (Path(args.out) / READY_NAME).unlink(missing_ok=True)
     try:
         sc = load_scenario(args.config)
         services = compose_services(args.config, sc)
@@ -132,7 +139,12 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, KeyFileError, OSError) as err:
         print(f"secrets: error: {err}", file=sys.stderr)
         return 2
-    print(f"secrets written to {args.out}", file=sys.stderr)
+    print(f"secrets written to {args.out}", file=sys.stderr, flush=True)
+    if args.stay:
+        (Path(args.out) / READY_NAME).touch()
+        signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+        while True:
+            signal.pause()
     return 0
 
 

@@ -57,6 +57,11 @@ Message = Sample
 ROUTER_READY_PREFIX = "zenoh router listening on "
 """What the embedded router prints on stderr once it listens (the launcher waits for it)."""
 
+DEFAULT_LEASE_MS = 60_000
+"""Zenoh lease: a session silent this long is closed. Zenoh's own default (10 s) is shorter than
+a lockstep wait may be (``sil.lockstep_timeout_s``), so a paused run would lose its sessions
+silently; the launcher's configs set 3 x the lockstep timeout (at least 10 s)."""
+
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
 """How long :func:`open_session` keeps retrying a router that is not up yet."""
 
@@ -113,6 +118,8 @@ def _base_config(mode: str, config_file: str | None = None) -> zenoh.Config:
         except (zenoh.ZError, OSError, ValueError) as exc:
             raise ConnectionError(f"Zenoh config {config_file}: {zenoh_reason(exc)}") from None
     cfg.insert_json5("mode", json.dumps(mode))
+    if config_file is None:                 # a config file sets its own (the run's lease)
+        cfg.insert_json5("transport/link/tx/lease", str(DEFAULT_LEASE_MS))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("scouting/gossip/enabled", "false")
     return cfg
