@@ -7,29 +7,17 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import threading
 
 from scc.config import load_scenario
-from scc.sil.keys import Keys
-from scc.sil.launch import free_port, operator_endpoint, run_sil
-from scc.sil.transport import Bus
+from scc.sil.launch import free_port, run_sil
 from tests.conftest import CONFIGS, ROOT
+from tests.test_reliability import operator
 from tests.test_sil_endpoints import write_secrets
 
-K = Keys()
 
-
-def fault_at(router: str, secrets: str, slot: int, command: dict) -> threading.Thread:
+def fault_at(router: str, secrets: str, slot: int, command: dict):
     """An operator that puts ``command`` on the fault key once the run reaches ``slot``."""
-    def run() -> None:
-        with Bus.connect(operator_endpoint(secrets, router), timeout_s=120) as bus:
-            clock = bus.subscribe_queue(K.clock())
-            while json.loads(clock.get(timeout=300).payload)["slot"] < slot:
-                pass
-            bus.put_json(K.link_control(), command)
-    t = threading.Thread(target=run, daemon=True)
-    t.start()
-    return t
+    return operator(router, secrets, [(slot, command)])
 
 
 def test_failsafe_is_noticed_and_the_vehicle_re_engaged(tmp_path):
