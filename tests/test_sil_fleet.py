@@ -34,7 +34,8 @@ def test_failsafe_is_noticed_and_the_vehicle_re_engaged(tmp_path):
     # 8 slots without commands: the failsafe after failsafe_timeout_s, then out of control until
     # the link is back (sim time)
     assert sc.sil.failsafe_timeout_s < 8 and 2.0 <= v4["out_of_control_s"] <= 8.0
-    assert v4["phase"] == "ready" and v4["mode"] == "GUIDED"
+    assert v4["phase"] == "ready"
+    assert {v["mode"] for v in fleet["per_vehicle"].values()} == {"LOITER"}   # held at the end
     others = [v for j, v in fleet["per_vehicle"].items() if j != "4"]
     assert all(v["failsafes"] == v["reengagements"] == 0 for v in others)
     assert m["sil"]["link"]["command_dropped_blocked"] > 0
