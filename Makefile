@@ -25,8 +25,8 @@ bench: $(STAMP)
 	$(VENV)/bin/python bench/bench_engine.py
 
 compose: $(STAMP)  ## the paper's scenario through docker-compose (needs a Docker daemon)
-	docker-compose build
-	docker-compose up --abort-on-container-exit --exit-code-from cc
+	COMPOSE_HTTP_TIMEOUT=900 docker-compose build
+	COMPOSE_HTTP_TIMEOUT=900 docker-compose up --abort-on-container-exit --exit-code-from cc
 	docker-compose down --volumes
 
 clean:

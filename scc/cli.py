@@ -10,6 +10,7 @@ import numpy as np
 import yaml
 
 from .config import ConfigError, Scenario, load_scenario, scenario_to_dict
+from .geometry import GeometryError
 
 EXIT_CONFIG = 2
 
@@ -151,10 +152,16 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "slots", None) is not None and args.slots < 1:
         print(f"scc: error: --slots must be >= 1 (got {args.slots})", file=sys.stderr)
         return EXIT_CONFIG
+    if getattr(args, "seed", None) is not None and not 0 <= args.seed < 2**63:
+        print(f"scc: error: --seed must be an integer in [0, 2^63) (got {args.seed})", file=sys.stderr)
+        return EXIT_CONFIG
     try:
         return args.func(args)
     except ConfigError as err:
         print(f"scc: error: {err}", file=sys.stderr)
+        return EXIT_CONFIG
+    except GeometryError as err:
+        print(f"scc: error: {args.config}: geometry: {err}", file=sys.stderr)
         return EXIT_CONFIG
     except KeyboardInterrupt:
         print("scc: interrupted", file=sys.stderr)

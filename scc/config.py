@@ -7,8 +7,10 @@ and turns every validation problem into a :class:`ConfigError` naming the field.
 from __future__ import annotations
 
 import copy
+import re
 from pathlib import Path
-from typing import Any, Literal
+from types import UnionType
+from typing import Any, Literal, Union, get_args, get_origin
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -20,8 +22,47 @@ class ConfigError(ValueError):
     """A scenario file or override is invalid; the message names the field and the problem."""
 
 
+def _kinds(annotation: Any) -> set[type]:
+    """The plain types a field annotation admits (``int | None`` -> {int, NoneType})."""
+    args = get_args(annotation)
+    if get_origin(annotation) in (Union, UnionType):
+        return set().union(*(_kinds(a) for a in args))
+    return {annotation} if isinstance(annotation, type) else set()
+
+
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    """Unknown fields refused, NaN and infinities refused, no silent coercion: a number field
+    takes a number (not ``true``, not ``"5"``), a flag takes true or false."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_coercion(cls, value: Any, info) -> Any:
+        kinds = _kinds(cls.model_fields[info.field_name].annotation)
+        numeric = bool(kinds & {int, float})
+        if numeric and (isinstance(value, (bool, str))):
+            raise ValueError(f"must be a number, not {type(value).__name__} {value!r}")
+        if kinds == {bool} and not isinstance(value, bool):
+            raise ValueError(f"must be true or false, not {value!r}")
+        if int in kinds and float not in kinds and isinstance(value, float):
+            raise ValueError(f"must be an integer, not {value!r}")
+        return value
+
+
+MAX_UAVS = 1000
+_NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"
+_KEY_PREFIX = r"^[A-Za-z0-9_-]+(/[A-Za-z0-9_-]+)*$"
+_LOCATOR = r"^(tcp|udp|tls|quic|ws)/[^/:\s]+:[0-9]{1,5}$"
+_MAVLINK_URL = r"^(udpin|udpout|tcp|tcpin):[^:\s]+:[0-9]{1,5}$"
+_DAY_S = 86_400.0
+
+
+def _matching(value: str | None, pattern: str, what: str) -> str | None:
+    """``value`` if it matches ``pattern`` (None passes); else a ValueError saying ``what``."""
+    if value is not None and not re.match(pattern, value):
+        raise ValueError(f"must be {what}, got {value!r}")
+    return value
 
 
 class Geometry(_Strict):
@@ -30,14 +71,14 @@ class Geometry(_Strict):
     hovering_points_m: list[tuple[float, float]] = Field(
         description="horizontal coordinates q_j° of the UAV_A hovering points, in paper order")
     altitude_m: float = Field(50.0, gt=0, description="h_v: altitude of every UAV_A and UAV_B")
-    beacon_count: int = Field(8, ge=3, description="N_B: UAV_B evenly spaced on a circle")
+    beacon_count: int = Field(8, ge=3, le=1000, description="N_B: UAV_B evenly spaced on a circle")
     beacon_circle_radius_m: float = Field(2000.0, gt=0)
     beacon_first_angle_deg: float = Field(0.0, description="angle of UAV_B 1 on the circle")
     beacon_to_bs_distance_m: float = Field(
         1000.0, gt=0, description="BS of each UAV_B lies this far from it, radially outward")
     ue_positions_m: list[tuple[float, float]] | None = Field(
         None, description="explicit UE positions; when absent, ue_count UEs are drawn")
-    ue_count: int = Field(15, ge=1)
+    ue_count: int = Field(15, ge=1, le=20_000)
     ue_square_side_m: float = Field(1000.0, gt=0, description="UEs uniform in this square")
     ue_seed: int = Field(19, ge=0, description="fixed seed of the UE placement draw")
     origin_lat_deg: float = Field(
@@ -53,6 +94,11 @@ class Geometry(_Strict):
     def _at_least_three(cls, v: list) -> list:
         if len(v) < 3:
             raise ValueError("at least 3 hovering points are needed (N_A^U >= 3)")
+        if len(v) > MAX_UAVS:
+            raise ValueError(f"at most {MAX_UAVS} hovering points (UAV_A) are supported")
+        if len(set(v)) != len(v):
+            i = next(i for i, p in enumerate(v) if v.index(p) != i)
+            raise ValueError(f"hovering point {i + 1} {list(v[i])} repeats point {v.index(v[i]) + 1}")
         return v
 
 
@@ -146,7 +192,10 @@ class Vehicle(_Strict):
     """One UAV_A endpoint in the SIL: simulated by default, or a real MAVLink connection."""
 
     uav: int = Field(ge=1)
-    mavlink: str | None = Field(None, description="e.g. 'udpin:0.0.0.0:14550'; None = simulated")
+    mavlink: str | None = Field(None, description="udpin:HOST:PORT, udpout:, tcp: or tcpin: (pymavlink "
+                                            "URLs), e.g. 'udpin:0.0.0.0:14550'; None = simulated")
+    _url = field_validator("mavlink")(classmethod(lambda cls, v: _matching(
+        v, _MAVLINK_URL, "a pymavlink URL udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or tcpin:HOST:PORT")))
     sysid: int | None = Field(None, ge=1, le=254,
                               description="the endpoint's own MAVLink system id (default: learnt "
                                           "from its HEARTBEAT; simulated vehicles: see sil.md)")
@@ -157,37 +206,43 @@ class Vehicle(_Strict):
 
 
 class Sil(_Strict):
-    key_prefix: str = "scc"
+    key_prefix: str = Field("scc", max_length=64, description="first chunk(s) of every Zenoh key")
     router_listen: str | None = Field(
         None, description="where the local router listens, e.g. tcp/127.0.0.1:7447 (default: a "
                           "free loopback port per run); docker-compose listens on its own network")
+    _prefix = field_validator("key_prefix")(classmethod(lambda cls, v: _matching(
+        v, _KEY_PREFIX, "Zenoh key chunks of letters, digits, _ and -, separated by /")))
+    _listen = field_validator("router_listen")(classmethod(lambda cls, v: _matching(
+        v, _LOCATOR, "a Zenoh locator such as tcp/127.0.0.1:7447")))
     signing_key_file: str | None = Field(
         None, description="MAVLink signing passphrases per UAV_A (default: fresh ones per run)")
     autopilot: Literal["ardupilot", "px4"] = Field(
         "ardupilot", description="flavour of the simulated vehicles' autopilot")
     command_rate_hz: float = Field(10.0, ge=2.0, description="acceleration targets streamed at this rate")
     report_deadline_fraction: float = Field(0.5, gt=0, lt=1, description="of a slot, real-time mode")
-    lockstep_timeout_s: float = Field(20.0, gt=0)
-    failsafe_timeout_s: float = Field(3.0, gt=0)
+    lockstep_timeout_s: float = Field(20.0, gt=0, le=_DAY_S)
+    failsafe_timeout_s: float = Field(3.0, gt=0, le=_DAY_S)
     connect_timeout_s: float = Field(
-        60.0, gt=0, description="every vehicle's first HEARTBEAT within this (wall clock)")
+        180.0, gt=0, le=_DAY_S, description="every vehicle's first HEARTBEAT within this (wall clock)")
     arrival_tolerance_m: float = Field(
         1.0, gt=0, description="flight phase: a vehicle is at its hovering point within this")
     flight_timeout_s: float = Field(
-        300.0, gt=0, description="flight phase: every vehicle ready within this (sim time in lockstep)")
+        300.0, gt=0, le=_DAY_S, description="flight phase: every vehicle ready within this (sim time in lockstep)")
     vehicle_lost_s: float = Field(
-        10.0, gt=0, description="a vehicle silent or out of the CC's control this long is lost")
+        10.0, gt=0, le=_DAY_S, description="a vehicle silent or out of the CC's control this long is lost")
     failsafe_action: Literal["hold", "brake"] = "brake"
-    vehicles_per_process: int = Field(1, ge=1)
+    vehicles_per_process: int = Field(1, ge=1, le=100)
     vehicles: list[Vehicle] = Field(default_factory=list)
 
 
 class Scenario(_Strict):
     """A complete scenario: what ``configs/*.yaml`` holds."""
 
-    name: str = "scenario"
-    slots: int = Field(60, ge=1, description="number of slots of a run")
-    seed: int = Field(1, ge=0, description="seed of all random streams of a run")
+    name: str = Field("scenario", description="letters, digits, _ . - (it names run directories)")
+    _name = field_validator("name")(classmethod(lambda cls, v: _matching(
+        v, _NAME, "1-64 letters, digits, _ . - starting with a letter or digit (it names run directories)")))
+    slots: int = Field(60, ge=1, le=10**9, description="number of slots of a run")
+    seed: int = Field(1, ge=0, le=2**63 - 1, description="seed of all random streams of a run")
     geometry: Geometry
     radio: Radio = Radio()
     sensing: Sensing = Sensing()
@@ -207,6 +262,18 @@ class Scenario(_Strict):
         for b in self.faults.blocked_links:
             if b.uav > n_a:
                 raise ValueError(f"faults.blocked_links: uav {b.uav} does not exist (N_A = {n_a})")
+        seen: set[int] = set()
+        for i, v in enumerate(self.sil.vehicles):
+            where = f"sil.vehicles[{i}]"
+            if v.uav > n_a:
+                raise ValueError(f"{where}.uav: UAV_A {v.uav} does not exist (N_A = {n_a})")
+            if v.uav in seen:
+                raise ValueError(f"{where}.uav: UAV_A {v.uav} is listed twice")
+            seen.add(v.uav)
+            if v.mavlink is None and (v.sysid is not None or v.clock != "wall"):
+                raise ValueError(f"{where}: sysid and clock describe an endpoint; give its mavlink URL")
+            if v.mavlink is not None and not 1 <= int(v.mavlink.rsplit(":", 1)[1]) <= 65535:
+                raise ValueError(f"{where}.mavlink: port must be in 1..65535")
         return self
 
     @property
@@ -216,11 +283,11 @@ class Scenario(_Strict):
 
 def _format_error(err: ValidationError, source: str) -> str:
     first = err.errors()[0]
-    loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
-    msg = first["msg"]
+    loc = ".".join(str(p) for p in first["loc"])
+    msg = first["msg"].removeprefix("Value error, ")
     if first["type"] == "extra_forbidden":
         msg = "unknown field"
-    return f"{source}: {loc}: {msg}"
+    return f"{source}: {loc}: {msg}" if loc else f"{source}: {msg}"
 
 
 MAX_CONFIG_BYTES = 1 << 20

@@ -76,14 +76,14 @@ def test_no_credentials_or_wrong_password_cannot_join(secured, tmp_path):
 
 # (who forges, the key it puts on, what the forgery would have done)
 FORGERIES = [
-    ("uav-1_2_3_4", K.cc_tx(6), "setpoint to another vehicle, as if from the CC"),
-    ("uav-1_2_3_4", K.uav_tx(5), "telemetry of a vehicle it does not host"),
-    ("uav-1_2_3_4", K.uav_sense(6, 0), "a sensing report of another UAV_A"),
-    ("uav-1_2_3_4", K.cc_rx(2), "a frame past the radio, straight to the CC"),
-    ("uav-1_2_3_4", K.link_csi(), "channel state (a NaN gain or a short list)"),
-    ("uav-1_2_3_4", K.clock_air(), "a clock tick"),
-    ("uav-1_2_3_4", K.link_control(), "a fault command"),
-    ("uav-1_2_3_4", K.eval_summary(), "the final metrics"),
+    ("uav-1-4", K.cc_tx(6), "setpoint to another vehicle, as if from the CC"),
+    ("uav-1-4", K.uav_tx(5), "telemetry of a vehicle it does not host"),
+    ("uav-1-4", K.uav_sense(6, 0), "a sensing report of another UAV_A"),
+    ("uav-1-4", K.cc_rx(2), "a frame past the radio, straight to the CC"),
+    ("uav-1-4", K.link_csi(), "channel state (a NaN gain or a short list)"),
+    ("uav-1-4", K.clock_air(), "a clock tick"),
+    ("uav-1-4", K.link_control(), "a fault command"),
+    ("uav-1-4", K.eval_summary(), "the final metrics"),
     ("evaluator", K.truth(3), "a vehicle's truth"),
     ("evaluator", K.clock(), "the CC's clock"),
     ("cc", K.uav_rx(1), "a frame to a vehicle past the radio (and its loss model)"),
@@ -96,7 +96,7 @@ FORGERIES = [
 def test_forgery_is_refused_at_the_router(secured, user, key, what):
     with join(secured, access.OPERATOR) as watcher, join(secured, user) as forger:
         seen = watcher.subscribe_queue(f"{K.prefix}/**")
-        marker = access.role_of(user, K).puts[0].replace("*", "0")
+        marker = access.role_of(user, K, (1, 2, 3, 4) if user == "uav-1-4" else ()).puts[0].replace("*", "0")
         time.sleep(0.3)                                   # the subscription reaches the router
         forger.put(key, b"forged")
         forger.put(marker, b"marker")                     # legit, after it: FIFO from one session
@@ -105,7 +105,7 @@ def test_forgery_is_refused_at_the_router(secured, user, key, what):
 
 
 def test_legitimate_flows_pass_and_receivers_only_get_their_keys(secured):
-    with join(secured, "uav-1_2_3_4") as uav, join(secured, "link-emulator") as link, \
+    with join(secured, "uav-1-4") as uav, join(secured, "link-emulator") as link, \
             join(secured, "cc") as cc, join(secured, access.OPERATOR) as op:
         at_link = link.subscribe_queue(K.uav_tx_all())
         link.subscribe_queue(K.link_control(), at_link)

@@ -4,6 +4,7 @@ daemon answers) really runs: `docker-compose up` finishes and its metrics equal 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -117,7 +118,7 @@ def test_local_graph_options() -> None:
     grouped = process_graph("c.yaml", [1, 2, 3], 1, "tcp/127.0.0.1:7447", "o", False, None,
                             vehicles_per_process=2)
     assert [(s.name, s.argv[s.argv.index("--uav") + 1]) for s in grouped if s.name.startswith("uav")] == [
-        ("uav-1_2", "1,2"), ("uav-3", "3")]
+        ("uav-1-2", "1,2"), ("uav-3", "3")]
     local = with_executable(services, sys.executable)
     assert all(s.argv[0] == sys.executable for s in local)
     for bad in ([], [0], [1, 1]):
@@ -126,6 +127,8 @@ def test_local_graph_options() -> None:
 
 
 def _docker_answers() -> bool:
+    if os.environ.get("SCC_COMPOSE_TEST") == "0":          # opt out on a machine with a daemon
+        return False
     if shutil.which("docker") is None or shutil.which("docker-compose") is None:
         return False
     try:
@@ -154,6 +157,7 @@ def test_compose_really_runs_and_equals_the_batch_engine(tmp_path: Path) -> None
     work = tmp_path / "compose"
     shutil.copytree(REPO, work, ignore=shutil.ignore_patterns(".venv", ".git", "runs", "__pycache__"))
     dc = ["docker-compose", "-p", project, "-f", str(work / "docker-compose.yml")]
+    os.environ.setdefault("COMPOSE_HTTP_TIMEOUT", "900")   # vfs storage: containers start slowly
     try:
         build = subprocess.run([*dc, "build"], cwd=work, capture_output=True, text=True, timeout=1800)
         assert build.returncode == 0, build.stderr[-2000:]

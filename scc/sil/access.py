@@ -53,13 +53,9 @@ class Role:
             raise ValueError(f"invalid Zenoh user name {self.user!r}")
 
 
-def uav_ids_of(service: str) -> list[int]:
-    """``uav-1_2_3`` -> [1, 2, 3]; ``bridge-4`` / ``payload-4`` -> [4]."""
-    return [int(v) for v in service.split("-", 1)[1].split("_")]
-
-
-def role_of(service: str, k: Keys) -> Role:
-    """The role of a service of the process graph (see :mod:`scc.sil.graph`)."""
+def role_of(service: str, k: Keys, uavs: tuple[int, ...] = ()) -> Role:
+    """The role of a service of the process graph (see :mod:`scc.sil.graph`); ``uavs``: the
+    UAV_A a vehicle process, bridge or payload speaks for."""
     p = k.prefix
     if service == "cc":
         return Role(service, (k.clock(), k.cc_tx_all(), k.link_alloc()),
@@ -71,15 +67,17 @@ def role_of(service: str, k: Keys) -> Role:
                      k.cc_tx_all()))
     if service == "evaluator":
         return Role(service, (k.eval_errors(), k.eval_summary()), (k.clock_air(), k.truth_all()))
+    if service.startswith(("uav-", "bridge-", "payload-")) and not uavs:
+        raise ValueError(f"service {service!r} names no UAV_A")
     if service.startswith("uav-"):
-        ids = uav_ids_of(service)
+        ids = uavs
         puts = [key for j in ids for key in (k.uav_tx(j), f"{p}/uav/{j}/sense/*", k.truth(j), k.uav_stats(j))]
         return Role(service, tuple(puts), (k.clock_air(), *(k.uav_rx(j) for j in ids)))
     if service.startswith("bridge-"):
-        (j,) = uav_ids_of(service)
+        (j,) = uavs
         return Role(service, (k.uav_tx(j), k.truth(j)), (k.clock_air(), k.uav_rx(j)))
     if service.startswith("payload-"):
-        (j,) = uav_ids_of(service)
+        (j,) = uavs
         return Role(service, (k.uav_tx(j), f"{p}/uav/{j}/sense/*", k.uav_stats(j)),
                     (k.clock_air(), k.uav_rx(j), k.truth(j)))
     if service == OPERATOR:
@@ -89,10 +87,10 @@ def role_of(service: str, k: Keys) -> Role:
     raise ValueError(f"no Zenoh role for service {service!r}")
 
 
-def roles(services: Iterable[str], k: Keys) -> list[Role]:
-    """The roles of ``services`` plus the operator's and the launcher's."""
-    names = [s for s in services if s != "router"] + [OPERATOR, LAUNCHER]
-    return [role_of(name, k) for name in names]
+def roles(services: Iterable, k: Keys) -> list[Role]:
+    """The roles of ``services`` (supervisor Services) plus the operator's and the launcher's."""
+    out = [role_of(s.name, k, s.uavs) for s in services if s.name != "router"]
+    return out + [role_of(OPERATOR, k), role_of(LAUNCHER, k)]
 
 
 def acl(all_roles: Sequence[Role]) -> dict:

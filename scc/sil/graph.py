@@ -40,8 +40,10 @@ COMPOSE_SEED = 2
 
 
 def uav_service_name(uav_ids: Sequence[int]) -> str:
-    """``uav-3`` for one vehicle, ``uav-1_2_3`` for a process hosting several."""
-    return "uav-" + "_".join(str(j) for j in uav_ids)
+    """``uav-3`` for one vehicle, ``uav-1-50`` (first and last) for a process hosting several;
+    the service's ``uavs`` says exactly which."""
+    ids = list(uav_ids)
+    return f"uav-{ids[0]}" if len(ids) == 1 else f"uav-{ids[0]}-{ids[-1]}"
 
 
 def _check_ids(uav_ids: Sequence[int]) -> list[int]:
@@ -66,10 +68,11 @@ def endpoints_of(sc) -> list[tuple[int, str, str]]:
     return [(v.uav, v.mavlink, v.clock) for v in sc.sil.vehicles if v.mavlink]
 
 
-def external_sil_vehicles(sc) -> list[str]:
-    """Service names of the endpoints that are our own uav_sim on the SIL clock, started by
-    the user: they need a vehicle's credentials though the launcher does not start them."""
-    return [uav_service_name([v.uav]) for v in sc.sil.vehicles if v.mavlink and v.clock == "sil"]
+def external_sil_vehicles(sc) -> list[Service]:
+    """The endpoints that are our own uav_sim on the SIL clock, started by the user, as
+    services: they need a vehicle's credentials though the launcher does not start them."""
+    return [Service(uav_service_name([v.uav]), ("-",), uavs=(v.uav,))
+            for v in sc.sil.vehicles if v.mavlink and v.clock == "sil"]
 
 
 def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, out_dir: str,
@@ -116,17 +119,17 @@ def process_graph(config_path: str, uav_ids: list[int], seed: int, router: str, 
         truth = ("--truth",) if clock == "wall" else ()
         services.append(Service(bridge_service_name(uav), (
             PYTHON, "-m", "link_emulator.bridge", *common, "--uav", str(uav), "--mavlink", url,
-            *truth, *rt_args)))
+            *truth, *rt_args), uavs=(uav,)))
         if clock == "wall":
             services.append(Service(f"payload-{uav}", (
-                PYTHON, "-m", "uav_sim.payload", *common, "--uav", str(uav), *rt_args)))
+                PYTHON, "-m", "uav_sim.payload", *common, "--uav", str(uav), *rt_args), uavs=(uav,)))
     for start in range(0, len(ids), vehicles_per_process):
         group = ids[start:start + vehicles_per_process]
         uav_arg = ",".join(str(j) for j in group)
         services.append(Service(
             uav_service_name(group),
             (PYTHON, "-m", "uav_sim", "--config", config_path, "--uav", uav_arg, "--connect", router,
-             "--seed", str(seed), *rt_args)))
+             "--seed", str(seed), *rt_args), uavs=tuple(group)))
     services.append(Service(EVALUATOR, (PYTHON, "-m", "ue_sim", *common)))
     services.append(Service(CC, (PYTHON, "-m", "cc", *common, "--out", out_dir, *slot_args, *rt_args)))
     return services

@@ -24,7 +24,7 @@ from .graph import CC, endpoints_of, external_sil_vehicles, process_graph, with_
 from .keys import Keys
 from .process import warm_up
 from .signing import KeyFileError
-from .supervisor import ChildDied, Service, Supervisor, SupervisorError
+from .supervisor import ChildDied, Supervisor, SupervisorError
 from .transport import ZenohEndpoint
 
 EXIT_VEHICLE_LOST = 3
@@ -119,7 +119,7 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
     services = [_with_cc_options(s, opts) for s in services]
     secrets = None
     if not opts.insecure:
-        extra = [Service(name, ("-",)) for name in external_sil_vehicles(sc)]
+        extra = external_sil_vehicles(sc)
         try:
             secrets = run_secrets.write(
                 Path(opts.secrets) if opts.secrets else out_dir / "secrets", [*services, *extra],

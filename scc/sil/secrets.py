@@ -40,8 +40,8 @@ def _signs(name: str) -> bool:
     return name == "cc" or name.startswith(("uav-", "payload-"))
 
 
-def _uavs_of(name: str, all_uavs: Sequence[int]) -> list[int]:
-    return list(all_uavs) if name == "cc" else access.uav_ids_of(name)
+def _uavs_of(service: Service, all_uavs: Sequence[int]) -> list[int]:
+    return list(all_uavs) if service.name == "cc" else list(service.uavs)
 
 
 @dataclass(frozen=True)
@@ -79,12 +79,13 @@ def write(directory: Path, services: Sequence[Service], keys: Keys, uavs: Sequen
         else:
             ring = KeyRing.generate(uavs)
         ring.write(master)
-        for name in names:
-            if _signs(name):
-                KeyRing({j: ring.passphrases[j] for j in _uavs_of(name, uavs)}).write(out.keys(name))
+        for service in services:
+            if _signs(service.name):
+                KeyRing({j: ring.passphrases[j] for j in _uavs_of(service, uavs)}).write(
+                    out.keys(service.name))
     reuse = keep and out.router().exists() and all(out.zenoh(n).exists() for n in names if n != ROUTER_SERVICE)
     if auth and not reuse:
-        access.write_secrets(directory, access.roles(names, keys), listen, lease_ms)
+        access.write_secrets(directory, access.roles(services, keys), listen, lease_ms)
     return out
 
 
@@ -131,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         sc = load_scenario(args.config)
         services = compose_services(args.config, sc)
-        services += [Service(name, ("-",)) for name in external_sil_vehicles(sc)]
+        services += external_sil_vehicles(sc)
         write(Path(args.out), services, Keys(sc.sil.key_prefix), list(range(1, sc.n_uav + 1)),
               (args.listen,), access.lease_ms(sc.sil.lockstep_timeout_s),
               key_file=Path(sc.sil.signing_key_file) if sc.sil.signing_key_file else None,

@@ -43,12 +43,15 @@ class Service:
             exiting at all, even with code 0, is reported as :class:`ChildDied`.
             Other services may exit with code 0 before the main one (e.g. after
             the final tick).
+        uavs: the UAV_A the service speaks for (vehicles, bridges, payloads): what its
+            credentials let it publish.
     """
 
     name: str
     argv: tuple[str, ...]
     ready_line: str | None = None
     persistent: bool = False
+    uavs: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.name or "/" in self.name or self.name in (".", ".."):
