@@ -3,6 +3,9 @@
 #   docker build --network host -t scc-uav-positioning:latest .
 FROM python:3.11-slim
 
+# Lets a test remove the images it leaves dangling, and nothing else.
+LABEL org.opencontainers.image.title=scc-uav-positioning
+
 ENV PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1

@@ -168,6 +168,11 @@ def test_compose_really_runs_and_equals_the_batch_engine(tmp_path: Path) -> None
         assert up.returncode == 0, up.stdout[-3000:]
     finally:
         subprocess.run([*dc, "down", "--volumes"], cwd=work, capture_output=True, timeout=300)
+        # the build re-tags the image: remove the old one it left dangling (vfs storage keeps
+        # a full copy of every layer, so each leftover costs gigabytes); only our label
+        subprocess.run(["docker", "image", "prune", "-f", "--filter",
+                        "label=org.opencontainers.image.title=scc-uav-positioning"],
+                       capture_output=True, timeout=300)
     m = json.loads((work / "runs" / "paper" / "metrics.json").read_text())
     sc = load_scenario(REPO / CONFIG)
     batch = engine.run(sc, seed=COMPOSE_SEED).metrics.data
