@@ -1,9 +1,9 @@
 """The control-centre service: the slotted loop of Fig. 2 against MAVLink vehicles.
 
-Per slot: advance the clock, read the channel state, predict and schedule (scc.slot.cc_plan),
+Per slot: advance the clock, read the channel state, predict and schedule (CcCore.plan),
 publish the blocklength allocation, request sensing from the scheduled UAV_A, collect the
 reports that arrive before the deadline, estimate / predict and command every UAV_A
-(scc.slot.cc_close), stream the acceleration targets. It never reads the truth keys.
+(CcCore.close), stream the acceleration targets. It never reads the truth keys.
 """
 from __future__ import annotations
 
@@ -16,37 +16,21 @@ from pathlib import Path
 
 import numpy as np
 
-from scc.engine import CcState, alloc_traces
-from scc.metrics import Metrics, Totals
-from scc.scheduling import NONE, SCHEME_CODES
+from scc.cc_core import CcCore
+from scc.engine import alloc_traces
 from scc.sil import mavlink_map as mm
 from scc.sil.process import Context, ProcessError, loads, tick
-from scc.slot import cc_close, cc_plan
 
 from .tlog import TlogWriter
 
 
 @dataclass
-class Tally:
-    """Counters of the run, as the batch engine keeps them."""
+class SilCounters:
+    """What only the SIL service counts (the model's counters are CcCore's tally)."""
 
-    n_uav: int
-    n_ue: int
-    schedules: np.ndarray = None
-    successes: np.ndarray = None
-    symbols: np.ndarray = None
-    failures: np.ndarray = None
-    max_mse: float = 0.0
-    cap_hits: int = 0
     rejected: dict = field(default_factory=dict)
     compute_ms: list = field(default_factory=list)
     deadline_misses: int = 0
-
-    def __post_init__(self) -> None:
-        self.schedules = np.zeros(self.n_uav, np.int64)
-        self.successes = np.zeros(self.n_uav, np.int64)
-        self.symbols = np.zeros(self.n_uav)
-        self.failures = np.zeros(self.n_ue, np.int64)
 
     def count(self, reason: str, n: int = 1) -> None:
         self.rejected[reason] = self.rejected.get(reason, 0) + n
@@ -57,15 +41,13 @@ class ControlCentre:
         self.ctx, self.out = ctx, out
         w, sc = ctx.world, ctx.scenario
         self.w, self.sc = w, sc
-        self.code = SCHEME_CODES[sc.scheme.name]
-        self.a_pred = w.plant.a if self.code == NONE else w.plant.a_cl
-        self.state = CcState.initial(w.n_uav)
+        self.core = CcCore(w)
         self.mav = mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)
         self.parser = mm.FrameParser()
         self.texts = mm.StatusTextAssembler()
         self.assembler = mm.SensingAssembler(
             {j + 1: [int(b) + 1 for b in w.triples[j]] for j in range(w.n_uav)})
-        self.tally = Tally(w.n_uav, w.n_ue)
+        self.tally = SilCounters()
         self.q: queue.Queue = queue.Queue()
         k = ctx.keys
         for key in (k.cc_rx(), k.link_csi(), k.link_slot_done(), ctx.eval_summary_key(),
@@ -152,24 +134,16 @@ class ControlCentre:
 
     # ---- one slot -------------------------------------------------------------------------
     def run_slot(self, t: int, realtime: bool, t0: float) -> dict:
-        sc, w, st = self.sc, self.w, self.state
+        sc, w = self.sc, self.w
         k, bus = self.ctx.keys, self.ctx.bus
         slot_ms = int(round(t * sc.dynamics.slot_s * 1000))
         bus.put_json(k.clock(), tick(t))
         self.pump(sc.sil.lockstep_timeout_s, f"channel state of slot {t}", lambda: t in self.csi)
         c0 = time.perf_counter()
         gain = np.asarray(self.csi.pop(t), dtype=float)
-        na, m = w.n_uav, w.n_ue
-        phi = np.zeros(na, np.bool_)
-        theta, ps = np.zeros((na, 3)), np.zeros((na, 3))
-        cap_hit = np.zeros((na, 3), np.bool_)
-        kap, p_cl, exp_mse = np.zeros(na), np.zeros(na), np.zeros(m)
-        qc, qo = np.zeros((na, 2, 2)), np.zeros((na, 2, 2))
-        cc_plan(self.code, t, sc.scheme.periodic_interval_slots, sc.scheme.scaling_factor**2,
-                w.plant.a, self.a_pred, w.plant.q_w, w.f_cl, st.xbar, st.e, w.served_h,
-                w.served_sigma2, w.served_count, w.triples, w.mean_snr, gain, w.q_inv,
-                float(sc.radio.data_bits), float(sc.radio.max_blocklength_symbols), w.serving,
-                w.ue_h, w.ue_s, w.ue_base, phi, theta, ps, cap_hit, kap, qc, qo, p_cl, exp_mse)
+        na = w.n_uav
+        plan = self.core.plan(t, gain)
+        phi, theta = plan.phi.copy(), plan.theta
         compute = time.perf_counter() - c0
         links = [[j + 1, kk, float(theta[j, kk])] for j in range(na) if phi[j] for kk in range(3)]
         self.assembler.set_slot(slot_ms)
@@ -197,33 +171,20 @@ class ControlCentre:
             ranges[j] = [rep.ranges[int(b) + 1] for b in w.triples[j]]
             kin[j] = [*rep.velocity, *rep.acceleration]
         c1 = time.perf_counter()
-        xhat, u = np.zeros((na, 6)), np.zeros((na, 2))
-        s, p = sc.sensing, w.plant
-        cc_close(self.code, success, ranges, kin, w.beacons, w.triples, w.hps, s.ml_tolerance_m,
-                 s.ml_max_iterations, p.k, p.accel_limit, p.a, self.a_pred, p.q_w, w.r_eta,
-                 st.xbar, st.e, xhat, u)
+        u = self.core.close(success, ranges, kin).u.copy()
         compute += time.perf_counter() - c1
         self.tally.compute_ms.append(compute * 1000)
         self.targets = u
         self.stream_targets(t)
-        ty = self.tally
-        ty.schedules += phi
-        ty.successes += success
-        ty.symbols += theta.sum(axis=1)
-        ty.cap_hits += int(cap_hit.sum())
-        ty.failures += exp_mse > sc.positioning.mse_req_m2
-        ty.max_mse = max(ty.max_mse, float(exp_mse.max()))
+        row = self.core.trace_row()
+        exp_mse = row["exp_mse"]
         self.records.write(json.dumps({
             "slot": t, "scheduled": [int(j) + 1 for j in np.flatnonzero(phi)],
-            "succeeded": [int(j) + 1 for j in np.flatnonzero(success)],
-            "symbols": float(theta.sum()), "max_expected_mse": float(exp_mse.max()),
+            "succeeded": [int(j) + 1 for j in np.flatnonzero(row["success"])],
+            "symbols": float(row["symbols"].sum()), "max_expected_mse": float(exp_mse.max()),
             "failing_ues": [int(m) + 1 for m in np.flatnonzero(exp_mse > sc.positioning.mse_req_m2)],
             "u": u.tolist()}) + "\n")
-        return {"phi": phi, "success": success, "blocked": np.array(
-                    [w.blocked(j, t) for j in range(na)]),
-                "symbols": theta.sum(axis=1), "kappa": kap, "gamma": w.mean_snr * gain,
-                "u": u.copy(), "qc_diag": np.diagonal(qc, axis1=1, axis2=2).copy(),
-                "qo_diag": np.diagonal(qo, axis1=1, axis2=2).copy(), "exp_mse": exp_mse}
+        return row
 
     def stream_targets(self, t: int) -> None:
         slot_ms = int(round(t * self.sc.dynamics.slot_s * 1000))
@@ -277,12 +238,7 @@ class ControlCentre:
 
     def finish(self, slots: int, rows: list[dict], realtime: bool) -> dict:
         ev, ty = self.eval_summary, self.tally
-        totals = Totals(slots=slots, slot_s=self.sc.dynamics.slot_s, schedules=ty.schedules,
-                        successes=ty.successes, symbols=ty.symbols, failures_per_ue=ty.failures,
-                        max_expected_mse=ty.max_mse, max_position_error=ev["max_position_error"],
-                        cap_hits=ty.cap_hits, sum_err2=ev["sum_err2"], err_count=ev["err_count"])
-        m = Metrics.from_totals(totals, scheme=self.sc.scheme.name, seed=self.ctx.seed,
-                                scenario=self.sc.name).data
+        m = self.core.metrics(slots, self.ctx.seed, errors=ev)
         cms = np.array(ty.compute_ms)
         m["sil"] = {"mode": "realtime" if realtime else "lockstep",
                     "cc_compute_ms_median": float(np.median(cms)) if cms.size else None,

@@ -3,7 +3,7 @@
 Compiled model code is cached on disk by numba, which only checks the timestamp of the file a
 compiled function is defined in, not of the helpers it inlines from other files. So that an edited
 model can never run from a stale cache, the cache directory is keyed by a hash of this package's
-sources (unless NUMBA_CACHE_DIR is set already).
+sources and its schemes (unless NUMBA_CACHE_DIR is set already).
 """
 from __future__ import annotations
 
@@ -14,8 +14,9 @@ from pathlib import Path
 
 def _numba_cache_dir() -> str:
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.glob("*.py")):
-        digest.update(path.name.encode())
+    here = Path(__file__).parent
+    for path in sorted([*here.glob("*.py"), *here.glob("schemes/*.py")]):
+        digest.update(str(path.relative_to(here)).encode())
         digest.update(path.read_bytes())
     root = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "scc-uav" / "numba"
     return str(root / digest.hexdigest()[:16])

@@ -63,13 +63,17 @@ def blocklength(q_inv, gamma, data_bits):
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def allocate(q_inv, gamma, data_bits, cap):
-    """Integer symbols for one scheduled link (eq. 52) and whether the per-link cap bound.
+def allocate(q_inv, gamma, data_bits, cap, integer):
+    """Symbols for one scheduled link (eq. 52) and whether the per-link cap bound.
 
-    MODEL_NOTES pitfall 3: theta diverges in deep fades, so it is capped; when the cap binds the
-    link sends with the cap and its success probability is what eq. (70) gives for the cap.
+    theta is eq. (72)'s real value, or rounded up to whole symbols when `integer`
+    (``radio.integer_blocklength``). MODEL_NOTES pitfall 3: theta diverges in deep fades, so it
+    is capped; when the cap binds the link sends with the cap and its success probability is
+    what eq. (70) gives for it.
     """
     theta = blocklength(q_inv, gamma, data_bits)
     if theta > cap:
         return float(cap), True
-    return float(math.ceil(theta)), False
+    if integer:
+        return float(math.ceil(theta)), False
+    return theta, False

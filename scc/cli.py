@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from . import schemes
 from .config import ConfigError, Scenario, load_scenario, scenario_to_dict
 
 EXIT_CONFIG = 2
@@ -49,7 +50,12 @@ def print_summary(m: dict) -> None:
 
 
 def _load(args) -> Scenario:
-    return load_scenario(args.config, args.set)
+    """The scenario with its --set overrides; --scheme is the override scheme.name (so the
+    scheme's options are validated for it)."""
+    overrides = list(args.set)
+    if getattr(args, "scheme", None):
+        overrides.insert(0, f"scheme.name={args.scheme}")
+    return load_scenario(args.config, overrides)
 
 
 def cmd_sim(args) -> int:
@@ -58,8 +64,8 @@ def cmd_sim(args) -> int:
     slots = args.slots if args.slots is not None else sc.slots
     update, close = _progress(slots, f"sim {sc.name}")
     try:
-        res = engine.run(sc, slots=slots, seed=args.seed, scheme=args.scheme,
-                         traces=args.out is not None, progress=update)
+        res = engine.run(sc, slots=slots, seed=args.seed, traces=args.out is not None,
+                         progress=update)
     finally:
         close()
     m = res.metrics.data
@@ -108,8 +114,8 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("sim", help="run a scenario in the batch engine")
     _common(sim)
-    sim.add_argument("--scheme", choices=["proposed", "continuous", "periodic", "none"],
-                     default=None, help="scheduling scheme (default: scenario)")
+    sim.add_argument("--scheme", choices=schemes.names(), default=None,
+                     help="scheduling scheme (default: scenario's scheme.name)")
     sim.set_defaults(func=cmd_sim)
     sil = sub.add_parser("sil", help="run a scenario through the SIL processes")
     _common(sil)

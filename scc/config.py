@@ -13,9 +13,6 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-SchemeName = Literal["proposed", "continuous", "periodic", "none"]
-
-
 class ConfigError(ValueError):
     """A scenario file or override is invalid; the message names the field and the problem."""
 
@@ -58,6 +55,8 @@ class Radio(_Strict):
     path_loss_exponent: float = Field(2.0, gt=0, description="alpha")
     data_bits: int = Field(256, gt=0, description="D: bits of one UAV_B sensing report")
     max_blocklength_symbols: int = Field(2000, gt=0, description="per-link, per-slot cap on theta")
+    integer_blocklength: bool = Field(
+        False, description="round theta of eq. (72) up to whole symbols (the paper's theta is real)")
 
 
 class Sensing(_Strict):
@@ -89,6 +88,8 @@ class Dynamics(_Strict):
     process_noise_intensity_y_m2ps3: float = Field(0.25, ge=0, description="varsigma_y^2")
     accel_limit_mps2: float = Field(
         100.0, gt=0, description="commanded acceleration is clipped to this (vehicle limit)")
+    discretisation: Literal["exact", "paper"] = Field(
+        "exact", description="A, B by exact ZOH, or B with eq. (59)/(65) as printed (plant and LQR)")
 
 
 class Control(_Strict):
@@ -106,12 +107,35 @@ class Control(_Strict):
 
 
 class Scheme(_Strict):
-    """Scheduling scheme and its parameters (eq. 50-52, Sec. V)."""
+    """Scheduling scheme and its parameters (eq. 50-52, Sec. V).
 
-    name: SchemeName = "proposed"
+    `name` is one of the registered schemes (scc.schemes); `options` are the chosen scheme's own
+    parameters (each scheme module declares them with their defaults).
+    """
+
+    name: str = "proposed"
     scaling_factor: float = Field(0.8, gt=0, description="lambda of eq. (50)")
     success_rate: float = Field(0.95, ge=0.5, lt=1.0, description="P_req^(c) of eq. (52)")
     periodic_interval_slots: int = Field(7, ge=1)
+    options: dict[str, float] = Field(default_factory=dict)
+
+    @field_validator("name")
+    @classmethod
+    def _registered(cls, v: str) -> str:
+        from .schemes import names
+        if v not in names():
+            raise ValueError(f"unknown scheme {v!r}; registered: {', '.join(names())}")
+        return v
+
+    @model_validator(mode="after")
+    def _known_options(self) -> "Scheme":
+        from .schemes import get
+        known = get(self.name).OPTIONS
+        for key in self.options:
+            if key not in known:
+                raise ValueError(f"options.{key}: not an option of scheme {self.name!r}"
+                                 + (f" (options: {', '.join(known)})" if known else " (it has none)"))
+        return self
 
 
 class BlockedLink(_Strict):
@@ -240,6 +264,15 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
     if overrides:
         data = apply_overrides(data, overrides)
     return scenario_from_dict(data, str(path) + (" with --set" if overrides else ""))
+
+
+def with_scheme(sc: Scenario, name: str) -> Scenario:
+    """`sc` under scheme `name` (validated: the scheme's options must fit it)."""
+    if name == sc.scheme.name:
+        return sc
+    data = sc.model_dump(mode="json")
+    data["scheme"]["name"] = name
+    return scenario_from_dict(data, f"{sc.name} with scheme {name}")
 
 
 def scenario_to_dict(sc: Scenario) -> dict:

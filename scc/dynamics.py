@@ -32,6 +32,29 @@ def discretise(rho: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(sysd.A), np.asarray(sysd.B)
 
 
+def printed_discretisation(rho: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """A_j, B_j exactly as eq. (59)-(65) print them (state order of eq. 1, y-axis as x).
+
+    A (eq. 62-64) equals the exact ZOH; B's position entry, rho^2 (1 - e^(-dt/rho)) +
+    dt (dt - rho) (eq. 59, 65), lacks the factor 1/2 of dt^2 (MODEL_NOTES pitfall 1), so it
+    is dt^2/2 larger than the exact one. The paper's own figures were most likely simulated
+    with it (``dynamics.discretisation: paper``).
+    """
+    e = np.exp(-dt / rho)
+    a = np.eye(6)
+    b = np.zeros((6, 2))
+    for axis in (0, 1):
+        p, v, acc = axis, axis + 2, axis + 4
+        a[p, v] = dt                                          # eq. (63)
+        a[p, acc] = rho**2 * e + rho * dt - rho**2            # eq. (64)
+        a[v, acc] = rho * (1 - e)
+        a[acc, acc] = e
+        b[p, axis] = rho**2 * (-e + 1) + dt * (-rho + dt)     # eq. (65), as printed
+        b[v, axis] = dt + rho * (e - 1)
+        b[acc, axis] = 1 - e
+    return a, b
+
+
 def zoh_position_gain(rho: float, dt: float) -> float:
     """Position response to a unit commanded acceleration held over one slot (corrected eq. 59/65)."""
     return dt**2 / 2 - rho * dt + rho**2 * (1 - np.exp(-dt / rho))
@@ -69,12 +92,20 @@ class Plant:
 
     @classmethod
     def build(cls, rho: float, dt: float, sx2: float, sy2: float, q_weights, r_weights,
-              accel_limit: float) -> "Plant":
-        a, b = discretise(rho, dt)
+              accel_limit: float, discretisation: str = "exact") -> "Plant":
+        """The plant by exact ZOH (``discretisation="exact"``) or with eq. (59)-(65) as printed
+        (``"paper"``); the LQR gain is computed for the same A, B, so the CC and the vehicle
+        agree on the model."""
+        if discretisation not in DISCRETISATIONS:
+            raise ValueError(f"unknown discretisation {discretisation!r}")
+        a, b = DISCRETISATIONS[discretisation](rho, dt)
         k = lqr_gain(a, b, q_weights, r_weights)
         q_w = process_noise_cov(dt, sx2, sy2)
         chol = np.linalg.cholesky(q_w) if np.all(np.diag(q_w) > 0) else np.zeros((6, 6))
         return cls(a, b, k, a + b @ k, q_w, chol, float(accel_limit))
+
+
+DISCRETISATIONS = {"exact": discretise, "paper": printed_discretisation}
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")

@@ -1,53 +1,42 @@
 """One slot of the system, split by who does what (Fig. 2). Each function is compiled once and
-called both by the batch engine's loop and by the SIL processes, so both compute every number
-with the same code:
+called both by the batch engine's loop and by the SIL processes (through
+:class:`scc.cc_core.CcCore` for the CC), so both compute every number with the same code:
 
-* :func:`cc_plan`        control centre: predict (eq. 29-30), schedule (eq. 50-51), allocate
-                         (eq. 52, 70-72), expected MSE of every UE (eq. 37-39);
+* :func:`cc_plan`        control centre: predict (eq. 29-30), kappa (eq. 50), the scheme's
+                         schedule and allocation (eq. 51-52, 70-72, :mod:`scc.schemes`), expected
+                         MSE of every UE (eq. 37-39);
 * :func:`link_delivery`  link emulator: each sensing link delivers with P^(s) (eq. 70);
 * :func:`vehicle_sense`  UAV_A: TWR ranges and onboard sensors (eq. 2, 8);
 * :func:`cc_close`       control centre: ML estimate (eq. 4-9), LQR command (eq. 12-14) and the
                          prediction bookkeeping (eq. 13, 15);
 * :func:`ue_errors`      UEs: TWR ranging to the true UAV_A positions and ILS (eq. 16-23).
+
+They take the typed records of :mod:`scc.records`.
 """
 from __future__ import annotations
 
 import numba
 import numpy as np
 
-from .blocklength import allocate, success_probability
 from .channel import snr
 from .dynamics import command
 from .positioning import event_sum, projected_variance, range_report, serving_weight
-from .scheduling import NONE, kappa, scheduled
+from .scheduling import kappa
+from .schemes.dispatch import plan_scheme
 from .sensing import estimate_state_at, ils_solve_many, measure_kinematics, measure_ranges
 from .stability import predicted_position_moments, propagate, restart
 
 # The slot functions are compiled on their own (the SIL calls them one slot at a time) and are
-# called by the batch engine's compiled loop; every helper below them is inlined. Those that
-# allocate nothing (_SLOT) are inlined into the engine's loop too. cc_plan and ue_errors need
-# small scratch arrays and are plain calls (_CALLED): an allocation can raise, and code that can
-# raise inside the loop would stop numba from pruning the reference counting of the array views
-# around it. (cc_plan could not be inlined anyway: numba cannot inline a call with more than 30
-# arguments.) The same holds for if/else branches that pass different arrays to the same
-# inlined helper, and for tuples indexed at run time, so the helpers avoid both.
+# called by the batch engine's compiled loop. Those marked _SLOT are inlined into it; cc_plan and
+# ue_errors are plain calls (one per slot). None of them allocates (scratch space is part of the
+# records) or calls anything that can raise: code that can raise inside the loop stops numba from
+# pruning the reference counting of the arrays around it. Every array a function takes is
+# reference-counted, and numba prunes those counts only in simple code, so each function takes
+# its arrays out of the records once, at its top, and the inlined helpers in its loops take
+# scalars or, when they are branch-free, arrays; if/else branches that pass different arrays to
+# the same inlined helper and tuples indexed at run time are avoided for the same reason.
 _SLOT = dict(cache=True, inline="always", error_model="numpy")
 _CALLED = dict(cache=True, error_model="numpy")
-
-
-@numba.njit(**_SLOT)
-def _allocate_links(j, triples, mean_snr, fading_gain, q_inv, data_bits, cap, theta, ps, cap_hit):
-    """Blocklength (eq. 52, 72) and success probability (eq. 70) of the 3 links of scheduled UAV_A
-    j; returns P^(c)_j, the probability that all three deliver (eq. 37)."""
-    p = 1.0
-    for k in range(3):
-        gamma = snr(mean_snr[triples[j, k]], fading_gain[triples[j, k]])
-        th, hit = allocate(q_inv, gamma, data_bits, cap)
-        theta[j, k] = th
-        cap_hit[j, k] = hit
-        ps[j, k] = success_probability(th, gamma, data_bits)
-        p *= ps[j, k]
-    return p
 
 
 @numba.njit(**_SLOT)
@@ -64,27 +53,25 @@ def _ue_expected_mse(m, serving, ue_h, ue_s, ue_base, qc, qo, p_cl, c):
 
 
 @numba.njit(**_CALLED)
-def cc_plan(scheme, slot, interval, lam2, a, a_pred, q_w, f_cl, xbar, e,
-            served_h, served_sigma2, served_count, triples, mean_snr, fading_gain,
-            q_inv, data_bits, cap, serving, ue_h, ue_s, ue_base,
-            phi, theta, ps, cap_hit, kap, qc, qo, p_cl, exp_mse):
-    """The CC's decisions for slot `slot` given the channel gains |h_i,t|^2 it estimated."""
+def cc_plan(t, sp, cc, st, gains, pl):
+    """The CC's decisions for slot t given the channel gains |h_i,t|^2 it estimated: the
+    predicted moments of every UAV_A for t+1 (eq. 29-30) and kappa (eq. 50), then the scheme's
+    schedule and allocation, then every UE's expected MSE for t+1 (eq. 37-39)."""
+    a, a_pred, q_w, f_cl, mean_snr = cc.a, cc.a_pred, cc.q_w, cc.f_cl, cc.mean_snr
+    served_h, served_sigma2, served_count = cc.served_h, cc.served_sigma2, cc.served_count
+    xbar, e = st.xbar, st.e
+    qc, qo, kap, gamma = pl.qc, pl.qo, pl.kappa, pl.gamma
+    for i in range(gains.shape[0]):
+        gamma[i] = snr(mean_snr[i], gains[i])
     for j in range(xbar.shape[0]):
         predicted_position_moments(a, a_pred, f_cl[j], q_w, xbar[j], e[j], qc[j], qo[j])
         n = served_count[j]
-        kap[j] = kappa(served_h[j, :n], served_sigma2[j, :n], lam2, qo[j])
-        phi[j] = scheduled(scheme, kap[j], slot, interval)
-        for k in range(3):
-            theta[j, k] = 0.0
-            ps[j, k] = 0.0
-            cap_hit[j, k] = False
-        p_cl[j] = 0.0
-        if phi[j]:
-            p_cl[j] = _allocate_links(j, triples, mean_snr, fading_gain, q_inv, data_bits, cap,
-                                      theta, ps, cap_hit)
-    c = np.empty((3, serving.shape[1]))
-    for m in range(serving.shape[0]):
-        exp_mse[m] = _ue_expected_mse(m, serving, ue_h, ue_s, ue_base, qc, qo, p_cl, c)
+        kap[j] = kappa(served_h[j, :n], served_sigma2[j, :n], sp.lam2, qo[j])
+    plan_scheme(t, sp, cc, st, pl)
+    serving, ue_h, ue_s, ue_base = cc.serving, cc.ue_h, cc.ue_s, cc.ue_base
+    p_cl, exp_mse, work = pl.p_cl, pl.exp_mse, pl.work
+    for m in range(exp_mse.shape[0]):
+        exp_mse[m] = _ue_expected_mse(m, serving, ue_h, ue_s, ue_base, qc, qo, p_cl, work)
 
 
 @numba.njit(**_SLOT)
@@ -103,48 +90,50 @@ def vehicle_sense(x, hp, beacons3, sigma_d, sigma_v, sigma_a, z, ranges, kin):
 
 
 @numba.njit(**_SLOT)
-def _command(scheme, k_gain, x, limit, out):
+def _command(k_gain, x, limit, controlled, out):
     """u = K x (eq. 14) from the estimate or prediction x; zero for the system without control.
 
     (No if/else around the inlined call: see the note on array reference counting above.)
     """
     command(k_gain, x, limit, out)
-    if scheme == NONE:
+    if not controlled:
         out[0] = 0.0
         out[1] = 0.0
 
 
 @numba.njit(**_SLOT)
-def cc_close(scheme, success, ranges, kin, beacons, triples, hps, tol, max_iter, k_gain, limit,
-             a, a_pred, q_w, r_eta, xbar, e, xhat, u):
+def cc_close(cc, st, cl):
     """Estimate (CL) or predict (OL), command u = K x (eq. 14), then advance (eq. 13, 15).
 
     This is :func:`scc.stability.advance` with the command issued between its two steps: after
     a success the prediction restarts from the estimate, so x_bar is the state the command uses.
+    Reads cl.success, cl.ranges, cl.kin; writes cl.xhat (of the UAV_A sensed) and cl.u.
     """
+    a, a_pred, q_w, k_gain, r_eta = cc.a, cc.a_pred, cc.q_w, cc.k_gain, cc.r_eta
+    beacons, triples, hps = cc.beacons, cc.triples, cc.hps
+    xbar, e = st.xbar, st.e
+    success, ranges, kin, xhat, u = cl.success, cl.ranges, cl.kin, cl.xhat, cl.u
     for j in range(xbar.shape[0]):
         if success[j]:
-            estimate_state_at(ranges[j], kin[j], beacons, triples[j], hps[j], tol, max_iter,
-                              xhat[j])
+            estimate_state_at(ranges[j], kin[j], beacons, triples[j], hps[j], cc.ml_tol,
+                              cc.ml_iter, xhat[j])
             restart(xhat[j], r_eta[j], xbar[j], e[j])
-        _command(scheme, k_gain, xbar[j], limit, u[j])
+        _command(k_gain, xbar[j], cc.accel_limit, cc.controlled, u[j])
         propagate(a, a_pred, q_w, xbar[j], e[j])
 
 
 @numba.njit(**_CALLED)
-def ue_errors(x, hps, ues, serving, guess, h_v, sigma_r, z, tol, max_iter, err):
-    """Realised ILS errors ||p^_m - p_m|| of every UE (eq. 16-23) at true UAV_A states x."""
-    m_ue, n_s = serving.shape
-    r = np.empty((m_ue, n_s))
-    fix = np.empty((m_ue, 2))
-    iterations = np.empty(m_ue, np.int64)
-    going = np.empty(m_ue, np.bool_)
+def ue_errors(ue, x, z, err):
+    """Realised ILS errors ||p^_m - p_m|| of every UE (eq. 16-23) at true UAV_A states x;
+    z[m, i] is UE m's ranging noise (standard normal) to its i-th serving UAV_A."""
+    hps, ues, serving = ue.hps, ue.ues, ue.serving
+    r, fix, iterations, going = ue.ranges, ue.fix, ue.iterations, ue.going
     for m in range(ues.shape[0]):
         for i in range(serving.shape[1]):
             j = serving[m, i]
             r[m, i] = range_report(ues[m, 0], ues[m, 1], hps[j, 0] + x[j, 0],
-                                   hps[j, 1] + x[j, 1], h_v, sigma_r, z[m, i])
-    ils_solve_many(r, hps, serving, h_v, guess, tol, max_iter, fix, iterations, going)
+                                   hps[j, 1] + x[j, 1], ue.h_v, ue.sigma_r, z[m, i])
+    ils_solve_many(r, hps, serving, ue.h_v, ue.guess, ue.tol, ue.max_iter, fix, iterations, going)
     for m in range(ues.shape[0]):
         dx = fix[m, 0] - ues[m, 0]
         dy = fix[m, 1] - ues[m, 1]

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .blocklength import per_link_target, q_inverse
 from .channel import mean_snr
 from .config import Scenario
 from .dynamics import Plant
@@ -60,7 +59,6 @@ class World:
     served_sigma2: np.ndarray    # (N_A, M)
     served_count: np.ndarray     # (N_A,)
     mean_snr: np.ndarray         # (N_B,)
-    q_inv: float                 # Q^-1(1 - P_req^(1/3))
 
     @property
     def n_uav(self) -> int:
@@ -97,7 +95,7 @@ class World:
         g, d, s, p, r = sc.geometry, sc.dynamics, sc.sensing, sc.positioning, sc.radio
         plant = Plant.build(d.lag_time_constant_s, d.slot_s, d.process_noise_intensity_x_m2ps3,
                             d.process_noise_intensity_y_m2ps3, sc.control.lqr_state_weights,
-                            sc.control.lqr_input_weights, d.accel_limit_mps2)
+                            sc.control.lqr_input_weights, d.accel_limit_mps2, d.discretisation)
         hps = np.asarray(g.hovering_points_m, dtype=float)
         beacons = beacon_positions(g.beacon_count, g.beacon_circle_radius_m, g.beacon_first_angle_deg)
         bss = bs_positions(beacons, g.beacon_to_bs_distance_m)
@@ -132,6 +130,5 @@ class World:
         link_distance = np.linalg.norm(bss - beacons, axis=1)
         snr = np.array([mean_snr(r.tx_power_dbm, r.noise_power_dbm, r.path_gain_db_at_1m, dist,
                                  r.path_loss_exponent) for dist in link_distance])
-        q_inv = q_inverse(1.0 - per_link_target(sc.scheme.success_rate))
         return cls(sc, plant, hps, beacons, bss, ues, triples, r_eta, f_cl, serving, ue_h, ue_s,
-                   ue_base, ue_sigma2, ue_guess, served_h, served_sigma2, served_count, snr, q_inv)
+                   ue_base, ue_sigma2, ue_guess, served_h, served_sigma2, served_count, snr)

@@ -46,9 +46,11 @@ def test_hand_value_at_high_snr():
 
 def test_allocate_caps_deep_fades():
     qi = q_inverse(1 - per_link_target(0.95))
-    th, hit = allocate(qi, 50.0, 256.0, 2000.0)
+    th, hit = allocate(qi, 50.0, 256.0, 2000.0, False)
+    assert not hit and th == blocklength(qi, 50.0, 256.0) and th != math.ceil(th)
+    th, hit = allocate(qi, 50.0, 256.0, 2000.0, True)
     assert not hit and th == math.ceil(blocklength(qi, 50.0, 256.0))
-    th, hit = allocate(qi, 0.01, 256.0, 2000.0)
+    th, hit = allocate(qi, 0.01, 256.0, 2000.0, False)
     assert hit and th == 2000.0
     assert success_probability(th, 0.01, 256.0) < 0.5   # the cap really costs reliability
     assert per_link_target(0.95) ** 3 == pytest.approx(0.95)

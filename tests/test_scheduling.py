@@ -1,7 +1,10 @@
-"""Scheduling rule (eq. 50-51) and benchmark schemes."""
+"""Scheduling rule (eq. 50-51), the benchmark schemes and the scheme registry."""
 import numpy as np
+import pytest
 
-from scc.scheduling import CONTINUOUS, NONE, PERIODIC, PROPOSED, kappa, scheduled
+from scc import schemes
+from scc.cc_core import CcCore
+from scc.scheduling import kappa
 
 
 def test_kappa_is_max_gap_over_served_ues():
@@ -13,8 +16,33 @@ def test_kappa_is_max_gap_over_served_ues():
     assert kappa(h[:0], sig2[:0], 0.64, qo) == -np.inf
 
 
-def test_schemes():
-    assert scheduled(PROPOSED, 0.0, 5, 7) and not scheduled(PROPOSED, -1e-9, 5, 7)
-    assert all(scheduled(CONTINUOUS, -1.0, t, 7) for t in range(10))
-    assert [t for t in range(30) if scheduled(PERIODIC, 5.0, t, 7)] == [0, 7, 14, 21, 28]
-    assert not any(scheduled(NONE, 5.0, t, 7) for t in range(10))
+def schedule(world, name, t, kap):
+    """phi of scheme `name` in slot t for the given kappa (the scheme's own plan)."""
+    core = CcCore(world, name)
+    pl = core.last_plan
+    pl.kappa[:] = kap
+    pl.gamma[:] = world.mean_snr
+    schemes.get(name).plan(t, core.params, core.model, core.state, pl)
+    return pl.phi.copy()
+
+
+def test_benchmark_schedules(paper_world):
+    n = paper_world.n_uav
+    kap = np.where(np.arange(n) % 2 == 0, 0.0, -1e-9)      # kappa = 0 schedules (eq. 51)
+    np.testing.assert_array_equal(schedule(paper_world, "proposed", 5, kap), kap >= 0)
+    assert schedule(paper_world, "continuous", 3, -np.ones(n)).all()
+    per = [t for t in range(30) if schedule(paper_world, "periodic", t, np.ones(n)).all()]
+    assert per == [0, 7, 14, 21, 28]
+    assert not any(schedule(paper_world, "none", t, np.ones(n)).any() for t in range(10))
+
+
+def test_registry_and_config_validation(paper):
+    from scc.config import ConfigError, load_scenario
+    from tests.conftest import CONFIGS
+    assert set(schemes.names()) >= {"proposed", "continuous", "periodic", "none"}
+    assert [schemes.code(n) for n in schemes.names()] == list(range(len(schemes.names())))
+    assert not schemes.get("none").CONTROLLED and schemes.get("proposed").CONTROLLED
+    with pytest.raises(ConfigError, match="scheme.name.*unknown scheme 'bogus'"):
+        load_scenario(CONFIGS / "paper.yaml", ["scheme.name=bogus"])
+    with pytest.raises(ConfigError, match="options.foo: not an option of scheme 'proposed'"):
+        load_scenario(CONFIGS / "paper.yaml", ["scheme.options={foo: 1}"])

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from scc import streams
+from scc.records import UeModel
 from scc.slot import ue_errors
 from scc.world import World
 
@@ -15,6 +16,7 @@ from scc.world import World
 class UeEvaluator:
     def __init__(self, world: World, seed: int) -> None:
         self.world = world
+        self.model = UeModel.build(world)
         n_s = world.serving.shape[1]
         self.noise = [streams.ue_ranging(seed, m + 1, n_s) for m in range(world.n_ue)]
         self.truth: dict[int, dict[int, np.ndarray]] = {}
@@ -31,14 +33,12 @@ class UeEvaluator:
 
     def evaluate(self) -> np.ndarray:
         """Realised ILS errors after slot `next_slot - 1` (truth of slot `next_slot`)."""
-        w, sc = self.world, self.world.scenario
+        w = self.world
         states = self.truth.pop(self.next_slot)
         x = np.array([states[j + 1] for j in range(w.n_uav)])
         z = np.array([s.next() for s in self.noise])
         err = np.empty(w.n_ue)
-        ue_errors(x, w.hps, w.ues, w.serving, w.ue_guess, sc.geometry.altitude_m,
-                  np.sqrt(sc.positioning.ue_range_variance_m2), z, sc.positioning.ils_tolerance_m,
-                  sc.positioning.ils_max_iterations, err)
+        ue_errors(self.model, x, z, err)
         self.errors.append(err)
         self.next_slot += 1
         return err

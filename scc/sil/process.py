@@ -71,27 +71,20 @@ def warm_up(world: World) -> None:
     """Call every per-slot role function once on scratch data, so that loading the compiled
     code does not fall into the first slot (it would miss a real-time deadline)."""
     from ..blocklength import success_probability
+    from ..cc_core import CcCore
     from ..channel import snr
     from ..dynamics import step_truth
-    from ..engine import CcState
-    from ..slot import cc_close, cc_plan, link_delivery, ue_errors, vehicle_sense
-    w, sc = world, world.scenario
-    na, m, p = w.n_uav, w.n_ue, w.plant
-    st = CcState.initial(na)
-    phi, cap = np.zeros(na, np.bool_), np.zeros((na, 3), np.bool_)
+    from ..records import UeModel
+    from ..slot import link_delivery, ue_errors, vehicle_sense
+    w = world
+    m, p = w.n_ue, w.plant
     f = np.zeros
-    cc_plan(0, 0, 7, 0.64, p.a, p.a_cl, p.q_w, w.f_cl, st.xbar, st.e, w.served_h,
-            w.served_sigma2, w.served_count, w.triples, w.mean_snr, np.ones(w.n_beacon), w.q_inv,
-            256.0, 2000.0, w.serving, w.ue_h, w.ue_s, w.ue_base, phi, f((na, 3)), f((na, 3)), cap,
-            f(na), f((na, 2, 2)), f((na, 2, 2)), f(na), f(m))
-    cc_close(0, phi, f((na, 3)), f((na, 4)), w.beacons, w.triples, w.hps, 1e-4, 20, p.k, 100.0,
-             p.a, p.a_cl, p.q_w, w.r_eta, st.xbar, st.e, f((na, 6)), f((na, 2)))
+    CcCore(w).warm_up()
     link_delivery(np.ones(1), np.zeros(1), False, 0.0, np.zeros(1, np.bool_))
     success_probability(100.0, snr(w.mean_snr[0], 1.0), 256.0)
     vehicle_sense(f(6), w.hps[0], w.beacons_of(0), 1.0, 0.5, 0.1, f(7), f(3), f(4))
     step_truth(p.a, p.b, p.q_w_chol, f(6), f(2), f(6), f(6))
-    ue_errors(f((na, 6)), w.hps, w.ues, w.serving, w.ue_guess, sc.geometry.altitude_m, 1.0,
-              f((m, w.serving.shape[1])), 1e-4, 20, f(m))
+    ue_errors(UeModel.build(w), f((w.n_uav, 6)), f((m, w.serving.shape[1])), f(m))
 
 
 def setup(name: str, args: argparse.Namespace) -> Context:

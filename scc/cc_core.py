@@ -1,0 +1,107 @@
+"""The control centre's per-slot model work as one object, for the CC service of the SIL.
+
+:class:`CcCore` owns the CC's state (x_bar, E of every UAV_A), the scheme, the slot records and
+the run's :class:`~scc.tally.Tally`; the service only moves messages. Per slot:
+
+    plan = core.plan(t, gains)                 # predict, schedule, allocate, E{MSE}  (cc_plan)
+    ... publish plan.theta, collect the reports ...
+    close = core.close(success, ranges, kin)   # estimate, command, advance, count   (cc_close)
+    row = core.trace_row()                      # the slot's trace arrays (copies)
+
+and at the end ``core.metrics(slots, seed, errors)``. The batch engine builds the same object
+(:meth:`CcCore.for_run`) and runs its records through the same compiled functions in its loop,
+so both count with :func:`scc.tally.count_plan`.
+"""
+from __future__ import annotations
+
+from types import ModuleType
+
+import numpy as np
+
+from . import schemes
+from .config import Scenario, with_scheme
+from .metrics import Metrics
+from .records import CcModel, CcState, Close, Plan, SchemeParams
+from .slot import cc_close, cc_plan
+from .tally import Tally, count_plan, slot_symbols, totals
+from .world import World
+
+
+class CcCore:
+    """The CC of one run: state, scheme, records and tally (see the module docstring)."""
+
+    def __init__(self, world: World, scheme: str | None = None) -> None:
+        sc = world.scenario if scheme is None else with_scheme(world.scenario, scheme)
+        self.world = world
+        self.scenario: Scenario = sc
+        self.scheme: ModuleType = schemes.get(sc.scheme.name)
+        self.params: SchemeParams = schemes.parameters(sc)
+        self.model: CcModel = CcModel.build(world, self.scheme.CONTROLLED)
+        self.state = CcState.initial(world.n_uav)
+        self.tally = Tally.zeros(world.n_uav, world.n_ue)
+        self.last_plan = Plan.alloc(world)
+        self.last_close = Close.alloc(world.n_uav)
+        self.slot = -1
+        self._planned = False
+
+    @property
+    def name(self) -> str:
+        return self.scheme.NAME
+
+    def plan(self, slot: int, gains: np.ndarray) -> Plan:
+        """Slot `slot`'s decisions from the channel gains |h_i,t|^2 (one per UAV_B).
+
+        The returned record is reused by the next slot: copy what must outlive it.
+        """
+        if slot != self.slot + 1 or self._planned:
+            raise ValueError(f"CC: plan of slot {slot} after slot {self.slot}")
+        gains = np.ascontiguousarray(gains, dtype=float)
+        if gains.shape != (self.world.n_beacon,):
+            raise ValueError(f"CC: {gains.shape} channel gains, expected {self.world.n_beacon}")
+        cc_plan(slot, self.params, self.model, self.state, gains, self.last_plan)
+        self.slot = slot
+        self._planned = True
+        return self.last_plan
+
+    def close(self, success: np.ndarray, ranges: np.ndarray, kin: np.ndarray) -> Close:
+        """End the planned slot: `success[j]` says whether UAV_A j's three reports arrived,
+        `ranges[j]` (to its three UAV_B, in triple order) and `kin[j]` (v_x, v_y, a_x, a_y) are
+        their contents. Estimates, commands (close.u), advances the prediction and counts the
+        slot in the tally."""
+        if not self._planned:
+            raise ValueError(f"CC: close without a plan (after slot {self.slot})")
+        cl = self.last_close
+        cl.success[:] = np.asarray(success, dtype=np.bool_) & self.last_plan.phi
+        cl.ranges[:] = ranges
+        cl.kin[:] = kin
+        cc_close(self.model, self.state, cl)
+        count_plan(self.tally, self.last_plan, cl.success, self.model.mse_req)
+        self._planned = False
+        return cl
+
+    def symbols(self) -> np.ndarray:
+        """Symbols per UAV_A in the last planned slot (the trace's `symbols`)."""
+        th = self.last_plan.theta
+        return np.array([slot_symbols(th, j) for j in range(self.world.n_uav)])
+
+    def trace_row(self) -> dict[str, np.ndarray]:
+        """The last slot's trace arrays (copies), keyed as scc.engine.TRACE_FIELDS (no truth)."""
+        pl, cl = self.last_plan, self.last_close
+        return {"phi": pl.phi.copy(), "success": cl.success.copy(),
+                "blocked": self.world.blocked_mask(self.slot, 1)[0], "symbols": self.symbols(),
+                "kappa": pl.kappa.copy(), "gamma": pl.gamma.copy(), "u": cl.u.copy(),
+                "qc_diag": np.diagonal(pl.qc, axis1=1, axis2=2).copy(),
+                "qo_diag": np.diagonal(pl.qo, axis1=1, axis2=2).copy(),
+                "exp_mse": pl.exp_mse.copy()}
+
+    def metrics(self, slots: int, seed: int, errors: dict | None = None) -> dict:
+        """The run's metrics (the JSON of `scc sim`); `errors` as in :func:`scc.tally.totals`."""
+        t = totals(self.tally, slots, self.scenario.dynamics.slot_s, errors)
+        return Metrics.from_totals(t, scheme=self.name, seed=seed, scenario=self.scenario.name).data
+
+    def warm_up(self) -> None:
+        """Run the compiled functions once on a scratch copy (loads the compiled code)."""
+        scratch = CcCore(self.world, self.name)
+        scratch.plan(0, np.ones(self.world.n_beacon))
+        scratch.close(np.zeros(self.world.n_uav, np.bool_), np.zeros((self.world.n_uav, 3)),
+                      np.zeros((self.world.n_uav, 4)))

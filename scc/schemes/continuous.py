@@ -1,0 +1,17 @@
+"""The continuous benchmark (Sec. V-B): every UAV_A is sensed in every slot, blocklength by
+eq. (52)."""
+from __future__ import annotations
+
+import numba
+
+from .allocation import allocate_scheduled, schedule_all
+
+NAME = "continuous"
+CONTROLLED = True
+OPTIONS: dict[str, float] = {}
+
+
+@numba.njit(cache=True, error_model="numpy")
+def plan(t, sp, cc, st, pl):
+    schedule_all(pl, True)
+    allocate_scheduled(sp.q_inv, cc, pl)

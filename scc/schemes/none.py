@@ -1,0 +1,17 @@
+"""The conventional system of Sec. V-A: no sensing and no control (B u removed from eq. 11);
+the UAV_A drift freely and the CC's prediction is the open-loop one."""
+from __future__ import annotations
+
+import numba
+
+from .allocation import allocate_scheduled, schedule_all
+
+NAME = "none"
+CONTROLLED = False
+OPTIONS: dict[str, float] = {}
+
+
+@numba.njit(cache=True, error_model="numpy")
+def plan(t, sp, cc, st, pl):
+    schedule_all(pl, False)
+    allocate_scheduled(sp.q_inv, cc, pl)
