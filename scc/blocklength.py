@@ -18,6 +18,50 @@ def q_inverse(p: float) -> float:
     return float(norm.isf(p))
 
 
+# Acklam's rational approximation of the standard normal quantile (relative error < 1.2e-9),
+# refined by one Halley step on 0.5 erfc(-z / sqrt 2) to full double precision.
+_A = (-3.969683028665376e+01, 2.209460984245205e+02, -2.759285104469687e+02,
+      1.383577518672690e+02, -3.066479806614716e+01, 2.506628277459239e+00)
+_B = (-5.447609879822406e+01, 1.615858368580409e+02, -1.556989798598866e+02,
+      6.680131188771972e+01, -1.328068155288572e+01)
+_C = (-7.784894002430293e-03, -3.223964580411365e-01, -2.400758277161838e+00,
+      -2.549732539343734e+00, 4.374664141464968e+00, 2.938163982698783e+00)
+_D = (7.784695709041462e-03, 3.224671290700398e-01, 2.445134137142996e+00,
+      3.754408661907416e+00)
+_P_LOW = 0.02425
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _tail_poly(q):
+    """Acklam's tail branch: Phi^-1(p) for p = exp(-q^2 / 2) small."""
+    num = ((((_C[0] * q + _C[1]) * q + _C[2]) * q + _C[3]) * q + _C[4]) * q + _C[5]
+    return num / ((((_D[0] * q + _D[1]) * q + _D[2]) * q + _D[3]) * q + 1.0)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _phi_inverse_lower(u):
+    """Phi^-1(u) for 0 < u <= 0.5 (where it is <= 0 and the refinement is exact)."""
+    if u < _P_LOW:
+        z = _tail_poly(math.sqrt(-2.0 * math.log(u)))
+    else:
+        q = u - 0.5
+        r = q * q
+        num = (((((_A[0] * r + _A[1]) * r + _A[2]) * r + _A[3]) * r + _A[4]) * r + _A[5]) * q
+        z = num / (((((_B[0] * r + _B[1]) * r + _B[2]) * r + _B[3]) * r + _B[4]) * r + 1.0)
+    e = 0.5 * math.erfc(-z / math.sqrt(2.0)) - u                       # Phi(z) - u
+    w = e * math.sqrt(2.0 * math.pi) * math.exp(z * z / 2.0)
+    return z - w / (1.0 + z * w / 2.0)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def q_inverse_compiled(p):
+    """Q^-1(p) = Phi^-1(1 - p) in compiled code, 0 < p < 1 (for schemes whose per-link target
+    changes per slot); tested against scipy.stats.norm.isf."""
+    if p <= 0.5:
+        return -_phi_inverse_lower(p)
+    return _phi_inverse_lower(1.0 - p)
+
+
 def per_link_target(success_rate: float, links: int = 3) -> float:
     """(P_req^(c))^(1/3): each of the three UAV_B links gets the same success rate (eq. 52)."""
     return success_rate ** (1.0 / links)

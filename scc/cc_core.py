@@ -30,16 +30,21 @@ from .world import World
 class CcCore:
     """The CC of one run: state, scheme, records and tally (see the module docstring)."""
 
-    def __init__(self, world: World, scheme: str | None = None) -> None:
-        sc = world.scenario if scheme is None else with_scheme(world.scenario, scheme)
+    def __init__(self, world: World, scheme: str | None = None,
+                 scenario: Scenario | None = None) -> None:
+        """The CC of `scenario` (default: the world's) under `scheme` (default: its
+        scheme.name); the world must be built from a scenario with the same geometry, radio
+        and dynamics."""
+        sc = world.scenario if scenario is None else scenario
+        sc = sc if scheme is None else with_scheme(sc, scheme)
         self.world = world
         self.scenario: Scenario = sc
         self.scheme: ModuleType = schemes.get(sc.scheme.name)
-        self.params: SchemeParams = schemes.parameters(sc)
+        self.params: SchemeParams = schemes.parameters(sc, world)
         self.model: CcModel = CcModel.build(world, self.scheme.CONTROLLED)
         self.state = CcState.initial(world.n_uav)
         self.tally = Tally.zeros(world.n_uav, world.n_ue)
-        self.last_plan = Plan.alloc(world)
+        self.last_plan = Plan.alloc(world, schemes.lookahead(sc.scheme.name))
         self.last_close = Close.alloc(world.n_uav)
         self.slot = -1
         self._planned = False
@@ -101,7 +106,7 @@ class CcCore:
 
     def warm_up(self) -> None:
         """Run the compiled functions once on a scratch copy (loads the compiled code)."""
-        scratch = CcCore(self.world, self.name)
+        scratch = CcCore(self.world, scenario=self.scenario)
         scratch.plan(0, np.ones(self.world.n_beacon))
         scratch.close(np.zeros(self.world.n_uav, np.bool_), np.zeros((self.world.n_uav, 3)),
                       np.zeros((self.world.n_uav, 4)))

@@ -186,7 +186,7 @@ def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
         raise ValueError(f"a run needs at least one slot (got {n_total})")
     seed = sc.seed if seed is None else int(seed)
     w = world or World.build(sc)
-    core = CcCore(w, sc.scheme.name if scheme is None else scheme)
+    core = CcCore(w, scheme, scenario=sc)
     truth = Truth.build(w, core.scheme.CONTROLLED)
     ue = UeModel.build(w)
     rs = RunStreams.for_world(w, seed)

@@ -71,14 +71,17 @@ class CcModel(NamedTuple):
 
 class SchemeParams(NamedTuple):
     """The scheme (its code in :mod:`scc.schemes`) and the parameters every scheme may read;
-    `values` holds the scheme's own options in the order of its ``OPTIONS``."""
+    `values` holds the scheme's own options in the order of its ``OPTIONS``, `table` what the
+    scheme derives from the world before the run (its ``table``; empty by default)."""
 
     code: int
     lam2: float                 # lambda^2 of eq. (50)
     interval: int               # periodic scheme's interval, slots
     p_req: float                # P_req^(c) of eq. (52)
     q_inv: float                # Q^-1(1 - P_req^(1/3)): the equal per-link target of eq. (52)
-    values: np.ndarray          # float64, the scheme's options
+    lookahead: int              # slots of open-loop look-ahead the scheme needs (Plan.ahead)
+    values: np.ndarray          # (n_options,) float64, the scheme's options
+    table: np.ndarray           # 2-D float64, the scheme's derived constants
 
 
 class CcState(NamedTuple):
@@ -106,15 +109,19 @@ class Plan(NamedTuple):
     p_cl: np.ndarray            # (N_A,) P^(c), eq. (37)
     exp_mse: np.ndarray         # (M,) E{MSE_m,t+1}, eq. (38)
     gamma: np.ndarray           # (N_B,) SNR of every UAV_B link in the slot, eq. (69)
+    target: np.ndarray          # (N_A,) Q^-1(1 - per-link target) of each scheduled UAV_A
+    ahead: np.ndarray           # (N_A, 1 + lookahead) QoS ratios g(Q^c_t+1), g(Q^o_t+k)
     work: np.ndarray            # (3, N_A^U) scratch of the E{MSE} sums
+    scratch: np.ndarray         # (8, 6) scratch (the look-ahead's E and moment)
 
     @classmethod
-    def alloc(cls, w: "World") -> "Plan":
+    def alloc(cls, w: "World", lookahead: int = 0) -> "Plan":
         na, m = w.n_uav, w.n_ue
         return cls(np.zeros(na, np.bool_), np.zeros((na, 3)), np.zeros((na, 3)),
                    np.zeros((na, 3), np.bool_), np.zeros(na), np.zeros((na, 2, 2)),
                    np.zeros((na, 2, 2)), np.zeros(na), np.zeros(m), np.zeros(w.n_beacon),
-                   np.zeros((3, w.serving.shape[1])))
+                   np.zeros(na), np.zeros((na, 1 + lookahead)),
+                   np.zeros((3, w.serving.shape[1])), np.zeros((8, 6)))
 
 
 class Close(NamedTuple):

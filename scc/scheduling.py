@@ -1,4 +1,4 @@
-"""The scheduling quantity of Prop. 1 (eq. 45-50); the schemes that use it are in scc.schemes."""
+"""The scheduling quantities of Prop. 1 (eq. 45-50); the schemes that use them are in scc.schemes."""
 from __future__ import annotations
 
 import numba
@@ -16,6 +16,18 @@ def kappa(h_served, sigma2_served, lam2, qo):
     best = -np.inf
     for m in range(h_served.shape[0]):
         v = projected_variance(h_served[m], qo) - lam2 * sigma2_served[m]
+        if v > best:
+            best = v
+    return best
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def qos_ratio(h_served, sigma2_served, q2):
+    """max_m h^T Q h / sigma^2_dq,m over the UEs a UAV_A serves: at most 1 iff the UAV_A meets
+    the per-UAV condition (46) of Prop. 1 with the second moment Q (0 when it serves none)."""
+    best = 0.0
+    for m in range(h_served.shape[0]):
+        v = projected_variance(h_served[m], q2) / sigma2_served[m]
         if v > best:
             best = v
     return best

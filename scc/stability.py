@@ -165,6 +165,27 @@ def predicted_position_moments(a, a_pred, f_cl, q_w, xbar, e, qc, qo):
 
 
 @numba.njit(**_INLINE)
+def open_loop_moment_ahead(a, a_pred, q_w, xbar, e, steps, work, out):
+    """Q^(o)_dq at t+steps (steps >= 1) if the UAV_A stays in open loop until then: eq. (29)
+    with dt_c + steps - 1, i.e. m m^T + A E' A^T + Q_w with E' = E propagated steps - 1 slots
+    (eq. 15) and m = (A^(c))^steps x_bar (eq. 13). `work` is 6x6 scratch (it ends as E');
+    writes the 2x2 `out`. steps = 1 gives the Q^(o) of predicted_position_moments."""
+    for r in range(6):
+        for c in range(6):
+            work[r, c] = e[r, c]
+    m = (xbar[0], xbar[1], xbar[2], xbar[3], xbar[4], xbar[5])
+    for _ in range(steps - 1):
+        _sandwich_store(a, work, q_w, work)
+        m = _mat_vec(a_pred, m)
+    m = _mat_vec(a_pred, m)
+    p00, p01, p10, p11 = _sandwich_pos(a, work)
+    out[0, 0] = m[0] * m[0] + p00 + q_w[0, 0]
+    out[0, 1] = m[0] * m[1] + p01 + q_w[0, 1]
+    out[1, 0] = m[1] * m[0] + p10 + q_w[1, 0]
+    out[1, 1] = m[1] * m[1] + p11 + q_w[1, 1]
+
+
+@numba.njit(**_INLINE)
 def restart(xhat, r_eta, xbar, e):
     """After a successful sensing the prediction restarts from the estimate (dt_c = 0):
     x_bar <- x^, E <- R_eta (the estimation error covariance, eq. 10)."""

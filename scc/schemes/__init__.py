@@ -5,6 +5,10 @@ A scheme module defines
 * ``NAME``        its name (``--scheme NAME``, ``scheme.name``);
 * ``CONTROLLED``  False for the conventional system of Sec. V-A (no command, B u removed);
 * ``OPTIONS``     its own parameters with their defaults (``scheme.options`` in a scenario);
+* ``table(sc, world, values)``  optional: constants it derives from the world before a run
+  (a 2-D float array, ``sp.table``);
+* ``LOOKAHEAD``   optional (default 0): how many slots of open-loop look-ahead it needs of the
+  state; cc_plan then fills ``pl.ahead`` (see scc.slot._look_ahead);
 * ``plan(t, sp, cc, st, pl)``  numba-compiled: for slot t, schedule (``pl.phi``) and allocate
   (``pl.theta``, ``pl.ps``, ``pl.cap_hit``, ``pl.p_cl``) every UAV_A. It is called by
   :func:`scc.slot.cc_plan` after the predicted moments (``pl.qc``, ``pl.qo``, eq. 29-30),
@@ -24,7 +28,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from ..records import SchemeParams
 
-REGISTERED = ("proposed", "continuous", "periodic", "none")
+REGISTERED = ("proposed", "continuous", "periodic", "none", "optimized")
 
 SCHEMES: tuple[ModuleType, ...] = tuple(importlib.import_module(f"{__name__}.{name}")
                                         for name in REGISTERED)
@@ -48,15 +52,22 @@ def code(name: str) -> int:
     return REGISTERED.index(name)
 
 
-def parameters(sc) -> "SchemeParams":
-    """The :class:`~scc.records.SchemeParams` of scenario `sc`'s scheme (``sc.scheme``)."""
+def parameters(sc, world) -> "SchemeParams":
+    """The :class:`~scc.records.SchemeParams` of scenario `sc`'s scheme (``sc.scheme``) in
+    `world` (built from the same scenario)."""
     import numpy as np
 
     from ..blocklength import per_link_target, q_inverse
     from ..records import SchemeParams
     s = sc.scheme
-    opts = get(s.name).OPTIONS
-    values = np.array([float(s.options.get(k, v)) for k, v in opts.items()], dtype=float)
+    module = get(s.name)
+    values = np.array([float(s.options.get(k, v)) for k, v in module.OPTIONS.items()], dtype=float)
+    table = module.table(sc, world, values) if hasattr(module, "table") else np.zeros((0, 0))
     return SchemeParams(code(s.name), float(s.scaling_factor) ** 2, int(s.periodic_interval_slots),
                         float(s.success_rate), q_inverse(1.0 - per_link_target(s.success_rate)),
-                        values)
+                        lookahead(s.name), values, np.ascontiguousarray(table, dtype=float))
+
+
+def lookahead(name: str) -> int:
+    """Slots of open-loop look-ahead scheme `name` needs (its LOOKAHEAD, default 0)."""
+    return int(getattr(get(name), "LOOKAHEAD", 0))

@@ -24,26 +24,29 @@ def link_allocation(q_inv, gamma, radio):
 
 
 @numba.njit(**_INLINE)
-def schedule_all(pl, on):
-    """phi_j = on for every UAV_A (the schedules that ignore the state)."""
-    phi = pl.phi
+def schedule_all(pl, on, q_inv):
+    """phi_j = on for every UAV_A (the schedules that ignore the state), each with the per-link
+    target given by q_inv = Q^-1(1 - P)."""
+    phi, target = pl.phi, pl.target
     for j in range(phi.shape[0]):
         phi[j] = on
+        target[j] = q_inv
 
 
 @numba.njit(**_INLINE)
-def allocate_scheduled(q_inv, cc, pl):
-    """Eq. (52) for every UAV_A the scheme scheduled (pl.phi): each of its three links gets the
-    same target (q_inv = Q^-1(1 - P^(1/3))) and P^(c)_j is the product of the three success
-    probabilities (eq. 37); no symbols and P^(c) = 0 for the others."""
+def allocate_scheduled(cc, pl):
+    """The blocklength of every UAV_A the scheme scheduled (pl.phi): each of its three links
+    gets the per-link target pl.target[j] = Q^-1(1 - P) (eq. 72; eq. 52 has P = P_req^(1/3) for
+    all), and P^(c)_j is the product of the three success probabilities (eq. 37); no symbols
+    and P^(c) = 0 for the others."""
     phi, theta, ps, cap_hit, p_cl, gamma = pl.phi, pl.theta, pl.ps, pl.cap_hit, pl.p_cl, pl.gamma
-    triples, radio = cc.triples, cc.radio
+    target, triples, radio = pl.target, cc.triples, cc.radio
     for j in range(phi.shape[0]):
         p = 1.0
         for k in range(3):
             th, hit, p_k = 0.0, False, 0.0
             if phi[j]:
-                th, hit, p_k = link_allocation(q_inv, gamma[triples[j, k]], radio)
+                th, hit, p_k = link_allocation(target[j], gamma[triples[j, k]], radio)
             theta[j, k] = th
             cap_hit[j, k] = hit
             ps[j, k] = p_k

@@ -13,5 +13,5 @@ OPTIONS: dict[str, float] = {}
 
 @numba.njit(cache=True, error_model="numpy")
 def plan(t, sp, cc, st, pl):
-    schedule_all(pl, t % sp.interval == 0)
-    allocate_scheduled(sp.q_inv, cc, pl)
+    schedule_all(pl, t % sp.interval == 0, sp.q_inv)
+    allocate_scheduled(cc, pl)

@@ -13,7 +13,8 @@ OPTIONS: dict[str, float] = {}
 
 @numba.njit(cache=True, error_model="numpy")
 def plan(t, sp, cc, st, pl):
-    kap, phi = pl.kappa, pl.phi
+    kap, phi, target = pl.kappa, pl.phi, pl.target
     for j in range(phi.shape[0]):
         phi[j] = kap[j] >= 0.0                      # eq. (51)
-    allocate_scheduled(sp.q_inv, cc, pl)
+        target[j] = sp.q_inv                        # eq. (52)
+    allocate_scheduled(cc, pl)
