@@ -6,9 +6,11 @@ and turns every validation problem into a :class:`ConfigError` naming the field.
 """
 from __future__ import annotations
 
-import json
+import copy
+import re
 from pathlib import Path
-from typing import Any, Literal
+from types import UnionType
+from typing import Any, Literal, Union, get_args, get_origin
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -17,8 +19,47 @@ class ConfigError(ValueError):
     """A scenario file or override is invalid; the message names the field and the problem."""
 
 
+def _kinds(annotation: Any) -> set[type]:
+    """The plain types a field annotation admits (``int | None`` -> {int, NoneType})."""
+    args = get_args(annotation)
+    if get_origin(annotation) in (Union, UnionType):
+        return set().union(*(_kinds(a) for a in args))
+    return {annotation} if isinstance(annotation, type) else set()
+
+
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    """Unknown fields refused, NaN and infinities refused, no silent coercion: a number field
+    takes a number (not ``true``, not ``"5"``), a flag takes true or false."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_coercion(cls, value: Any, info) -> Any:
+        kinds = _kinds(cls.model_fields[info.field_name].annotation)
+        numeric = bool(kinds & {int, float})
+        if numeric and (isinstance(value, (bool, str))):
+            raise ValueError(f"must be a number, not {type(value).__name__} {value!r}")
+        if kinds == {bool} and not isinstance(value, bool):
+            raise ValueError(f"must be true or false, not {value!r}")
+        if int in kinds and float not in kinds and isinstance(value, float):
+            raise ValueError(f"must be an integer, not {value!r}")
+        return value
+
+
+MAX_UAVS = 1000
+_NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"
+_KEY_PREFIX = r"^[A-Za-z0-9_-]+(/[A-Za-z0-9_-]+)*$"
+_LOCATOR = r"^(tcp|udp|tls|quic|ws)/[^/:\s]+:[0-9]{1,5}$"
+_MAVLINK_URL = r"^(udpin|udpout|tcp|tcpin):[^:\s]+:[0-9]{1,5}$"
+_DAY_S = 86_400.0
+
+
+def _matching(value: str | None, pattern: str, what: str) -> str | None:
+    """``value`` if it matches ``pattern`` (None passes); else a ValueError saying ``what``."""
+    if value is not None and not re.match(pattern, value):
+        raise ValueError(f"must be {what}, got {value!r}")
+    return value
 
 
 class Geometry(_Strict):
@@ -27,22 +68,34 @@ class Geometry(_Strict):
     hovering_points_m: list[tuple[float, float]] = Field(
         description="horizontal coordinates q_j° of the UAV_A hovering points, in paper order")
     altitude_m: float = Field(50.0, gt=0, description="h_v: altitude of every UAV_A and UAV_B")
-    beacon_count: int = Field(8, ge=3, description="N_B: UAV_B evenly spaced on a circle")
+    beacon_count: int = Field(8, ge=3, le=1000, description="N_B: UAV_B evenly spaced on a circle")
     beacon_circle_radius_m: float = Field(2000.0, gt=0)
     beacon_first_angle_deg: float = Field(0.0, description="angle of UAV_B 1 on the circle")
     beacon_to_bs_distance_m: float = Field(
         1000.0, gt=0, description="BS of each UAV_B lies this far from it, radially outward")
     ue_positions_m: list[tuple[float, float]] | None = Field(
         None, description="explicit UE positions; when absent, ue_count UEs are drawn")
-    ue_count: int = Field(15, ge=1)
+    ue_count: int = Field(15, ge=1, le=20_000)
     ue_square_side_m: float = Field(1000.0, gt=0, description="UEs uniform in this square")
     ue_seed: int = Field(19, ge=0, description="fixed seed of the UE placement draw")
+    origin_lat_deg: float = Field(
+        -35.363261, ge=-89.0, le=89.0,
+        description="geodetic latitude of the scenario origin (x = y = 0); default: ArduPilot "
+                    "SITL's home (CMAC, Canberra)")
+    origin_lon_deg: float = Field(149.165230, ge=-180.0, le=180.0,
+                                  description="geodetic longitude of the scenario origin")
+    origin_alt_m: float = Field(584.0, description="ground altitude AMSL at the origin (home)")
 
     @field_validator("hovering_points_m")
     @classmethod
     def _at_least_three(cls, v: list) -> list:
         if len(v) < 3:
             raise ValueError("at least 3 hovering points are needed (N_A^U >= 3)")
+        if len(v) > MAX_UAVS:
+            raise ValueError(f"at most {MAX_UAVS} hovering points (UAV_A) are supported")
+        if len(set(v)) != len(v):
+            i = next(i for i, p in enumerate(v) if v.index(p) != i)
+            raise ValueError(f"hovering point {i + 1} {list(v[i])} repeats point {v.index(v[i]) + 1}")
         return v
 
 
@@ -163,27 +216,57 @@ class Vehicle(_Strict):
     """One UAV_A endpoint in the SIL: simulated by default, or a real MAVLink connection."""
 
     uav: int = Field(ge=1)
-    mavlink: str | None = Field(None, description="e.g. 'udpout:127.0.0.1:14550'; None = simulated")
+    mavlink: str | None = Field(None, description="udpin:HOST:PORT, udpout:, tcp: or tcpin: (pymavlink "
+                                            "URLs), e.g. 'udpin:0.0.0.0:14550'; None = simulated")
+    _url = field_validator("mavlink")(classmethod(lambda cls, v: _matching(
+        v, _MAVLINK_URL, "a pymavlink URL udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or tcpin:HOST:PORT")))
+    sysid: int | None = Field(None, ge=1, le=254,
+                              description="the endpoint's own MAVLink system id (default: learnt "
+                                          "from its HEARTBEAT; simulated vehicles: see sil.md)")
+    clock: Literal["wall", "sil"] = Field(
+        "wall", description="wall: a real autopilot on its own clock (real-time runs only; the "
+                            "bridge publishes its ground truth and a ranging payload runs for it); "
+                            "sil: our uav_sim on the SIL clock (it publishes truth and runs its payload)")
 
 
 class Sil(_Strict):
-    key_prefix: str = "scc"
-    router_listen: str = "tcp/127.0.0.1:7447"
-    command_rate_hz: float = Field(4.0, ge=2.0, description="acceleration targets streamed at this rate")
+    key_prefix: str = Field("scc", max_length=64, description="first chunk(s) of every Zenoh key")
+    router_listen: str | None = Field(
+        None, description="where the local router listens, e.g. tcp/127.0.0.1:7447 (default: a "
+                          "free loopback port per run); docker-compose listens on its own network")
+    _prefix = field_validator("key_prefix")(classmethod(lambda cls, v: _matching(
+        v, _KEY_PREFIX, "Zenoh key chunks of letters, digits, _ and -, separated by /")))
+    _listen = field_validator("router_listen")(classmethod(lambda cls, v: _matching(
+        v, _LOCATOR, "a Zenoh locator such as tcp/127.0.0.1:7447")))
+    signing_key_file: str | None = Field(
+        None, description="MAVLink signing passphrases per UAV_A (default: fresh ones per run)")
+    autopilot: Literal["ardupilot", "px4"] = Field(
+        "ardupilot", description="flavour of the simulated vehicles' autopilot")
+    command_rate_hz: float = Field(10.0, ge=2.0, description="acceleration targets streamed at this rate")
     report_deadline_fraction: float = Field(0.5, gt=0, lt=1, description="of a slot, real-time mode")
-    lockstep_timeout_s: float = Field(20.0, gt=0)
-    failsafe_timeout_s: float = Field(3.0, gt=0)
+    lockstep_timeout_s: float = Field(20.0, gt=0, le=_DAY_S)
+    failsafe_timeout_s: float = Field(3.0, gt=0, le=_DAY_S)
+    connect_timeout_s: float = Field(
+        180.0, gt=0, le=_DAY_S, description="every vehicle's first HEARTBEAT within this (wall clock)")
+    arrival_tolerance_m: float = Field(
+        1.0, gt=0, description="flight phase: a vehicle is at its hovering point within this")
+    flight_timeout_s: float = Field(
+        300.0, gt=0, le=_DAY_S, description="flight phase: every vehicle ready within this (sim time in lockstep)")
+    vehicle_lost_s: float = Field(
+        10.0, gt=0, le=_DAY_S, description="a vehicle silent or out of the CC's control this long is lost")
     failsafe_action: Literal["hold", "brake"] = "brake"
-    vehicles_per_process: int = Field(1, ge=1)
+    vehicles_per_process: int = Field(1, ge=1, le=100)
     vehicles: list[Vehicle] = Field(default_factory=list)
 
 
 class Scenario(_Strict):
     """A complete scenario: what ``configs/*.yaml`` holds."""
 
-    name: str = "scenario"
-    slots: int = Field(60, ge=1, description="number of slots of a run")
-    seed: int = Field(1, ge=0, description="seed of all random streams of a run")
+    name: str = Field("scenario", description="letters, digits, _ . - (it names run directories)")
+    _name = field_validator("name")(classmethod(lambda cls, v: _matching(
+        v, _NAME, "1-64 letters, digits, _ . - starting with a letter or digit (it names run directories)")))
+    slots: int = Field(60, ge=1, le=10**9, description="number of slots of a run")
+    seed: int = Field(1, ge=0, le=2**63 - 1, description="seed of all random streams of a run")
     geometry: Geometry
     radio: Radio = Radio()
     sensing: Sensing = Sensing()
@@ -203,6 +286,18 @@ class Scenario(_Strict):
         for b in self.faults.blocked_links:
             if b.uav > n_a:
                 raise ValueError(f"faults.blocked_links: uav {b.uav} does not exist (N_A = {n_a})")
+        seen: set[int] = set()
+        for i, v in enumerate(self.sil.vehicles):
+            where = f"sil.vehicles[{i}]"
+            if v.uav > n_a:
+                raise ValueError(f"{where}.uav: UAV_A {v.uav} does not exist (N_A = {n_a})")
+            if v.uav in seen:
+                raise ValueError(f"{where}.uav: UAV_A {v.uav} is listed twice")
+            seen.add(v.uav)
+            if v.mavlink is None and (v.sysid is not None or v.clock != "wall"):
+                raise ValueError(f"{where}: sysid and clock describe an endpoint; give its mavlink URL")
+            if v.mavlink is not None and not 1 <= int(v.mavlink.rsplit(":", 1)[1]) <= 65535:
+                raise ValueError(f"{where}.mavlink: port must be in 1..65535")
         return self
 
     @property
@@ -212,23 +307,54 @@ class Scenario(_Strict):
 
 def _format_error(err: ValidationError, source: str) -> str:
     first = err.errors()[0]
-    loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
-    msg = first["msg"]
+    loc = ".".join(str(p) for p in first["loc"])
+    msg = first["msg"].removeprefix("Value error, ")
     if first["type"] == "extra_forbidden":
         msg = "unknown field"
-    return f"{source}: {loc}: {msg}"
+    return f"{source}: {loc}: {msg}" if loc else f"{source}: {msg}"
+
+
+MAX_CONFIG_BYTES = 1 << 20
+
+
+class _Loader(yaml.SafeLoader):
+    """YAML without aliases (an alias bomb expands to gigabytes) and without duplicate keys
+    (the second silently wins in plain YAML)."""
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            mark = self.peek_event().start_mark
+            raise yaml.YAMLError(f"aliases (*name) are not supported (line {mark.line + 1})")
+        return super().compose_node(parent, index)
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+            except TypeError:
+                raise yaml.YAMLError(f"unhashable mapping key (line {key_node.start_mark.line + 1})") from None
+            if duplicate:
+                raise yaml.YAMLError(f"duplicate key {key!r} (line {key_node.start_mark.line + 1})")
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+def _yaml(text: str) -> Any:
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
 
 
 def _parse_value(text: str) -> Any:
     try:
-        return yaml.safe_load(text)
+        return _yaml(text)
     except yaml.YAMLError:
         return text
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
     """Apply ``dotted.key=value`` overrides (values parsed as YAML) to a nested dict."""
-    data = json.loads(json.dumps(data))
+    data = copy.deepcopy(data)
     for item in overrides:
         if "=" not in item:
             raise ConfigError(f"--set {item!r}: expected dotted.key=value")
@@ -254,9 +380,20 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
     """Read a YAML scenario, apply overrides, validate. Raises ConfigError with one clear line."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_CONFIG_BYTES + 1)
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a directory, not a scenario file") from None
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read ({err.strerror})") from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"{path}: larger than {MAX_CONFIG_BYTES} bytes; not a scenario file")
+    try:
+        data = _yaml(raw.decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {err.start})") from None
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML ({str(err).splitlines()[0]})") from None
     if not isinstance(data, dict):

@@ -66,10 +66,11 @@ float32
     custom modes) are exact only up to 2^24; :func:`encode_request_sensing` refuses larger
     slots (2^24 ms = 4.66 h of simulated time).
 
-Position is NaN on purpose
-    A UAV_A cannot locate itself (paper Sec. II-B); the CC estimates Delta q from the three
-    ranges. LOCAL_POSITION_NED therefore carries x = y = NaN and only the altitude
-    z = -h_v (NED, down positive).
+Position is NaN in the sensing report
+    The ranging payload cannot locate the UAV_A (paper Sec. II-B); the CC estimates Delta q
+    from the three ranges. The report's LOCAL_POSITION_NED therefore carries x = y = NaN and
+    only the altitude z = -h_v (NED, down positive). The autopilot's own LOCAL_POSITION_NED
+    (component 1, uav_sim.telemetry) carries its position estimate; the CC never reads it.
 
 Frames and axes
     The paper's x, y axes are used as the NED x, y axes unchanged (no rotation); vehicles
@@ -85,11 +86,10 @@ Components
     tell a sensing report's LOCAL_POSITION_NED from a telemetry one. The CC is system 255,
     component 190 (MAV_COMP_ID_MISSIONPLANNER).
 
-Custom modes (ArduCopter COPTER_MODE numbering)
-    :data:`MODE_OFFBOARD` = 4 (GUIDED, acceleration targets are followed),
-    :data:`MODE_HOLD` = 2 (ALT_HOLD: zero commanded acceleration, attitude held, horizontal
-    drift uncontrolled) and :data:`MODE_BRAKE` = 17 (BRAKE: the vehicle decelerates to
-    rest). They are sent as a float32 DO_SET_MODE param, exact for integers <= 2^24.
+Custom modes
+    :data:`MODE_OFFBOARD` = 4 is ArduCopter's GUIDED, what today's CC sends with
+    :func:`encode_set_mode`; every flavour's modes (numbers, base-mode flags, PX4 main/sub
+    modes) are in :mod:`scc.sil.flavours`, and :func:`encode_mode_command` sends any of them.
 
 Sequence numbers
     :func:`pack` advances ``mav.seq`` after each frame exactly like ``MAVLink.send`` does,
@@ -169,6 +169,8 @@ RANGE_NAME_PREFIX = "RNG_B"
 _NAME_LEN = 10
 _UINT32_MAX = 2**32 - 1
 BEACONS_PER_UAV = 3
+REPORT_LINK_ID_BASE = 1
+"""Signing link id of beacon link k's report parts: REPORT_LINK_ID_BASE + k (0 is the payload's own)."""
 
 # --- pymavlink object ----------------------------------------------------------------------
 
@@ -390,11 +392,12 @@ def encode_local_position(mav: Mav, slot_ms: int, velocity: Sequence[float], h_v
     return pack(mav, msg)
 
 
-def encode_heartbeat(mav: Mav, base_mode: int, custom_mode: int, system_status: int) -> bytes:
-    """HEARTBEAT of a quadrotor with a generic autopilot."""
+def encode_heartbeat(mav: Mav, base_mode: int, custom_mode: int, system_status: int,
+                     autopilot: int = mavlink2.MAV_AUTOPILOT_GENERIC) -> bytes:
+    """HEARTBEAT of a quadrotor with the given MAV_AUTOPILOT (ArduPilot 3, PX4 12)."""
     msg = mav.heartbeat_encode(
         mavlink2.MAV_TYPE_QUADROTOR,
-        mavlink2.MAV_AUTOPILOT_GENERIC,
+        autopilot,
         base_mode,
         custom_mode,
         system_status,
@@ -533,7 +536,10 @@ def encode_sensing_report(
 
     Blob k holds NAMED_VALUE_FLOAT ``RNG_B{beacon_ids[k]}`` = ``ranges[k]``; blob 0 also holds
     LOCAL_POSITION_NED (velocity) and HIGHRES_IMU (acceleration). ``mav`` must be the
-    vehicle's ranging payload, component :data:`SENSING_COMPONENT_ID`.
+    vehicle's ranging payload, component :data:`SENSING_COMPONENT_ID`. Frames are packed in the
+    order the blobs go out, so their sequence numbers increase on the wire; a signed report
+    uses signing link id ``REPORT_LINK_ID_BASE + k`` for blob k: each beacon link is its own
+    signing stream, so parts of different links arriving out of order are not replays.
     """
     if mav.srcComponent != SENSING_COMPONENT_ID:
         raise ValueError(
@@ -541,9 +547,18 @@ def encode_sensing_report(
             f"got component {mav.srcComponent}; use make_mav(j, SENSING_COMPONENT_ID)"
         )
     _check_report_shape(beacon_ids, ranges)
-    blobs = [encode_range(mav, slot_ms, beacon, value) for beacon, value in zip(beacon_ids, ranges)]
-    blobs[0] += encode_local_position(mav, slot_ms, velocity, h_v)
-    blobs[0] += encode_imu_acceleration(mav, slot_ms, acceleration)
+    own_link = mav.signing.link_id
+    blobs = []
+    try:
+        for k, (beacon, value) in enumerate(zip(beacon_ids, ranges)):
+            mav.signing.link_id = REPORT_LINK_ID_BASE + k      # a signing stream per beacon link
+            blob = encode_range(mav, slot_ms, beacon, value)
+            if k == 0:
+                blob += encode_local_position(mav, slot_ms, velocity, h_v)
+                blob += encode_imu_acceleration(mav, slot_ms, acceleration)
+            blobs.append(blob)
+    finally:
+        mav.signing.link_id = own_link
     return blobs
 
 
@@ -754,18 +769,29 @@ class FrameParser:
         """A fresh robust parser (its own ids are irrelevant for parsing)."""
         return make_mav(CC_SYSTEM_ID, 0)
 
+    @property
+    def mav(self) -> Mav:
+        """The pymavlink object that parses (its ``signing`` state checks signatures)."""
+        return self._mav
+
+    def _reset(self) -> None:
+        """Drop a partial frame, keeping the parser object (and its signing state)."""
+        self._mav.buf = bytearray()
+        self._mav.buf_index = 0
+        self._mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+
     def feed(self, data: bytes) -> list[Message]:
         """Parse ``data``; return the good messages in order, count the rest."""
         try:
             messages = self._mav.parse_buffer(bytes(data)) or []
         except Exception:  # hostile input must never take the process down
             self.counters["bad_frame"] += 1
-            self._mav = self._new_parser()
+            self._reset()
             return []
         good = [m for m in messages if self._is_good(m)]
         if self._datagram and self._mav.buf_len() > 0:
             self.counters["bad_frame"] += 1
-            self._mav = self._new_parser()
+            self._reset()
         self.received += len(good)
         return good
 
@@ -779,3 +805,65 @@ class FrameParser:
             self.counters[reason] += 1
             return False
         return True
+
+
+# --- ground truth of a simulator (ArduPilot SITL SIM_STATE, PX4 SITL HIL_STATE_QUATERNION) ------
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """A vehicle's true horizontal state in the scenario plane (north/east of the origin, m),
+    its height above the origin's ground (m), velocity (m/s) and acceleration (m/s^2)."""
+
+    north_m: float
+    east_m: float
+    up_m: float
+    vn: float
+    ve: float
+    an: float
+    ae: float
+
+
+_GRAVITY = 9.80665
+
+
+def _rotate(yaw: float, x: float, y: float) -> tuple[float, float]:
+    """Body x/y (forward/right) to north/east for heading ``yaw`` (rad)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * x - s * y, s * x + c * y
+
+
+def ground_truth(msg: Message, origin) -> GroundTruth | None:
+    """The ground truth a SITL reports, in the scenario plane of ``origin`` (geodesy.Origin).
+
+    SIM_STATE (108, ArduPilot SITL): lat/lon from ``lat_int``/``lon_int`` (degE7) when set,
+    else the float ``lat``/``lon`` (deg); ``alt`` m AMSL; ``vn``/``ve`` m/s; ``xacc``/``yacc``
+    body-frame m/s^2 rotated by ``yaw``. HIL_STATE_QUATERNION (115, PX4 SITL): lat/lon degE7,
+    ``alt`` mm AMSL, ``vx``/``vy`` cm/s (NED), ``xacc``/``yacc`` body-frame mG rotated by the
+    quaternion's yaw. None for any other message.
+    """
+    kind = msg.get_type()
+    if kind == "SIM_STATE":
+        if getattr(msg, "lat_int", 0) or getattr(msg, "lon_int", 0):
+            north, east = origin.to_local_e7(msg.lat_int, msg.lon_int)
+        else:
+            north, east = origin.to_local(msg.lat, msg.lon)
+        an, ae = _rotate(msg.yaw, msg.xacc, msg.yacc)
+        return GroundTruth(north, east, msg.alt - origin.alt_m, msg.vn, msg.ve, an, ae)
+    if kind == "HIL_STATE_QUATERNION":
+        w, x, y, z = msg.attitude_quaternion
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        north, east = origin.to_local_e7(msg.lat, msg.lon)
+        an, ae = _rotate(yaw, msg.xacc * _GRAVITY / 1000, msg.yacc * _GRAVITY / 1000)
+        return GroundTruth(north, east, msg.alt / 1000 - origin.alt_m, msg.vx / 100, msg.vy / 100,
+                           an, ae)
+    return None
+
+
+def encode_mode_command(mav: Mav, target: int, base_mode: int, main: int, sub: int = 0,
+                        target_component: int = AUTOPILOT_COMPONENT_ID) -> bytes:
+    """COMMAND_LONG MAV_CMD_DO_SET_MODE with the three params of a flavour's mode
+    (``scc.sil.flavours.Flavour.command(name)``: ArduPilot param2 = mode number, PX4
+    param2/param3 = main/sub mode)."""
+    return _command_long(mav, target, target_component, mavlink2.MAV_CMD_DO_SET_MODE,
+                         float(base_mode), float(main), float(sub))

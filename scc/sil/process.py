@@ -3,14 +3,13 @@ opens, the one-line error it dies with, and the lockstep clock messages."""
 from __future__ import annotations
 
 import argparse
-import json
+import faulthandler
+import os
 import queue
 import signal
-import struct
 import time
 import sys
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -42,14 +41,16 @@ class Context:
     def slot_ms(self) -> int:
         return int(round(self.scenario.dynamics.slot_s * 1000))
 
-    def eval_summary_key(self) -> str:
-        return f"{self.keys.prefix}/eval/summary"
-
 
 def parser(prog: str, *, uav: bool = False, out: bool = False, slots: bool = False) -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog=prog)
     ap.add_argument("--config", required=True, help="scenario YAML")
-    ap.add_argument("--connect", default="tcp/127.0.0.1:7447", help="Zenoh router locator")
+    ap.add_argument("--connect", default=None if uav else "tcp/127.0.0.1:7447",
+                    help="Zenoh router locator" + (" (none: a standalone vehicle)" if uav else ""))
+    ap.add_argument("--zenoh-config", default=None, metavar="FILE",
+                    help="Zenoh JSON5 configuration (credentials, lease) written by the launcher")
+    ap.add_argument("--key-file", default=None, metavar="FILE",
+                    help="MAVLink signing key file (none: unsigned links)")
     ap.add_argument("--seed", type=int, default=None, help="run seed (default: scenario)")
     ap.add_argument("--realtime", action="store_true", help="wall-clock slots")
     if uav:
@@ -89,64 +90,63 @@ def warm_up(world: World) -> None:
 
 def setup(name: str, args: argparse.Namespace) -> Context:
     signal.signal(signal.SIGTERM, _term)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)   # kill -USR1 PID: stacks to the log
     sc = load_scenario(args.config)
     world = World.build(sc)
     warm_up(world)
     keys = Keys(sc.sil.key_prefix)
-    bus = Bus.connect(ZenohEndpoint(connect=(args.connect,)))
+    bus = Bus.connect(ZenohEndpoint(connect=(args.connect,), config_file=args.zenoh_config))
+    _OPEN_BUSES.append(bus)
     seed = sc.seed if args.seed is None else args.seed
     return Context(name, args, sc, world, keys, bus, seed)
 
 
+_OPEN_BUSES: list[Bus] = []
+"""The process's Zenoh session(s), opened by :func:`setup`: :func:`run_main` closes them on
+every way out (process-wide by nature: one per OS process)."""
+
+
 def run_main(name: str, body) -> int:
-    """Run `body()`; turn expected failures into one line on stderr and exit code 1/2."""
+    """Run `body()`; turn expected failures into one line on stderr and exit code 1/2.
+
+    Whatever happens the Zenoh session is closed first, and the process then ends without
+    Python's finalisers: a session whose router is gone can panic in zenoh's destructor at
+    interpreter exit, which would print a Rust backtrace instead of our one line."""
+    code = 0
     try:
         ctx = body()
         if isinstance(ctx, Context):           # let the last puts leave before the session closes
             time.sleep(0.3)
-            ctx.bus.close()
-        return 0
     except ConfigError as err:
         print(f"{name}: error: {err}", file=sys.stderr)
-        return 2
+        code = 2
     except (ProcessError, ConnectionError) as err:
         print(f"{name}: error: {err}", file=sys.stderr)
-        return 1
+        code = getattr(err, "exit_code", 1)
     except KeyboardInterrupt:
-        return 130
+        code = 130
+    for bus in _OPEN_BUSES:
+        try:
+            bus.close(timeout_s=2.0)
+        except Exception:  # noqa: BLE001 - closing is best effort on the way out
+            pass
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
-def tick(slot: int, final: bool = False) -> dict[str, Any]:
-    return {"slot": int(slot), "final": bool(final)}
-
-
-def loads(data: bytes, where: str) -> dict:
-    try:
-        obj = json.loads(data)
-    except (ValueError, UnicodeDecodeError) as err:
-        raise ProcessError(f"bad JSON on {where}: {err}") from None
-    if not isinstance(obj, dict):
-        raise ProcessError(f"bad message on {where}: expected an object")
-    return obj
-
-
-TRUTH = struct.Struct("<q6d")
-
-
-def pack_truth(slot: int, x: np.ndarray) -> bytes:
-    """The truth sample of one UAV_A: slot, then x (float64, exact)."""
-    return TRUTH.pack(int(slot), *map(float, x))
-
-
-def unpack_truth(data: bytes) -> tuple[int, np.ndarray]:
-    if len(data) != TRUTH.size:
-        raise ProcessError(f"truth sample of {len(data)} bytes, expected {TRUTH.size}")
-    v = TRUTH.unpack(data)
-    return v[0], np.array(v[1:])
-
-
-def get(q: "queue.Queue", timeout: float, what: str):
+def get(q: "queue.Queue", timeout: float, what: str, bus: Bus | None = None):
+    """The next sample; ProcessError after ``timeout`` naming what was awaited, and saying
+    so when the reason is that the Zenoh session itself was dropped."""
     try:
         return q.get(timeout=timeout)
     except queue.Empty:
-        raise ProcessError(f"timed out after {timeout:.0f} s waiting for {what}") from None
+        raise timed_out(timeout, what, bus) from None
+
+
+def timed_out(timeout: float, what: str, bus: Bus | None) -> ProcessError:
+    """The error of a wait that timed out: a dropped Zenoh session is named as such."""
+    if bus is not None and not bus.connected():
+        return ProcessError(f"lost the Zenoh session to the router (lease expired or router gone) "
+                            f"while waiting for {what}")
+    return ProcessError(f"timed out after {timeout:.0f} s waiting for {what}")
