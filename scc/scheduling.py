@@ -1,13 +1,10 @@
-"""Sensing scheduling (Prop. 1, eq. 45-51) and the benchmark schemes of Sec. V."""
+"""The scheduling quantities of Prop. 1 (eq. 45-50); the schemes that use them are in scc.schemes."""
 from __future__ import annotations
 
 import numba
 import numpy as np
 
 from .positioning import projected_variance
-
-PROPOSED, CONTINUOUS, PERIODIC, NONE = 0, 1, 2, 3
-SCHEME_CODES = {"proposed": PROPOSED, "continuous": CONTINUOUS, "periodic": PERIODIC, "none": NONE}
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -25,16 +22,12 @@ def kappa(h_served, sigma2_served, lam2, qo):
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def scheduled(scheme, kappa_j, slot, interval):
-    """phi_j,t (eq. 51) for the proposed scheme; the benchmark rules otherwise.
-
-    continuous: every slot; periodic: slots 0, interval, 2 interval, ... (regardless of success);
-    none: the conventional system without sensing and control.
-    """
-    if scheme == PROPOSED:
-        return kappa_j >= 0.0
-    if scheme == CONTINUOUS:
-        return True
-    if scheme == PERIODIC:
-        return slot % interval == 0
-    return False
+def qos_ratio(h_served, sigma2_served, q2):
+    """max_m h^T Q h / sigma^2_dq,m over the UEs a UAV_A serves: at most 1 iff the UAV_A meets
+    the per-UAV condition (46) of Prop. 1 with the second moment Q (0 when it serves none)."""
+    best = 0.0
+    for m in range(h_served.shape[0]):
+        v = projected_variance(h_served[m], q2) / sigma2_served[m]
+        if v > best:
+            best = v
+    return best
