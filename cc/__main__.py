@@ -1,4 +1,4 @@
-"""`python -m cc --config CFG --connect ROUTER --seed S --out DIR [--slots N] [--realtime]`"""
+"""`python -m cc --config CFG --connect ROUTER --seed S --out DIR [--slots N] [--realtime] [--resume]`"""
 from __future__ import annotations
 
 import sys
@@ -18,7 +18,8 @@ def serve(args):
     try:
         ring = (KeyRing.read(args.key_file, range(1, ctx.world.n_uav + 1))
                 if args.key_file else None)
-        cc = ControlCentre(ctx, Path(args.out), args.realtime, gcs=args.gcs, ring=ring)
+        cc = ControlCentre(ctx, Path(args.out), args.realtime, gcs=args.gcs, ring=ring,
+                           resume=args.resume)
     except (GcsError, KeyFileError) as err:
         raise ProcessError(str(err)) from None
     m = cc.run(ctx.slots)
@@ -38,6 +39,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="forward the fleet's telemetry to a ground station, e.g. udpout:127.0.0.1:14550")
     ap.add_argument("--allow-lost", action="store_true",
                     help=f"exit 0 even if a vehicle was lost (default: exit {EXIT_VEHICLE_LOST})")
+    ap.add_argument("--resume", action="store_true",
+                    help="continue the live run from the checkpoint in --out (its last complete "
+                         "slot); without a checkpoint, start the run")
     args = ap.parse_args(argv)
     return run_main("cc", lambda: serve(args))
 

@@ -298,6 +298,7 @@ class Fleet:
             view.losses += 1
         if view.phase is Phase.REENGAGING and not silent:
             if not view.armed:                      # landed or disarmed: fly the phase again
+                view.acks.clear()                   # (a restarted autopilot acknowledged nothing)
                 self._enter(view, Phase.MODE if view.flavour is flavours.ARDUPILOT else Phase.ARMING, now)
                 return self.fly(view, now)
             if self._due(view, now):

@@ -40,6 +40,15 @@ class VehicleLinks:
         self._seq = 0
         self._lock = threading.Lock()
 
+    @property
+    def seq(self) -> int:
+        """The next sequence number (a resumed CC goes on from its checkpoint's)."""
+        return self._seq
+
+    @seq.setter
+    def seq(self, value: int) -> None:
+        self._seq = value % 256
+
     def __getitem__(self, j: int) -> MavZenoh:
         return self.links[j]
 

@@ -39,6 +39,8 @@ from scc.sil.geodesy import Origin
 from scc.sil.process import Context, ProcessError, timed_out
 from scc.sil.signing import KeyRing
 
+from . import checkpoint
+from .checkpoint import CheckpointError, RecordFile, RowLayout
 from .fleet import Fleet, FleetError, FlightPlan, Phase, message_interval, request_message, set_mode
 from .gcs import GcsOutput
 from .links import FrameBuilder, VehicleLinks
@@ -57,6 +59,8 @@ GROUND_TRUTH_MSG = {"ardupilot": mavlink2.MAVLINK_MSG_ID_SIM_STATE,
 GROUND_TRUTH_INTERVAL_S = 0.1
 
 END_MISSION_WAIT_S = 5.0
+SLOT_RETRY_S = 3.0
+"""Lockstep: the radio part of a slot is played again after this long without its end."""
 
 EXIT_VEHICLE_LOST = 3
 """Exit code of the CC (and of ``scc sil``) when a vehicle was lost, unless allowed."""
@@ -76,14 +80,15 @@ class SilCounters:
 
 class ControlCentre:
     def __init__(self, ctx: Context, out: Path, realtime: bool, gcs: str | None = None,
-                 ring: KeyRing | None = None) -> None:
+                 ring: KeyRing | None = None, resume: bool = False) -> None:
         self.ctx, self.out, self.realtime = ctx, out, realtime
         w, sc = ctx.world, ctx.scenario
         self.w, self.sc = w, sc
         self.core = CcCore(w)
         k = ctx.keys
         out.mkdir(parents=True, exist_ok=True)
-        self.tlog = TlogWriter(out / "cc.tlog")
+        self.resumed = resume and (out / checkpoint.CHECKPOINT).exists()
+        self.tlog = TlogWriter(out / "cc.tlog", append=self.resumed)
         self.links = VehicleLinks(ctx.bus, k, range(1, w.n_uav + 1), self.tlog, ring)
         self.fleet = Fleet(w.n_uav, FlightPlan(Origin.of(sc), w.hps, sc.geometry.altitude_m,
                                                sc.sil.arrival_tolerance_m),
@@ -109,7 +114,8 @@ class ControlCentre:
         self.done_slots: set[int] = set()
         self.link_counts: dict = {}
         self.vehicle_stats: dict[int, dict] = {}
-        self.records = open(out / "slots.jsonl", "w", buffering=1)   # one complete line per slot
+        self.layout = _row_layout(w)
+        self.start_slot = 0                           # the first slot this process runs
         self.sim_s = 0.0                              # lockstep: sim time of the last tick
         self.t0 = time.monotonic()
         self.last_beat = -HEARTBEAT_PERIOD_S
@@ -117,6 +123,10 @@ class ControlCentre:
         self.last_report = time.monotonic()
         self.in_mission = False
         self.mission_over = False
+        self.prelude_s = self.flight_s = 0.0
+        self.resumes = 0
+        self.fleet_restore: dict = {}
+        self.open_records()
         self._stop = threading.Event()
 
     # ---- clocks ---------------------------------------------------------------------------
@@ -161,6 +171,7 @@ class ControlCentre:
             elif key == k.eval_errors():
                 errs = protocol.UeErrors.decode(data, key, w.n_ue)
                 self.ue_errors[errs.slot] = errs.errors
+                self.error_file.append(np.concatenate([[errs.slot], errs.errors]))
             elif key == k.eval_summary():
                 self.eval_summary = protocol.EvalSummary.decode(data, key)
             elif key.endswith("/stats"):
@@ -244,8 +255,7 @@ class ControlCentre:
         """The flight phase: every vehicle armed, airborne and at its hovering point."""
         budget = self.sc.sil.flight_timeout_s
         if self.realtime:
-            streamer = threading.Thread(target=self._stream_loop, daemon=True, name="setpoints")
-            streamer.start()
+            self._start_streamer()
             try:
                 self.pump(budget, "the flight phase", self.fleet.all_ready)
             except ProcessError:
@@ -293,6 +303,9 @@ class ControlCentre:
                 self.send(j, lambda mav, s=view.sysid, x=ax, y=ay:
                           mm.encode_accel_target(mav, s, time_ms, x, y))
 
+    def _start_streamer(self) -> None:
+        threading.Thread(target=self._stream_loop, daemon=True, name="setpoints").start()
+
     def _stream_loop(self) -> None:
         """Real time: setpoints at command_rate_hz on their own thread (no gap from the loop)."""
         period = 1.0 / self.sc.sil.command_rate_hz
@@ -318,13 +331,7 @@ class ControlCentre:
         links = [(j + 1, kk, float(theta[j, kk])) for j in range(na) if phi[j] for kk in range(3)]
         self.assembler.set_slot(slot_ms)
         self.reports = {}
-        bus.put(k.link_alloc(), protocol.Alloc(t, tuple(links)).encode())
-        for j in np.flatnonzero(phi):
-            uav = int(j) + 1
-            sysid = self.fleet.views[uav].sysid
-            self.send(uav, lambda mav, s=sysid: mm.encode_request_sensing(
-                mav, s, slot_ms, target_component=mm.SENSING_COMPONENT_ID),
-                attachment=protocol.slot_attachment(t))      # the radio knows a lost request
+        self.request_sensing(t, links, phi)
         if self.realtime:
             deadline = t0 + (t + sc.sil.report_deadline_fraction) * sc.dynamics.slot_s
             try:
@@ -332,8 +339,7 @@ class ControlCentre:
             except ProcessError:
                 pass                                     # the deadline: use what arrived
         else:
-            self.pump(sc.sil.lockstep_timeout_s, f"the sensing reports of slot {t}",
-                      lambda: t in self.done_slots)
+            self.await_slot_done(t, links, phi)
         success = np.zeros(na, np.bool_)
         ranges, kin = np.zeros((na, 3)), np.zeros((na, 4))
         for uav, rep in self.reports.items():
@@ -359,8 +365,40 @@ class ControlCentre:
             "succeeded": [int(j) + 1 for j in np.flatnonzero(row["success"])],
             "symbols": float(row["symbols"].sum()), "max_expected_mse": float(exp_mse.max()),
             "failing_ues": [int(m) + 1 for m in np.flatnonzero(exp_mse > sc.positioning.mse_req_m2)],
-            "u": u.tolist()}) + "\n")
+            "u": u.tolist()}).encode() + b"\n")
         return row
+
+    def await_slot_done(self, t: int, links: list, phi: np.ndarray) -> None:
+        """Lockstep: wait for the radio to end slot t. Every SLOT_RETRY_S without it the slot's
+        radio part is played again (tick, allocation, requests): a vehicle process that was
+        restarted after the slot's tick gets it now, and the radio and the vehicles repeat a
+        slot identically (same channel, same reports, same deliveries)."""
+        deadline = time.monotonic() + self.sc.sil.lockstep_timeout_s
+        while True:
+            try:
+                self.pump(min(SLOT_RETRY_S, max(deadline - time.monotonic(), 0.0)), "",
+                          lambda: t in self.done_slots)
+                self.csi.pop(t, None)                 # a replay's CSI (the same)
+                return
+            except ProcessError:
+                if time.monotonic() >= deadline:
+                    raise timed_out(self.sc.sil.lockstep_timeout_s, f"the sensing reports of slot {t}",
+                                    self.ctx.bus) from None
+            self.tally.count("slot_replayed")
+            self.tick(t)
+            self.request_sensing(t, links, phi)
+
+    def request_sensing(self, t: int, links: list, phi: np.ndarray) -> None:
+        """Slot t's allocation to the radio and a sensing request to every scheduled payload."""
+        k, bus = self.ctx.keys, self.ctx.bus
+        slot_ms = int(round(t * self.sc.dynamics.slot_s * 1000))
+        bus.put(k.link_alloc(), protocol.Alloc(t, tuple(links)).encode())
+        for j in np.flatnonzero(phi):
+            uav = int(j) + 1
+            sysid = self.fleet.views[uav].sysid
+            self.send(uav, lambda mav, s=sysid: mm.encode_request_sensing(
+                mav, s, slot_ms, target_component=mm.SENSING_COMPONENT_ID),
+                attachment=protocol.slot_attachment(t))      # the radio knows a lost request
 
     def poll_heartbeats(self) -> None:
         """Lockstep: ask every vehicle for its HEARTBEAT each slot, so the mission watch sees a
@@ -368,6 +406,9 @@ class ControlCentre:
         come on the wall clock)."""
         for j, view in self.fleet.views.items():
             self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
+            if view.phase not in (Phase.READY, Phase.REENGAGING, Phase.CONNECTING):
+                # flying the phase again (a restarted vehicle): where it is, for the next step
+                self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
 
     def substeps(self, t: int) -> None:
         """Lockstep: the rest of slot t in sim time, one tick and one setpoint per sub-slot, so
@@ -389,32 +430,39 @@ class ControlCentre:
 
     # ---- the run --------------------------------------------------------------------------
     def run(self, slots: int) -> dict:
-        self.prelude_s = 0.0
+        if self.start_slot > slots:
+            raise ProcessError(f"--resume: the checkpoint is at slot {self.start_slot - 1}, "
+                               f"but the run has {slots} slots")
         try:
             self.connect()
-            self.fly()
+            if self.resumed:
+                self.rejoin()
+            else:
+                self.fly()
         except FleetError as err:
             raise ProcessError(str(err)) from None
         self.in_mission = True
-        rows = []
-        t0 = time.monotonic()
-        self.flight_s = t0 - self.t0 if self.realtime else self.prelude_s
         dt = self.sc.dynamics.slot_s
+        t0 = time.monotonic()
+        if not self.resumed:
+            self.flight_s = t0 - self.t0 if self.realtime else self.prelude_s
+        t0 -= self.start_slot * dt if self.realtime else 0.0     # real time: slot start_slot starts now
         try:
-            for t in range(slots):
+            for t in range(self.start_slot, slots):
                 if self.realtime:
                     self.wait_until(t0 + t * dt)
                 else:
                     self.sim_s = self.prelude_s + t * dt
                     self.step_fleet()
-                rows.append(self.run_slot(t, t0))
+                row = self.run_slot(t, t0)
                 if not self.realtime:
                     self.substeps(t)
                 elif time.monotonic() > t0 + (t + 1) * dt:
                     self.tally.deadline_misses += 1      # u of slot t left after the slot ended
+                self.commit(t, row)
         finally:
             self._stop.set()
-        self.loop_s = time.monotonic() - t0
+        self.loop_s = time.monotonic() - t0 - (self.start_slot * dt if self.realtime else 0.0)
         self.fleet.close_mission(self.now())
         self.mission_over = True                        # no re-engagement from here on
         self.tick(slots)                                # the last move, on u of the last slot
@@ -426,7 +474,7 @@ class ControlCentre:
             self.pump(5.0, "", lambda: len(self.vehicle_stats) == self.w.n_uav)
         except ProcessError:
             pass                                         # an external autopilot does not report
-        return self.finish(slots, rows)
+        return self.finish(slots)
 
     def end_mission(self) -> None:
         """Leave every vehicle hovering in its flavour's hold mode (LOITER / AUTO.LOITER), as a
@@ -443,7 +491,7 @@ class ControlCentre:
             print(f"cc: {held} of {len(views)} vehicles confirmed their hold mode at the end",
                   file=sys.stderr, flush=True)
 
-    def finish(self, slots: int, rows: list[dict]) -> dict:
+    def finish(self, slots: int) -> dict:
         ev, ty = self.eval_summary, self.tally
         m = self.core.metrics(slots, self.ctx.seed, errors=ev.__dict__)
         cms = np.array(ty.compute_ms)
@@ -451,6 +499,7 @@ class ControlCentre:
                     "cc_compute_ms_median": float(np.median(cms)) if cms.size else None,
                     "cc_compute_ms_p99": float(np.percentile(cms, 99)) if cms.size else None,
                     "deadline_misses": ty.deadline_misses,
+                    "resumes": self.resumes,
                     "slot_loop_s": self.loop_s,
                     "flight_phase_s": round(self.flight_s, 3),
                     "fleet": self.fleet.summary(),
@@ -462,8 +511,8 @@ class ControlCentre:
                                  **{f"frame_{k}": v for k, v in self.links.parse_errors().items() if v},
                                  **{f"report_{k}": v for k, v in self.assembler.rejected.items() if v}}}
         traces = alloc_traces(slots, self.w)
-        for i, r in enumerate(rows):
-            for key, v in r.items():
+        for i, flat in enumerate(self.row_file.read()):
+            for key, v in self.layout.unflatten(flat).items():
                 traces[key][i] = v
         for slot, errs in self.ue_errors.items():
             if 0 <= slot < slots:
@@ -474,8 +523,102 @@ class ControlCentre:
         tmp.write_text(json.dumps(m, indent=2) + "\n")
         os.replace(tmp, self.out / "metrics.json")
         self.tlog.close()
-        self.records.close()
+        for f in (self.records, self.row_file, self.error_file):
+            f.close()
         return m
+
+    # ---- durable records, checkpoint and resume ---------------------------------------------
+    def open_records(self) -> None:
+        """slots.jsonl, cc.rows and cc.ue_errors: afresh, or (resume) cut to the checkpoint
+        and the state restored from it (see :mod:`cc.checkpoint`)."""
+        out, w = self.out, self.w
+        if not self.resumed:
+            self.records = open(out / "slots.jsonl", "wb", buffering=0)   # one line per slot
+            self.row_file = RecordFile(out / checkpoint.ROWS, self.layout.width)
+            self.error_file = RecordFile(out / checkpoint.UE_ERRORS, 1 + w.n_ue)
+            return
+        path = out / checkpoint.CHECKPOINT
+        try:
+            arrays, meta = checkpoint.read(path)
+            checkpoint.check_matches(meta, self.run_identity(), path)
+            self.row_file = RecordFile(out / checkpoint.ROWS, self.layout.width, keep=meta["rows"])
+            self.error_file = RecordFile(out / checkpoint.UE_ERRORS, 1 + w.n_ue, keep=meta["ue_errors"])
+            self.records = open(out / "slots.jsonl", "r+b", buffering=0)
+        except (CheckpointError, OSError) as err:
+            raise ProcessError(f"--resume: {err}") from None
+        self.records.truncate(meta["jsonl_bytes"])
+        self.records.seek(0, os.SEEK_END)
+        self.restore(arrays, meta)
+
+    def run_identity(self) -> dict:
+        """What a checkpoint must share with this run to be resumed by it."""
+        sc = self.sc
+        return {"scenario": sc.name, "scheme": sc.scheme.name, "seed": self.ctx.seed,
+                "n_uav": self.w.n_uav, "n_ue": self.w.n_ue, "realtime": self.realtime}
+
+    def commit(self, t: int, row: dict) -> None:
+        """End of slot t: its records durable, then the checkpoint replaced atomically."""
+        self.row_file.append(self.layout.flatten(row))
+        for f in (self.records, self.row_file, self.error_file):
+            os.fsync(f.fileno())
+        self.tlog.sync()
+        core, ty, now = self.core, self.core.tally, self.now()
+        fleet = {str(j): {"failsafes": v.failsafes, "takeovers": v.takeovers,
+                          "reengagements": v.reengagements, "losses": v.losses, "lost": v.lost,
+                          "out_of_control_s": v.out_of_control_s,
+                          "out_for_s": None if v.out_since is None else now - v.out_since}
+                 for j, v in self.fleet.views.items()}
+        meta = {**self.run_identity(), "slot": t, "jsonl_bytes": self.records.tell(),
+                "rows": self.row_file.count, "ue_errors": self.error_file.count,
+                "seq": self.links.seq, "prelude_s": self.prelude_s, "flight_s": self.flight_s,
+                "rejected": self.tally.rejected, "deadline_misses": self.tally.deadline_misses,
+                "link_counts": self.link_counts, "fleet": fleet, "resumes": self.resumes}
+        arrays = {"xbar": core.state.xbar, "e": core.state.e, "compute_ms": np.array(self.tally.compute_ms),
+                  **{f"tally_{name}": getattr(ty, name) for name in ty._fields}}
+        checkpoint.write(self.out / checkpoint.CHECKPOINT, arrays, meta)
+
+    def restore(self, arrays: dict, meta: dict) -> None:
+        """Take the checkpoint's state: the model, the tally, the counters and the clocks."""
+        core, ty = self.core, self.core.tally
+        core.state.xbar[:] = arrays["xbar"]
+        core.state.e[:] = arrays["e"]
+        for name in ty._fields:
+            getattr(ty, name)[:] = arrays[f"tally_{name}"]
+        core.slot = int(meta["slot"])
+        self.start_slot = core.slot + 1
+        self.links.seq = int(meta["seq"])
+        self.prelude_s, self.flight_s = float(meta["prelude_s"]), float(meta["flight_s"])
+        self.sim_s = self.prelude_s + self.start_slot * self.sc.dynamics.slot_s
+        self.tally.rejected = dict(meta["rejected"])
+        self.tally.deadline_misses = int(meta["deadline_misses"])
+        self.tally.compute_ms = [float(v) for v in arrays["compute_ms"]]
+        self.link_counts = dict(meta["link_counts"])
+        self.resumes = int(meta["resumes"]) + 1
+        self.fleet_restore = meta["fleet"]
+        for rec in self.error_file.read():
+            self.ue_errors[int(rec[0])] = rec[1:]
+        print(f"cc: resumed after slot {core.slot} ({self.row_file.count} slots on record)",
+              file=sys.stderr, flush=True)
+
+    def rejoin(self) -> None:
+        """Resume: the vehicles are flying the mission; take them back as ready, with their
+        counters (the watch re-engages any that left the CC's mode while the CC was down)."""
+        now = self.now()
+        for j, view in self.fleet.views.items():
+            rec = self.fleet_restore.get(str(j), {})
+            for name in ("failsafes", "takeovers", "reengagements", "losses", "lost", "out_of_control_s"):
+                setattr(view, name, rec.get(name, getattr(view, name)))
+            if rec.get("out_for_s") is not None:
+                view.out_since = now - rec["out_for_s"]
+            view.phase, view.phase_since = Phase.READY, now
+        if self.realtime:
+            self._start_streamer()
+
+
+def _row_layout(w) -> RowLayout:
+    """The layout of CcCore.trace_row for world `w` (the traces' fields the CC knows)."""
+    one = alloc_traces(1, w)
+    return RowLayout.of({k: v[0] for k, v in one.items() if k not in ("x", "ils_err")})
 
 
 def _gcs_heartbeat(mav: mm.Mav) -> bytes:

@@ -59,11 +59,16 @@ class LinkModel:
 
     # ---- slot -----------------------------------------------------------------------------
     def start_slot(self, t: int) -> list[float]:
-        if t != self.slot + 1:
+        """The channel of slot t (its CSI). The slot just started may start again (a resumed CC
+        repeats the slot it had not finished): same gains and draws, bookkeeping afresh."""
+        if t == self.slot and t >= 0:
+            self.counts["slot_repeated"] += 1
+        elif t != self.slot + 1:
             raise ValueError(f"link emulator: slot {t} after {self.slot}")
-        self.slot = t
-        self.gain = np.array([s.next()[0] for s in self.fading])
-        self.uniforms = np.array([s.next() for s in self.transmission])
+        else:
+            self.slot = t
+            self.gain = np.array([s.next()[0] for s in self.fading])
+            self.uniforms = np.array([s.next() for s in self.transmission])
         self.expected, self.handled = {}, set()
         self.allocated = False
         self.done_reported = False

@@ -139,7 +139,8 @@ def parser() -> argparse.ArgumentParser:
                           "write them first with python -m scc.sil.secrets to hand them to external processes")
     sil.add_argument("--force", action="store_true", help="overwrite the run that --out holds")
     sil.add_argument("--resume", action="store_true",
-                     help="continue the run that --out holds from its last complete slot")
+                     help="refused with an explanation: only the CC resumes, inside a live run "
+                          "(sil.restart: on-failure)")
     sil.add_argument("--allow-lost", action="store_true",
                      help="exit 0 even if a vehicle was lost (default: exit 3)")
     sil.set_defaults(func=cmd_sil)

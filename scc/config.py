@@ -256,6 +256,10 @@ class Sil(_Strict):
         10.0, gt=0, le=_DAY_S, description="a vehicle silent or out of the CC's control this long is lost")
     failsafe_action: Literal["hold", "brake"] = "brake"
     vehicles_per_process: int = Field(1, ge=1, le=100)
+    restart: Literal["no", "on-failure"] = Field(
+        "no", description="on-failure: a crashed vehicle process is started again (it rejoins, "
+                          "degraded) and a crashed CC with --resume (it continues from its checkpoint)")
+    max_restarts: int = Field(3, ge=0, le=100, description="restarts per process at most (on-failure)")
     vehicles: list[Vehicle] = Field(default_factory=list)
 
 

@@ -14,6 +14,9 @@ from scc.sil.process import get, parser, run_main, setup
 
 from .evaluator import UeEvaluator
 
+RESEND_SLOTS = 4
+"""How many of the last slots' errors the evaluator sends again when a slot repeats."""
+
 
 def serve(args):
     ctx = setup("ue_sim", args)
@@ -25,6 +28,8 @@ def serve(args):
     print("ue_sim ready", file=sys.stderr, flush=True)
     final_slot = None
     dropped = 0
+    last_tick = -1
+    recent: dict = {}                      # the last slots' errors, sent again on a repeated slot
     while True:
         key, data, _ = get(q, ctx.scenario.sil.lockstep_timeout_s * 10, "truth samples", ctx.bus)
         try:
@@ -32,6 +37,10 @@ def serve(args):
                 tick = protocol.Tick.decode(data, key)
                 if tick.final:
                     final_slot = tick.slot
+                elif tick.sub == 0 and 0 <= tick.slot <= last_tick:   # a resumed CC repeats a slot
+                    for slot, errors in sorted(recent.items()):
+                        ctx.bus.put(k.eval_errors(), protocol.UeErrors(slot, errors).encode())
+                last_tick = max(last_tick, tick.slot)
             else:
                 j = k.parse_truth_key(key)
                 if not 1 <= j <= ctx.world.n_uav:
@@ -44,7 +53,10 @@ def serve(args):
             continue
         while ev.ready():
             slot = ev.next_slot - 1
-            ctx.bus.put(k.eval_errors(), protocol.UeErrors(slot, ev.evaluate()).encode())
+            errors = ev.evaluate()
+            recent[slot] = errors
+            recent.pop(slot - RESEND_SLOTS, None)
+            ctx.bus.put(k.eval_errors(), protocol.UeErrors(slot, errors).encode())
         if final_slot is not None and ev.next_slot > final_slot:
             s = ev.summary()
             ctx.bus.put(k.eval_summary(), protocol.EvalSummary(

@@ -22,20 +22,36 @@ class UeEvaluator:
         self.truth: dict[int, dict[int, np.ndarray]] = {}
         self.errors: list[np.ndarray] = []
         self.next_slot = 1
+        self.skipped = 0             # slots evaluated with a vehicle's later truth
 
     def add_truth(self, slot: int, uav: int, x: np.ndarray) -> None:
         if slot < self.next_slot:      # slot 0: nobody has moved yet
             return
         self.truth.setdefault(slot, {})[uav] = x
 
+    def _truth_of(self, uav: int) -> np.ndarray | None:
+        """UAV_A uav's truth at slot next_slot or, if it has none (its process was restarted
+        and joined later), at the first later slot it has one."""
+        for slot in sorted(s for s in self.truth if s >= self.next_slot):
+            x = self.truth[slot].get(uav)
+            if x is not None:
+                return x
+        return None
+
     def ready(self) -> bool:
-        return len(self.truth.get(self.next_slot, {})) == self.world.n_uav
+        have = self.truth.get(self.next_slot, {})
+        if len(have) == self.world.n_uav:
+            return True
+        later = any(s > self.next_slot for s in self.truth)
+        return later and all(self._truth_of(j) is not None for j in range(1, self.world.n_uav + 1))
 
     def evaluate(self) -> np.ndarray:
-        """Realised ILS errors after slot `next_slot - 1` (truth of slot `next_slot`)."""
+        """Realised ILS errors after slot `next_slot - 1` (truth of slot `next_slot`; a vehicle
+        without truth for it, absent while its process restarted, at its next truth)."""
         w = self.world
-        states = self.truth.pop(self.next_slot)
-        x = np.array([states[j + 1] for j in range(w.n_uav)])
+        x = np.array([self._truth_of(j + 1) for j in range(w.n_uav)])
+        self.skipped += int(len(self.truth.get(self.next_slot, {})) < w.n_uav)
+        self.truth.pop(self.next_slot, None)
         z = np.array([s.next() for s in self.noise])
         err = np.empty(w.n_ue)
         ue_errors(self.model, x, z, err)

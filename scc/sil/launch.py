@@ -70,7 +70,8 @@ class RunOptions:
     resume: bool = False
 
 
-RUN_FILES = ("metrics.json", "traces.npz", "slots.jsonl", "cc.tlog", "processes.json", "config.yaml")
+RUN_FILES = ("metrics.json", "traces.npz", "slots.jsonl", "cc.tlog", "processes.json", "config.yaml",
+             "cc.checkpoint.npz", "cc.rows", "cc.ue_errors")
 """What a run leaves in its --out directory (with logs/ and, unless --secrets, secrets/)."""
 
 
@@ -78,12 +79,17 @@ def prepare_out(out_dir: Path, opts: RunOptions) -> None:
     """Refuse an --out that holds a run unless --force (start afresh) or --resume (continue)."""
     if out_dir.exists() and not out_dir.is_dir():
         raise SilError(f"sil: --out {out_dir}: not a directory", exit_code=2)
+    if opts.resume:
+        raise SilError("sil: --resume: a run's processes end with their launcher, so a run cannot "
+                       "be continued from outside it; inside a live run the control centre resumes "
+                       "from its checkpoint (sil.restart: on-failure, docs/reliability.md). Give "
+                       "--force to start afresh", exit_code=2)
     held = [name for name in RUN_FILES[:4] if (out_dir / name).exists()]
-    if held and not (opts.force or opts.resume):
+    if held and not opts.force:
         raise SilError(f"sil: --out {out_dir} holds a run ({held[0]}); give --force to start it "
-                       f"afresh or --resume to continue it", exit_code=2)
+                       f"afresh", exit_code=2)
     out_dir.mkdir(parents=True, exist_ok=True)
-    if opts.force and not opts.resume:
+    if opts.force:
         for name in RUN_FILES:
             (out_dir / name).unlink(missing_ok=True)
         for sub in ("logs", "checkpoint") + (() if opts.secrets else ("secrets",)):
@@ -117,6 +123,8 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
         opts.realtime, opts.slots, vehicles_per_process=sc.sil.vehicles_per_process,
         endpoints=endpoints)
     services = [_with_cc_options(s, opts) for s in services]
+    if sc.sil.restart == "on-failure":
+        services = [_restartable(s) for s in services]
     secrets = None
     if not opts.insecure:
         extra = external_sil_vehicles(sc)
@@ -134,7 +142,14 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
     budget = opts.timeout_s or (120 + sc.sil.flight_timeout_s
                                 + n * (sc.dynamics.slot_s * 1.5 if opts.realtime else 2.0))
     warm_up(World.build(sc))          # compile once here: the children then load the cache
-    sup = Supervisor()
+    restarts: list[dict] = []
+
+    def restarted(name: str, code: int, n: int) -> None:
+        restarts.append({"process": name, "returncode": code, "restart": n})
+        write_pids(out_dir / "processes.json", sup)
+
+    sup = Supervisor(max_restarts=sc.sil.max_restarts if sc.sil.restart == "on-failure" else 0,
+                     on_restart=restarted)
     try:
         sup.start(services, log_dir=out_dir / "logs",
                   on_spawn=lambda: write_pids(out_dir / "processes.json", sup))
@@ -146,6 +161,8 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
     finally:
         sup.stop()
     metrics_path = out_dir / "metrics.json"
+    if restarts and metrics_path.exists():
+        record_restarts(metrics_path, restarts)
     if rc == EXIT_VEHICLE_LOST and metrics_path.exists():
         m = json.loads(metrics_path.read_text())
         raise SilError(f"sil: {m['sil']['fleet']['vehicles_lost']} vehicle(s) lost during the run "
@@ -155,6 +172,25 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
         last = log.read_text().strip().splitlines()[-1:] if log.exists() else []
         raise SilError(f"sil: the control centre exited with code {rc}: {' '.join(last)}")
     return json.loads(metrics_path.read_text())
+
+
+def record_restarts(metrics_path: Path, restarts: list[dict]) -> None:
+    """Add the supervisor's restarts to metrics.json (``sil.restarts``), atomically."""
+    m = json.loads(metrics_path.read_text())
+    m.setdefault("sil", {})["restarts"] = restarts
+    tmp = metrics_path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(m, indent=2) + "\n")
+    tmp.replace(metrics_path)
+
+
+def _restartable(service):
+    """sil.restart: on-failure: the CC restarts with --resume, vehicle processes as they are."""
+    from dataclasses import replace
+    if service.name == CC:
+        return replace(service, restart_args=("--resume",))
+    if service.name.startswith("uav-"):
+        return replace(service, restart_args=())
+    return service
 
 
 def _with_cc_options(service, opts: RunOptions):

@@ -8,6 +8,7 @@ import os
 import queue
 import signal
 import time
+import traceback
 import sys
 from dataclasses import dataclass
 
@@ -125,6 +126,9 @@ def run_main(name: str, body) -> int:
         code = getattr(err, "exit_code", 1)
     except KeyboardInterrupt:
         code = 130
+    except Exception:  # noqa: BLE001 - a bug: its traceback, then the same clean exit
+        traceback.print_exc()
+        code = 1
     for bus in _OPEN_BUSES:
         try:
             bus.close(timeout_s=2.0)

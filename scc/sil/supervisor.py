@@ -45,6 +45,10 @@ class Service:
             the final tick).
         uavs: the UAV_A the service speaks for (vehicles, bridges, payloads): what its
             credentials let it publish.
+        restart_args: ``None``: a crash ends the run; otherwise the supervisor (when it allows
+            restarts) starts the service again after a crash, with these arguments appended
+            (the CC's ``--resume``). A crash is a death by a signal or exit code 1; codes 2
+            (bad input) and 3 (vehicles lost) are results, not crashes.
     """
 
     name: str
@@ -52,6 +56,7 @@ class Service:
     ready_line: str | None = None
     persistent: bool = False
     uavs: tuple[int, ...] = ()
+    restart_args: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if not self.name or "/" in self.name or self.name in (".", ".."):
@@ -173,10 +178,17 @@ class Supervisor:
             (also used when a signal interrupts :meth:`wait` or a start fails).
     """
 
-    def __init__(self, grace_s: float = 3.0) -> None:
+    def __init__(self, grace_s: float = 3.0, max_restarts: int = 0,
+                 on_restart: Callable[[str, int, int], None] | None = None) -> None:
+        """``max_restarts``: how often each restartable service may be started again after a
+        crash (0: never); ``on_restart(name, returncode, n)`` is called after the n-th restart."""
         self.grace_s = grace_s
+        self.max_restarts = max_restarts
+        self.on_restart = on_restart
+        self.restarts: dict[str, int] = {}
         self._children: dict[str, _Child] = {}
         self._lock = threading.Lock()
+        self._env: dict[str, str] = {}
 
     # --- starting ----------------------------------------------------------
     def start(self, services: Iterable[Service], env: Mapping[str, str] | None = None,
@@ -204,6 +216,7 @@ class Supervisor:
         log_dir = Path(log_dir)
         log_dir.mkdir(parents=True, exist_ok=True)
         child_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        self._env = child_env
         try:
             for service in services:
                 with self._lock:
@@ -267,8 +280,26 @@ class Supervisor:
             code = child.proc.poll()
             if code is None:
                 continue
-            if code != 0 or child.service.persistent:
+            if (code != 0 or child.service.persistent) and not self._restart(child):
                 raise child.died()
+
+    def _restart(self, child: _Child) -> bool:
+        """Start a crashed restartable service again (see :attr:`Service.restart_args`)."""
+        s, code = child.service, child.proc.returncode
+        n = self.restarts.get(s.name, 0)
+        if s.restart_args is None or n >= self.max_restarts or not (code < 0 or code == 1):
+            return False
+        self.restarts[s.name] = n + 1
+        with child.log_path.open("ab") as log:
+            log.write(f"--- supervisor: {s.name} {_describe_code(code)}; restart {n + 1} of "
+                      f"{self.max_restarts}\n".encode())
+        args = s.restart_args
+        argv = s.argv if not args or s.argv[-len(args):] == args else (*s.argv, *args)
+        restarted = Service(s.name, argv, s.ready_line, s.persistent, s.uavs, args)
+        self._spawn(restarted, self._env, child.log_path)
+        if self.on_restart is not None:
+            self.on_restart(s.name, code, n + 1)
+        return True
 
     def wait(self, main: str, timeout_s: float | None = None) -> int:
         """Wait for service ``main`` to exit and return its exit code.
@@ -292,6 +323,10 @@ class Supervisor:
                 while True:
                     code = target.proc.poll()
                     if code is not None:
+                        if code != 0 and self._restart(target):
+                            with self._lock:
+                                target = self._children[main]
+                            continue
                         return code
                     self._check_others(main)
                     if deadline is not None and time.monotonic() >= deadline:

@@ -1,0 +1,142 @@
+"""The CC's durable records and its checkpoint: what ``python -m cc --resume`` needs to continue
+a live run from its last complete slot with no record lost.
+
+At the end of every slot the CC makes what it wrote durable (``fsync``) and then replaces its
+checkpoint atomically (write to a temporary file, ``fsync``, ``rename``, ``fsync`` the folder):
+
+``slots.jsonl``        one JSON line per slot (the run's record; the checkpoint keeps its length)
+``cc.rows``            the slot's trace row (``traces.npz`` at the end), fixed-size records
+``cc.ue_errors``       every UE's realised error per slot, as the evaluator sends them
+``cc.checkpoint.npz``  the model state (x_bar and E of every UAV_A, eq. 13-14), the tally, the
+                       counters, the clocks and the lengths of the three files above
+
+A resumed CC truncates the three files to the lengths the checkpoint gives (a slot written
+after the checkpoint is written again, identically: the other processes answer a repeated
+slot with the same channel, the same reports and the same deliveries), restores the state
+and goes on with the next slot.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+CHECKPOINT = "cc.checkpoint.npz"
+ROWS = "cc.rows"
+UE_ERRORS = "cc.ue_errors"
+FORMAT = 1
+
+
+class CheckpointError(ValueError):
+    """The checkpoint cannot be used for this run; the message says why."""
+
+
+def fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class RecordFile:
+    """An append-only file of fixed-size float64 records (``width`` values each)."""
+
+    def __init__(self, path: Path, width: int, keep: int | None = None) -> None:
+        """Open `path` afresh, or (``keep`` = n) keep its first n records and append after."""
+        self.path, self.width = path, width
+        if keep is None:
+            self._f = open(path, "wb", buffering=0)
+            self.count = 0
+        else:
+            size = path.stat().st_size if path.exists() else 0
+            if size < keep * width * 8:
+                raise CheckpointError(f"{path.name}: {size // (width * 8)} records, the checkpoint "
+                                      f"says {keep}")
+            self._f = open(path, "r+b", buffering=0)
+            self._f.truncate(keep * width * 8)
+            self._f.seek(0, os.SEEK_END)
+            self.count = keep
+
+    def append(self, values: np.ndarray) -> None:
+        v = np.ascontiguousarray(values, dtype="<f8").ravel()
+        if v.size != self.width:
+            raise ValueError(f"{self.path.name}: record of {v.size} values, expected {self.width}")
+        self._f.write(v.tobytes())
+        self.count += 1
+
+    def read(self) -> np.ndarray:
+        """Every record written so far, (count, width)."""
+        data = np.fromfile(self.path, dtype="<f8", count=self.count * self.width)
+        return data.reshape(self.count, self.width)
+
+    def fileno(self) -> int:
+        return self._f.fileno()
+
+    def sync(self) -> None:
+        os.fsync(self._f.fileno())
+
+    def close(self) -> None:
+        self._f.close()
+
+
+@dataclass(frozen=True)
+class RowLayout:
+    """How a trace row (``CcCore.trace_row``) maps to one flat record and back."""
+
+    fields: tuple[tuple[str, tuple[int, ...], str], ...]     # (key, shape, dtype)
+
+    @classmethod
+    def of(cls, row: dict[str, np.ndarray]) -> "RowLayout":
+        return cls(tuple((k, np.shape(v), np.asarray(v).dtype.str) for k, v in row.items()))
+
+    @property
+    def width(self) -> int:
+        return sum(int(np.prod(shape)) for _, shape, _ in self.fields)
+
+    def flatten(self, row: dict[str, np.ndarray]) -> np.ndarray:
+        return np.concatenate([np.asarray(row[k], dtype=float).ravel() for k, _, _ in self.fields])
+
+    def unflatten(self, flat: np.ndarray) -> dict[str, np.ndarray]:
+        out, i = {}, 0
+        for k, shape, dtype in self.fields:
+            n = int(np.prod(shape))
+            out[k] = flat[i:i + n].reshape(shape).astype(dtype)
+            i += n
+        return out
+
+
+def write(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
+    """Replace the checkpoint at `path` atomically with `arrays` and the JSON `meta`."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, meta=np.frombuffer(json.dumps({**meta, "format": FORMAT}).encode(), np.uint8),
+                 **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    fsync_dir(path.parent)
+
+
+def read(path: Path) -> tuple[dict[str, np.ndarray], dict]:
+    """The arrays and the meta of the checkpoint at `path`."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files if k != "meta"}
+            meta = json.loads(bytes(z["meta"]).decode())
+    except (OSError, ValueError, KeyError) as err:
+        raise CheckpointError(f"{path}: not a readable checkpoint ({err})") from None
+    if meta.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: checkpoint format {meta.get('format')!r}, expected {FORMAT}")
+    return arrays, meta
+
+
+def check_matches(meta: dict, expected: dict, path: Path) -> None:
+    """Refuse a checkpoint of another run (scenario, scheme, seed, fleet size, mode)."""
+    for key, want in expected.items():
+        if meta.get(key) != want:
+            raise CheckpointError(f"{path}: checkpoint of a run with {key} = {meta.get(key)!r}, "
+                                  f"this run has {want!r}")

@@ -1,0 +1,142 @@
+"""sil.restart: on-failure, for real: the CC killed with SIGKILL in the middle of a lockstep run
+is started again with --resume and continues from its checkpoint (the run still equals the
+batch engine, no slot lost or written twice); a killed vehicle process is started again and
+its vehicle rejoins (the run goes on degraded and says so). Every process signalled here is
+one this test started (its PID from the launcher's processes.json)."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cc import checkpoint
+from scc import engine
+from scc.config import load_scenario
+from scc.sil.launch import SilError, free_port, run_sil
+from scc.sil.supervisor import Service, Supervisor
+from tests.conftest import CONFIGS
+from tests.test_sil_lifecycle import wait_for_slots
+
+SLOTS = 30
+
+
+def _kill_when(out: Path, name: str, after_slots: int, result: dict) -> threading.Thread:
+    def victim() -> None:
+        wait_for_slots(out, after_slots)
+        pid = json.loads((out / "processes.json").read_text())[name]
+        os.kill(pid, signal.SIGKILL)
+        result["killed"] = pid
+    t = threading.Thread(target=victim, daemon=True)
+    t.start()
+    return t
+
+
+def _restart_scenario():
+    sc = load_scenario(CONFIGS / "paper.yaml")
+    return sc.model_copy(update={"sil": sc.sil.model_copy(update={"restart": "on-failure"})})
+
+
+def test_a_killed_cc_resumes_from_its_checkpoint_and_the_run_equals_the_batch_engine(tmp_path):
+    sc = _restart_scenario()
+    out = tmp_path / "run"
+    result: dict = {}
+    t = _kill_when(out, "cc", 12, result)
+    m = run_sil(str(CONFIGS / "paper.yaml"), sc, slots=SLOTS, out=str(out),
+                router=f"tcp/127.0.0.1:{free_port()}")
+    t.join(timeout=30)
+    assert result.get("killed")
+    assert m["sil"]["resumes"] == 1
+    assert [r["process"] for r in m["sil"]["restarts"]] == ["cc"]
+    assert m["sil"]["restarts"][0]["returncode"] == -signal.SIGKILL
+    # every slot on record exactly once, in order, each line complete
+    lines = (out / "slots.jsonl").read_text().splitlines()
+    assert [json.loads(x)["slot"] for x in lines] == list(range(SLOTS))
+    # the resumed run is the run that was never interrupted
+    batch = engine.run(sc, slots=SLOTS, traces=True)
+    tr = np.load(out / "traces.npz")
+    for key in ("phi", "success", "symbols", "u", "exp_mse"):
+        np.testing.assert_array_equal(tr[key], batch.traces[key], err_msg=key)
+    for key in ("schedules", "successes", "service_failure_rate", "max_expected_mse",
+                "max_position_error", "rms_position_error"):
+        assert m[key] == pytest.approx(batch.metrics[key], rel=1e-12, abs=1e-12), key
+    assert np.count_nonzero(tr["ils_err"][1:].sum(axis=1) == 0) == 0    # no slot's UE errors lost
+    log = (out / "logs" / "cc.log").read_text()
+    assert "restart 1 of 3" in log and "cc: resumed after slot" in log
+
+
+def test_a_killed_vehicle_process_restarts_and_its_vehicle_rejoins(tmp_path):
+    sc = _restart_scenario()
+    out = tmp_path / "run"
+    result: dict = {}
+    t = _kill_when(out, "uav-3", 5, result)
+    m = run_sil(str(CONFIGS / "paper.yaml"), sc, out=str(out),        # 60 slots: time to fly again
+                router=f"tcp/127.0.0.1:{free_port()}", allow_lost=True)
+    t.join(timeout=30)
+    assert result.get("killed")
+    assert [r["process"] for r in m["sil"]["restarts"]] == ["uav-3"]
+    per = m["sil"]["fleet"]["per_vehicle"]
+    assert per["3"]["reengagements"] >= 1 and per["3"]["phase"] == "ready"   # flown again
+    assert all(v["reengagements"] == 0 for j, v in per.items() if j != "3")
+    lines = (out / "slots.jsonl").read_text().splitlines()
+    assert [json.loads(x)["slot"] for x in lines] == list(range(sc.slots))
+    pids = json.loads((out / "processes.json").read_text())
+    assert pids["uav-3"] != result["killed"]                   # the restarted process's PID
+
+
+def test_without_restart_a_killed_cc_ends_the_run(tmp_path):
+    sc = load_scenario(CONFIGS / "paper.yaml")
+    out = tmp_path / "run"
+    result: dict = {}
+    t = _kill_when(out, "cc", 3, result)
+    with pytest.raises(SilError, match="code -9"):
+        run_sil(str(CONFIGS / "paper.yaml"), sc, slots=SLOTS, out=str(out),
+                router=f"tcp/127.0.0.1:{free_port()}")
+    t.join(timeout=30)
+    assert (out / checkpoint.CHECKPOINT).exists()              # what a restart would resume
+
+
+def test_restarts_are_bounded_and_only_crashes_restart(tmp_path):
+    crash = Service("crash", ("sh", "-c", "echo run >> runs.txt; exit 1"), restart_args=())
+    result = Service("result", ("sh", "-c", "exit 2"), restart_args=())
+    seen = []
+    sup = Supervisor(max_restarts=2, on_restart=lambda n, c, k: seen.append((n, c, k)))
+    os.chdir(tmp_path)
+    sup.start([crash], log_dir=tmp_path / "logs")
+    assert sup.wait("crash", timeout_s=20) == 1                 # the third crash is the result
+    assert seen == [("crash", 1, 1), ("crash", 1, 2)]
+    assert (tmp_path / "runs.txt").read_text().count("run") == 3
+    sup2 = Supervisor(max_restarts=2)
+    sup2.start([result], log_dir=tmp_path / "logs")
+    assert sup2.wait("result", timeout_s=20) == 2 and sup2.restarts == {}
+
+
+def test_a_checkpoint_of_another_run_is_refused(tmp_path):
+    path = tmp_path / checkpoint.CHECKPOINT
+    checkpoint.write(path, {"xbar": np.zeros((2, 6))}, {"seed": 1, "scheme": "proposed"})
+    arrays, meta = checkpoint.read(path)
+    assert arrays["xbar"].shape == (2, 6) and meta["seed"] == 1
+    with pytest.raises(checkpoint.CheckpointError, match="seed = 1, this run has 2"):
+        checkpoint.check_matches(meta, {"seed": 2}, path)
+    path.write_bytes(b"not a checkpoint")
+    with pytest.raises(checkpoint.CheckpointError, match="not a readable checkpoint"):
+        checkpoint.read(path)
+
+
+def test_a_record_file_keeps_what_the_checkpoint_counted(tmp_path):
+    f = checkpoint.RecordFile(tmp_path / "r", 3)
+    for i in range(5):
+        f.append(np.full(3, i, float))
+    f.sync()
+    f.close()
+    g = checkpoint.RecordFile(tmp_path / "r", 3, keep=4)        # the 5th came after the checkpoint
+    g.append(np.full(3, 9.0))
+    np.testing.assert_array_equal(g.read()[:, 0], [0, 1, 2, 3, 9])
+    g.close()
+    with pytest.raises(checkpoint.CheckpointError, match="5 records, the checkpoint says 6"):
+        checkpoint.RecordFile(tmp_path / "r", 3, keep=6)
