@@ -221,7 +221,10 @@ def test_a_failsafe_noticed_by_handle_goes_out_before_the_replies(quiet_world, g
     v.handle(target(gcs, ACC_MASK, acc=(0.1, 0.0, 0.0)), wall)
     frames = v.handle(cmd(gcs, M.MAV_CMD_REQUEST_MESSAGE, 0), wall + 5.0)   # past the timeout
     kinds = [m.get_type() for m in msgs(frames)]
-    assert kinds == ["STATUSTEXT", "COMMAND_ACK", "HEARTBEAT"]
+    # the failsafe's notice and its mode change (announced at once), then the request's replies
+    assert kinds == ["STATUSTEXT", "HEARTBEAT", "COMMAND_ACK", "HEARTBEAT"]
+    announced = msgs(frames)[1]
+    assert mavutil.mode_mapping_acm[announced.custom_mode] == "BRAKE"   # pymavlink's table
     seqs = [m.get_seq() for m in msgs(frames)]
     assert seqs == sorted(seqs)
 
@@ -469,6 +472,20 @@ def test_ardupilot_takeoff_needs_guided_and_armed(paper_world, gcs):
     assert states[0] == M.MAV_LANDED_STATE_TAKEOFF and states[-1] == M.MAV_LANDED_STATE_IN_AIR, states
     assert v.altitude_m == pytest.approx(10.0, abs=0.02) and mode_name(v) == "GUIDED"
     assert np.array_equal(v.x[:2], [0.0, 0.0]) or not v.clocked   # noise only while airborne
+
+
+def test_a_target_ends_an_ardupilot_guided_takeoff(paper_world, gcs):
+    """ArduCopter's GUIDED take-off is a sub-mode that a new target replaces: an acceleration
+    target sent while still climbing is flown at once (it was once ignored until the climb
+    ended, so the CC's first command of the mission was lost)."""
+    v = vehicle(paper_world, "ardupilot")
+    assert set_mode(v, gcs, "GUIDED", BOOT) == 0 and arm(v, gcs, BOOT) == 0
+    assert ack(v.handle(cmd(gcs, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10.0), BOOT), 22) == 0
+    run(v, BOOT, 2.0)                                         # climbing, not there yet
+    assert 0.5 < v.altitude_m < 9.0
+    v.handle(target(gcs, ACC_MASK, acc=(0.5, 0.0, 0.0)), BOOT + 2.0)
+    g = v.autopilot.guidance
+    assert g.law == "accel" and g.xy == pytest.approx((0.5, 0.0))
 
 
 def test_px4_takeoff_ends_in_hold(paper_world, gcs):

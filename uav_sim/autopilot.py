@@ -550,6 +550,8 @@ class Autopilot:
         self._setpoint_s = now
         self._stopped_in_guided = False
         self._hold_alt = None
+        if self.mode == self.flavour.mission_mode:
+            self._takeoff = None                 # a target ends a GUIDED take-off (its sub-mode)
         if setpoint.acc is not None and setpoint.pos is None and setpoint.vel is None:
             self.last_accel_slot_ms = setpoint.time_boot_ms
         if self.mode == self.flavour.mission_mode:
