@@ -54,6 +54,10 @@ POSITION_ONLY_TYPE_MASK = (
 _FAILSAFE_STATES = (mavlink2.MAV_STATE_CRITICAL, mavlink2.MAV_STATE_EMERGENCY)
 
 
+WAITING_LISTED = 8
+"""How many vehicles a flight-phase message names (the rest are counted)."""
+
+
 class Phase(str, Enum):
     """Where a vehicle is in the CC's procedure."""
 
@@ -273,9 +277,11 @@ class Fleet:
 
     def waiting_for(self) -> str:
         """The vehicles not ready yet and where they are (for a time-out message)."""
-        return ", ".join(f"UAV_A {v.uav} {v.phase.value} (mode {v.mode or '?'}, "
-                         f"{'armed' if v.armed else 'disarmed'})"
-                         for v in self.views.values() if v.phase is not Phase.READY)
+        waiting = [f"UAV_A {v.uav} {v.phase.value} (mode {v.mode or '?'}, "
+                   f"{'armed' if v.armed else 'disarmed'})"
+                   for v in self.views.values() if v.phase is not Phase.READY]
+        more = len(waiting) - WAITING_LISTED
+        return ", ".join(waiting[:WAITING_LISTED]) + (f" and {more} more" if more > 0 else "")
 
     # --- mission watch -----------------------------------------------------------------------
     def watch(self, view: VehicleView, now: float, wall: float) -> list[FrameBuilder]:
