@@ -5,6 +5,7 @@ import numba
 import numpy as np
 
 from .positioning import projected_variance
+from .stability import open_loop_moment_ahead
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -31,3 +32,20 @@ def qos_ratio(h_served, sigma2_served, q2):
         if v > best:
             best = v
     return best
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def look_ahead(steps, a, a_pred, q_w, served_h, served_sigma2, served_count, xbar, e, qc, qo,
+               ahead, scratch):
+    """What a scheme with a look-ahead needs of the state: ahead[j, 0] = g(Q^(c)_t+1) and
+    ahead[j, k] = g(Q^(o)_t+k), k = 1 .. steps, with g the per-UAV QoS ratio of Prop. 1
+    (scc.scheduling.qos_ratio) and Q^(o)_t+k the open-loop second moment k slots ahead."""
+    work, q2 = scratch[:6], scratch[6:8, :2]
+    for j in range(xbar.shape[0]):
+        n = served_count[j]
+        h, s2 = served_h[j, :n], served_sigma2[j, :n]
+        ahead[j, 0] = qos_ratio(h, s2, qc[j])
+        ahead[j, 1] = qos_ratio(h, s2, qo[j])
+        for k in range(2, steps + 1):
+            open_loop_moment_ahead(a, a_pred, q_w, xbar[j], e[j], k, work, q2)
+            ahead[j, k] = qos_ratio(h, s2, q2)

@@ -21,10 +21,10 @@ import numpy as np
 from .channel import snr
 from .dynamics import command
 from .positioning import event_sum, projected_variance, range_report, serving_weight
-from .scheduling import kappa, qos_ratio
+from .scheduling import kappa
 from .schemes.dispatch import plan_scheme
 from .sensing import estimate_state_at, ils_solve_many, measure_kinematics, measure_ranges
-from .stability import open_loop_moment_ahead, predicted_position_moments, propagate, restart
+from .stability import predicted_position_moments, propagate, restart
 
 # The slot functions are compiled on their own (the SIL calls them one slot at a time) and are
 # called by the batch engine's compiled loop. Those marked _SLOT are inlined into it; cc_plan and
@@ -52,29 +52,11 @@ def _ue_expected_mse(m, serving, ue_h, ue_s, ue_base, qc, qo, p_cl, c):
     return event_sum(ue_base[m], c[0], c[1], c[2])
 
 
-@numba.njit(**_SLOT)
-def _look_ahead(steps, a, a_pred, q_w, served_h, served_sigma2, served_count, xbar, e, qc, qo,
-                ahead, scratch):
-    """What a scheme with a look-ahead needs of the state: ahead[j, 0] = g(Q^(c)_t+1) and
-    ahead[j, k] = g(Q^(o)_t+k), k = 1 .. steps, with g the per-UAV QoS ratio of Prop. 1
-    (scc.scheduling.qos_ratio) and Q^(o)_t+k the open-loop second moment k slots ahead."""
-    work, q2 = scratch[:6], scratch[6:8, :2]
-    for j in range(xbar.shape[0]):
-        n = served_count[j]
-        h, s2 = served_h[j, :n], served_sigma2[j, :n]
-        ahead[j, 0] = qos_ratio(h, s2, qc[j])
-        ahead[j, 1] = qos_ratio(h, s2, qo[j])
-        for k in range(2, steps + 1):
-            open_loop_moment_ahead(a, a_pred, q_w, xbar[j], e[j], k, work, q2)
-            ahead[j, k] = qos_ratio(h, s2, q2)
-
-
 @numba.njit(**_CALLED)
 def cc_plan(t, sp, cc, st, gains, pl):
     """The CC's decisions for slot t given the channel gains |h_i,t|^2 it estimated: the
-    predicted moments of every UAV_A for t+1 (eq. 29-30), kappa (eq. 50) and, for a scheme that
-    looks ahead, the QoS ratios of :func:`_look_ahead`; then the scheme's schedule and
-    allocation; then every UE's expected MSE for t+1 (eq. 37-39)."""
+    predicted moments of every UAV_A for t+1 (eq. 29-30) and kappa (eq. 50), then the scheme's
+    schedule and allocation, then every UE's expected MSE for t+1 (eq. 37-39)."""
     a, a_pred, q_w, f_cl, mean_snr = cc.a, cc.a_pred, cc.q_w, cc.f_cl, cc.mean_snr
     served_h, served_sigma2, served_count = cc.served_h, cc.served_sigma2, cc.served_count
     xbar, e = st.xbar, st.e

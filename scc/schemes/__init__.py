@@ -8,7 +8,7 @@ A scheme module defines
 * ``table(sc, world, values)``  optional: constants it derives from the world before a run
   (a 2-D float array, ``sp.table``);
 * ``LOOKAHEAD``   optional (default 0): how many slots of open-loop look-ahead it needs of the
-  state; cc_plan then fills ``pl.ahead`` (see scc.slot._look_ahead);
+  state; ``pl.ahead`` then has 1 + LOOKAHEAD columns for it (see scc.scheduling.look_ahead);
 * ``plan(t, sp, cc, st, pl)``  numba-compiled: for slot t, schedule (``pl.phi``) and allocate
   (``pl.theta``, ``pl.ps``, ``pl.cap_hit``, ``pl.p_cl``) every UAV_A. It is called by
   :func:`scc.slot.cc_plan` after the predicted moments (``pl.qc``, ``pl.qo``, eq. 29-30),

@@ -29,6 +29,7 @@ import numpy as np
 from scipy.integrate import quad
 
 from ..blocklength import blocklength, per_link_target, q_inverse, q_inverse_compiled
+from ..scheduling import look_ahead
 from .allocation import allocate_scheduled
 
 NAME = "optimized"
@@ -70,6 +71,8 @@ def plan(t, sp, cc, st, pl):
     triples, radio = cc.triples, cc.radio
     phi, target, gamma, ahead = pl.phi, pl.target, pl.gamma, pl.ahead
     mean_cost = sp.table
+    look_ahead(ahead.shape[1] - 1, cc.a, cc.a_pred, cc.q_w, cc.served_h, cc.served_sigma2,
+               cc.served_count, st.xbar, st.e, pl.qc, pl.qo, ahead, pl.scratch)
     defer_ratio, early_ratio = sp.values[DEFER_COST_RATIO], sp.values[EARLY_COST_RATIO]
     p_max = sp.values[MAX_SUCCESS_RATE]
     for j in range(phi.shape[0]):
