@@ -4,12 +4,22 @@ State ordering (eq. 1): x = [dq_x, dq_y, v_x, v_y, a_x, a_y]. The continuous mod
 with the y-axis of eq. 58 written in y, MODEL_NOTES pitfall 2) is discretised by an exact
 zero-order hold with python-control; the closed form it must equal is :func:`zoh_position_gain`
 etc. (eq. 59-61 with the factor 1/2 of MODEL_NOTES pitfall 1).
+
+python-control imports matplotlib, which the SIL processes must not load, so it is imported only
+inside :func:`discretise` and :func:`lqr_gain`, and :meth:`Plant.build` keeps A, B and K on disk
+(:func:`plant_cache_path`, next to numba's cache, filled by ``python -m scc.warmup``): on a warm
+machine no process calls python-control at all.
 """
 from __future__ import annotations
 
+import hashlib
+import importlib.metadata
+import json
+import os
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
-import control
 import numba
 import numpy as np
 
@@ -27,6 +37,8 @@ def continuous_model(rho: float) -> tuple[np.ndarray, np.ndarray]:
 
 def discretise(rho: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """A_j, B_j of eq. (11) by exact ZOH discretisation (python-control ``c2d``)."""
+    import control
+
     ac, bc = continuous_model(rho)
     sysd = control.c2d(control.ss(ac, bc, np.eye(6), np.zeros((6, 2))), dt, method="zoh")
     return np.asarray(sysd.A), np.asarray(sysd.B)
@@ -74,6 +86,8 @@ def process_noise_cov(dt: float, sx2: float, sy2: float) -> np.ndarray:
 
 def lqr_gain(a: np.ndarray, b: np.ndarray, q_weights, r_weights) -> np.ndarray:
     """K_j in the paper's convention u = K x (MODEL_NOTES pitfall 4: dlqr returns u = -K x)."""
+    import control
+
     k, _, _ = control.dlqr(a, b, np.diag(q_weights), np.diag(r_weights))
     return -np.asarray(k)
 
@@ -98,14 +112,49 @@ class Plant:
         agree on the model."""
         if discretisation not in DISCRETISATIONS:
             raise ValueError(f"unknown discretisation {discretisation!r}")
-        a, b = DISCRETISATIONS[discretisation](rho, dt)
-        k = lqr_gain(a, b, q_weights, r_weights)
+        a, b, k = discretised_plant(rho, dt, q_weights, r_weights, discretisation)
         q_w = process_noise_cov(dt, sx2, sy2)
         chol = np.linalg.cholesky(q_w) if np.all(np.diag(q_w) > 0) else np.zeros((6, 6))
         return cls(a, b, k, a + b @ k, q_w, chol, float(accel_limit))
 
 
 DISCRETISATIONS = {"exact": discretise, "paper": printed_discretisation}
+
+
+def plant_cache_path(rho: float, dt: float, q_weights, r_weights, discretisation: str) -> Path:
+    """Where :func:`discretised_plant` keeps A, B, K for these inputs: a file named by a hash of
+    the inputs, of this module's source and of the python-control version, in the directory of
+    numba's cache (``NUMBA_CACHE_DIR``, set by :mod:`scc`)."""
+    key = json.dumps([float(rho), float(dt), [float(q) for q in q_weights],
+                      [float(r) for r in r_weights], discretisation,
+                      importlib.metadata.version("control")])
+    digest = hashlib.sha256(key.encode() + Path(__file__).read_bytes()).hexdigest()[:24]
+    root = Path(os.environ.get("NUMBA_CACHE_DIR") or Path(__file__).parent / "__pycache__")
+    return root / "plants" / f"plant-{digest}.npz"
+
+
+def discretised_plant(rho: float, dt: float, q_weights, r_weights,
+                      discretisation: str = "exact") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A, B (eq. 11 by `discretisation`) and the LQR gain K for them, from the disk cache when
+    present, else computed with python-control and stored (atomically; a cache that cannot be
+    written is skipped)."""
+    path = plant_cache_path(rho, dt, q_weights, r_weights, discretisation)
+    try:
+        with np.load(path) as f:
+            return f["a"].copy(), f["b"].copy(), f["k"].copy()
+    except (OSError, KeyError, ValueError):
+        pass
+    a, b = DISCRETISATIONS[discretisation](rho, dt)
+    k = lqr_gain(a, b, q_weights, r_weights)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
+        with os.fdopen(fd, "wb") as out:
+            np.savez(out, a=a, b=b, k=k)
+        os.replace(tmp, path)
+    except OSError:
+        pass
+    return a, b, k
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")

@@ -78,3 +78,41 @@ def test_step_truth_and_command():
     command(p.k, np.array([1.0, 0.5, 0.1, 0, 0, 0]), 5.0, u_out)
     expect = p.k @ np.array([1.0, 0.5, 0.1, 0, 0, 0])
     np.testing.assert_array_equal(u_out, expect.astype(np.float32).astype(float))
+
+
+def test_plant_cache_equals_python_control(tmp_path, monkeypatch):
+    """A, B, K from the disk cache are python-control's (eq. 11 by exact ZOH, dlqr), for both
+    discretisations; a second build reads the file instead of computing."""
+    import scc.dynamics as dyn
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    for disc in ("exact", "paper"):
+        a, b, k = dyn.discretised_plant(0.01, 1.0, [1] * 6, [1, 1], disc)
+        assert dyn.plant_cache_path(0.01, 1.0, [1] * 6, [1, 1], disc).exists()
+        a0, b0 = dyn.DISCRETISATIONS[disc](0.01, 1.0)
+        k0, _, _ = control.dlqr(a0, b0, np.eye(6), np.eye(2))
+        np.testing.assert_array_equal(a, a0)
+        np.testing.assert_array_equal(b, b0)
+        np.testing.assert_array_equal(k, -np.asarray(k0))
+    monkeypatch.setattr(dyn, "lqr_gain", lambda *a: pytest.fail("cache miss"))
+    a1, _, k1 = dyn.discretised_plant(0.01, 1.0, [1] * 6, [1, 1], "paper")
+    np.testing.assert_array_equal(k1, k)
+    other = dyn.plant_cache_path(0.01, 2.0, [1] * 6, [1, 1], "paper")
+    assert not other.exists()                      # the key includes the inputs
+
+
+def test_sil_processes_do_not_import_matplotlib():
+    """With a warm plant cache, the SIL processes' modules and a World of configs/paper.yaml
+    load neither python-control nor matplotlib."""
+    import subprocess
+    import sys
+
+    from tests.conftest import CONFIGS, ROOT
+    build = (f"from scc.config import load_scenario; from scc.world import World; "
+             f"World.build(load_scenario({str(CONFIGS / 'paper.yaml')!r}))")
+    subprocess.run([sys.executable, "-c", build], check=True, cwd=ROOT)        # warm the cache
+    probe = ("import sys; import cc.service, uav_sim.vehicle, link_emulator.emulator, "
+             f"ue_sim.evaluator; {build}; "
+             "print(sorted(m for m in ('matplotlib', 'control') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", probe], check=True, cwd=ROOT,
+                         capture_output=True, text=True).stdout
+    assert out.strip() == "[]", out
