@@ -17,7 +17,7 @@ import json
 import multiprocessing
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Mapping
 
@@ -46,12 +46,13 @@ class Budget:
     sweep_slots: int = 1_000_000
     chunk_slots: int = 250_000
     long_slots: int = 100_000          # Fig. 8 bars: the long run beside the 60-slot one
+    spread_seeds: int = 20             # seeds of the time-series runs' spread
 
     @classmethod
     def for_mode(cls, quick: bool) -> "Budget":
         """Default budget, or the --quick one (10^4-slot sweeps and long runs)."""
         if quick:
-            return cls(sweep_slots=10_000, chunk_slots=10_000, long_slots=10_000)
+            return cls(sweep_slots=10_000, chunk_slots=10_000, long_slots=10_000, spread_seeds=5)
         return cls()
 
 
@@ -186,6 +187,70 @@ def lambda_p_experiments(seed: int, b: Budget) -> list[Experiment]:
             for lam in SWEEP_LAMBDA for p in SWEEP_P_REQ]
 
 
+# ------------------------------------------------------------- variants beside the default model
+
+# Suffixes of the experiments rerun with another model choice (the headline table shows them
+# side by side): eq. (59)/(65) as printed (MODEL_NOTES pitfall 1, in the plant and the LQR),
+# and theta rounded up to whole symbols.
+PRINTED_B = "__printedB"
+INTEGER_THETA = "__intTheta"
+VARIANT_OVERRIDES = {PRINTED_B: ("dynamics.discretisation=paper",),
+                     INTEGER_THETA: ("radio.integer_blocklength=true",)}
+SEEDS = "__seeds"              # the time-series runs again over Budget.spread_seeds seeds
+TIME_SERIES_BATCH = ("fig05_conventional", "fig06_proposed", "fig07_continuous",
+                     "fig09_periodic", "fig09_proposed", "fig11_periodic_batch",
+                     "fig11_proposed_batch")
+# What the headline rows read besides the time series (Fig. 8 long runs, Fig. 12a-14a at
+# 2^2 and 12^2, the Fig. 12b corner and the Fig. 13b corners).
+HEADLINE_POINTS = (("fig08_long_proposed", "fig08_long_continuous")
+                   + tuple(mse_name(s, r) for s in SWEEP_SCHEMES for r in (2, 12))
+                   + tuple(lp_name(lam, p) for lam in SWEEP_LAMBDA if lam <= 0.8 + 1e-9
+                           for p in SWEEP_P_REQ if p >= 0.80 - 1e-9)
+                   + (lp_name(1.0, 0.95), lp_name(0.5, 0.70)))
+VARIANT_BASES = {PRINTED_B: TIME_SERIES_BATCH + HEADLINE_POINTS,
+                 INTEGER_THETA: ("fig07_continuous", "fig08_long_proposed",
+                                 "fig08_long_continuous", lp_name(1.0, 0.95),
+                                 lp_name(0.5, 0.70))}
+# The beyond-paper scheme on the runs whose proposed-scheme rows the report shows beside it:
+# {proposed experiment: optimized experiment}.
+OPTIMIZED_FOR = {"fig06_proposed": "fig06_optimized", "fig09_proposed": "fig09_optimized",
+                 "fig11_proposed_batch": "fig11_optimized_batch",
+                 "fig11_proposed_sil": "fig11_optimized_batch",
+                 "fig08_long_proposed": "fig08_long_optimized",
+                 **{mse_name("proposed", r): mse_name("optimized", r) for r in (2, 12)}}
+
+
+def variant_experiments(base: list[Experiment]) -> list[Experiment]:
+    """The experiments of VARIANT_BASES rerun with each variant's overrides."""
+    by_name = {e.name: e for e in base}
+    return [replace(by_name[n], name=n + suffix, figure=f"{by_name[n].figure} ({suffix[2:]})",
+                    overrides=by_name[n].overrides + extra)
+            for suffix, extra in VARIANT_OVERRIDES.items() for n in VARIANT_BASES[suffix]
+            if n in by_name]
+
+
+def seed_experiments(base: list[Experiment], n_seeds: int) -> list[Experiment]:
+    """The single-realisation time-series runs (default and printed B) over n_seeds seeds
+    (the scenario seed + k), one per unit, every unit's traces kept (``seed_series``)."""
+    by_name = {e.name: e for e in base}
+    names = [n + v for v in ("", PRINTED_B) for n in TIME_SERIES_BATCH if n + v in by_name]
+    return [replace(by_name[n], name=n + SEEDS, figure=f"{by_name[n].figure} (spread)",
+                    slots=by_name[n].slots * n_seeds,
+                    seeds=tuple(by_name[n].seeds[0] + k for k in range(n_seeds)))
+            for n in names]
+
+
+def optimized_experiments(base: list[Experiment]) -> list[Experiment]:
+    """The beyond-paper scheme on the proposed scheme's headline runs (OPTIMIZED_FOR)."""
+    by_name = {e.name: e for e in base}
+    out: dict[str, Experiment] = {}
+    for prop, opt in OPTIMIZED_FOR.items():
+        if prop in by_name and opt not in out and by_name[prop].producer == BATCH:
+            out[opt] = replace(by_name[prop], name=opt, scheme="optimized",
+                               figure=f"{by_name[prop].figure} (optimized)")
+    return list(out.values())
+
+
 SCENARIOS = ("paper", "low_success", "link_blocking")
 
 
@@ -198,8 +263,10 @@ def plan(budget: Budget, seeds: Mapping[str, int]) -> list[Experiment]:
     """Every experiment of Sec. V, short ones first. Sweeps and long runs use the paper
     scenario's seed (chunk k of a sweep point: that seed + k)."""
     s = seeds["paper"]
-    return (time_series_experiments(seeds) + long_run_experiments(s, budget)
+    base = (time_series_experiments(seeds) + long_run_experiments(s, budget)
             + mse_sweep_experiments(s, budget) + lambda_p_experiments(s, budget))
+    variants = variant_experiments(base)
+    return base + variants + seed_experiments(base + variants, budget.spread_seeds) + optimized_experiments(base)
 
 
 # ---------------------------------------------------------------- running one unit (workers)
@@ -306,6 +373,8 @@ def combine(exp: Experiment, parts: list[dict]) -> dict:
         result["chunks"] = [p["metrics"] for p in parts]
     if exp.series:
         result["series"] = parts[0]["series"]
+        if exp.name.endswith(SEEDS):
+            result["seed_series"] = [p["series"] for p in parts]
     result["compute_s"] = float(sum(p.get("wall_s", 0.0) for p in parts))
     if "sil_out" in parts[0]:
         result["sil_out"] = parts[0]["sil_out"]

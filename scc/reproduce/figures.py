@@ -133,13 +133,56 @@ def _bars(ax: plt.Axes, labels: list[str], groups: dict[str, np.ndarray], ylabel
     ax.grid(axis="y", alpha=0.3)
 
 
+def plot_map(ax: plt.Axes, res: dict) -> None:
+    """System status (Fig. 5a, 6a): UAV_B beacons and their BSs, UAV_A hovering points and
+    positions at the end of the run, UEs, the serving links of every UE (UE 1's bold) and the
+    sensing links of UAV_A 7 to its three UAV_B. The geometry is rebuilt from the result's
+    resolved scenario."""
+    from ..config import scenario_from_dict
+    from ..world import World
+    w = World.build(scenario_from_dict(res["config"], "map"))
+    dev = np.asarray(an.series(res, "dev"))[-1] if "dev" in res.get("series", {}) else \
+        np.zeros((w.n_uav, 2))
+    pos = w.hps + dev
+    for m, serving in enumerate(w.serving):
+        for j in serving:
+            bold = m == UE - 1
+            ax.plot([w.ues[m, 0], pos[j, 0]], [w.ues[m, 1], pos[j, 1]],
+                    color="tab:purple" if bold else "0.75", lw=1.4 if bold else 0.5,
+                    zorder=1, label="serving link (UE 1)" if bold and j == serving[0] else None)
+    for i in w.triples[UAV - 1]:
+        ax.plot([pos[UAV - 1, 0], w.beacons[i, 0]], [pos[UAV - 1, 1], w.beacons[i, 1]],
+                color="tab:cyan", lw=1.0, ls="--", zorder=1,
+                label=f"sensing link (UAV_A {UAV})" if i == w.triples[UAV - 1][0] else None)
+    ax.scatter(*w.beacons.T, marker="^", s=50, color="tab:green", label="UAV_B", zorder=3)
+    ax.scatter(*w.bss.T, marker="s", s=25, color="0.3", label="BS", zorder=3)
+    ax.scatter(*w.hps.T, marker="x", s=40, color="tab:red", label="UAV_A hovering point",
+               zorder=3)
+    ax.scatter(*pos.T, marker="o", s=28, facecolors="none", edgecolors="tab:red",
+               label=f"UAV_A at {len(an.series(res, 'phi'))} s", zorder=4)
+    ax.scatter(*w.ues.T, marker=".", s=30, color="tab:blue", label="UE", zorder=3)
+    ax.annotate("UE 1", w.ues[UE - 1], textcoords="offset points", xytext=(4, 4), fontsize=7)
+    for j in range(w.n_uav):
+        ax.annotate(f"A{j + 1}", w.hps[j], textcoords="offset points", xytext=(4, -9),
+                    fontsize=7, color="tab:red")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.grid(alpha=0.3)
+
+
 # ------------------------------------------------------------------------- figures
 
 def fig_single_system(res: dict, path: Path, title: str, with_schedule: bool) -> Path:
-    """Fig. 5 / Fig. 6: one system's UAV_A 7 control error (b) and UE 1 performance (c)."""
-    ratios = [1, 0.45, 1] if with_schedule else [1, 1]
+    """Fig. 5 / Fig. 6: the system status map (a), one system's UAV_A 7 control error (b) and
+    UE 1 performance (c)."""
+    ratios = [2.2, 1, 0.45, 1] if with_schedule else [2.2, 1, 1]
     fig, axes = plt.subplots(len(ratios), 1, figsize=(8, 2.6 * sum(ratios) + 0.4),
                              constrained_layout=True, gridspec_kw={"height_ratios": ratios})
+    plot_map(axes[0], res)
+    _label(axes[0], "a", "system status")
+    axes = axes[1:]
     plot_deviation(axes[0], res)
     _label(axes[0], "b", f"UAV control error (UAV_A {UAV})")
     if with_schedule:

@@ -28,6 +28,12 @@ class Row:
     diff: str
     source: str
     note: str = ""
+    value: float | None = None     # set on rows that rest on one random realisation: the
+    unit: str = ""                 # number shown (its spread over seeds is in the report)
+
+    @property
+    def key(self) -> tuple[str, str]:
+        return self.figure, self.quantity
 
 
 def _pct(v: float | None) -> str:
@@ -82,13 +88,14 @@ def conventional_rows(r: dict[str, dict]) -> list[Row]:
             "" if t_mse is None else f"{t_mse - 10:+.0f} s", _src(res)),
         Row("Fig. 5c", "conventional: first time ILS error of UE 1 > √MSE_req", "≈ 15 s",
             "never" if t_err is None else f"{t_err:.0f} s",
-            "" if t_err is None else f"{t_err - 15:+.0f} s", _src(res)),
+            "" if t_err is None else f"{t_err - 15:+.0f} s", _src(res),
+            value=math.inf if t_err is None else t_err, unit=" s"),
         Row("Fig. 5c", "conventional: E[MSE] of UE 1 at 60 s", "156.7² m²",
             _sq(s["final_exp_mse"]), _rel(math.sqrt(s["final_exp_mse"]), 156.7) + " (RMSE)",
             _src(res)),
         Row("Fig. 5c", "conventional: ILS error of UE 1 at 60 s", "164.2 m",
             f"{s['final_err']:.1f} m", _rel(s["final_err"], 164.2), _src(res),
-            "one random realisation"),
+            value=s["final_err"], unit=" m"),
         Row("Fig. 5b", "conventional: max |deviation| after 40 s, UAV_A 7 / any UAV_A",
             "hundreds of m", f"{dev[40:].max():.1f} m / {dev_all:.1f} m", "", _src(res),
             "the ±3σ envelope of UAV_A 7 reaches "
@@ -106,14 +113,15 @@ def proposed_continuous_rows(r: dict[str, dict]) -> list[Row]:
         rows += [
             Row("Fig. 6c, 7f", "proposed: max E[MSE] of UE 1 in 60 s", "7.717² m²",
                 _sq(s["max_exp_mse"]), _rel(math.sqrt(s["max_exp_mse"]), 7.717) + " (RMSE)",
-                _src(prop)),
+                _src(prop), value=math.sqrt(s["max_exp_mse"]), unit="² m²"),
             Row("Fig. 6c / 7f", "proposed: max ILS error of UE 1 in 60 s",
                 "12.44 m (V-A) / 8.537 m (V-B)", f"{s['max_err']:.2f} m", "", _src(prop),
-                "the paper's V-A and V-B are two realisations; ours is one (the same run)"),
+                "the paper's V-A and V-B are two realisations; ours is one (the same run)",
+                value=s["max_err"], unit=" m"),
             Row("Fig. 6b, 7b", "proposed: UAV_A 7 ±3σ envelope max / max |deviation|",
                 "±20.00 m (V-A), ±19.33 m (V-B)",
                 f"±{u['max_envelope']:.2f} m / {u['max_abs_dev']:.2f} m",
-                _rel(u["max_envelope"], 19.33), _src(prop)),
+                _rel(u["max_envelope"], 19.33), _src(prop), value=u["max_envelope"], unit=" m"),
         ]
     if cont is not None:
         s = an.ue_stats(cont, UE)
@@ -121,14 +129,15 @@ def proposed_continuous_rows(r: dict[str, dict]) -> list[Row]:
         rows += [
             Row("Fig. 7e", "continuous: max E[MSE] of UE 1 in 60 s", "1.847² m²",
                 _sq(s["max_exp_mse"]), _rel(math.sqrt(s["max_exp_mse"]), 1.847) + " (RMSE)",
-                _src(cont)),
+                _src(cont), value=math.sqrt(s["max_exp_mse"]), unit="² m²"),
             Row("Fig. 7e", "continuous: max ILS error of UE 1 in 60 s", "3.023 m",
                 f"{s['max_err']:.3f} m", _rel(s["max_err"], 3.023), _src(cont),
-                "one random realisation"),
+                value=s["max_err"], unit=" m"),
             Row("Fig. 7a", "continuous: UAV_A 7 ±3σ envelope, typical / max",
                 "±2.973 m / ±4.607 m",
                 f"±{np.median(env[5:]):.3f} m / ±{env.max():.3f} m",
-                _rel(float(np.median(env[5:])), 2.973), _src(cont)),
+                _rel(float(np.median(env[5:])), 2.973), _src(cont),
+                value=float(np.median(env[5:])), unit=" m (typical)"),
         ]
     return rows
 
@@ -154,11 +163,18 @@ def resource_rows(r: dict[str, dict]) -> list[Row]:
             Row("Fig. 8b", f"per-UAV_A symbols reduction vs continuous ({label})",
                 "67.5–90.9 %", f"{_pct(red_y.min())}–{_pct(red_y.max())}", "", src),
             Row("Fig. 8c", f"overall scheduling reduction vs continuous ({label})", "86.1 %",
-                _pct(o_s), _pp(o_s, 0.861), src),
+                _pct(o_s), _pp(o_s, 0.861), src, **_one(label == "60 s", o_s)),
             Row("Fig. 8c", f"overall symbols reduction vs continuous ({label})", "82.7 %",
-                _pct(o_y), _pp(o_y, 0.827), src),
+                _pct(o_y), _pp(o_y, 0.827), src, **_one(label == "60 s", o_y)),
         ]
     return rows
+
+
+def _one(single: bool, fraction: float | None) -> dict:
+    """Row value of a reduction that rests on one realisation (as a percentage)."""
+    if not single or fraction is None:
+        return {}
+    return {"value": 100 * fraction, "unit": " %"}
 
 
 def _failed_sensing_times(res: dict, uav: int) -> list[int]:
@@ -184,10 +200,12 @@ def low_success_rows(r: dict[str, dict]) -> list[Row]:
     return [
         Row("Fig. 9a", "periodic: max ±3σ envelope of UAV_A 7", "±50.05 m",
             f"±{an.uav_stats(per, UAV)['max_envelope']:.2f} m",
-            _rel(an.uav_stats(per, UAV)["max_envelope"], 50.05), src),
+            _rel(an.uav_stats(per, UAV)["max_envelope"], 50.05), src,
+            value=an.uav_stats(per, UAV)["max_envelope"], unit=" m"),
         Row("Fig. 9b", "proposed: max ±3σ envelope of UAV_A 7", "±19.33 m",
             f"±{an.uav_stats(prop, UAV)['max_envelope']:.2f} m",
-            _rel(an.uav_stats(prop, UAV)["max_envelope"], 19.33), src),
+            _rel(an.uav_stats(prop, UAV)["max_envelope"], 19.33), src,
+            value=an.uav_stats(prop, UAV)["max_envelope"], unit=" m"),
         Row("Fig. 9c", "periodic: failed sensings of UAV_A 7", "29 s, 43 s, 57 s",
             ", ".join(f"{t} s" for t in pf) or "none", "", src,
             "the fading draws are not the paper's"),
@@ -213,7 +231,8 @@ def blocking_rows(r: dict[str, dict]) -> list[Row]:
     rows = [
         Row("Fig. 11a/b", "max E[MSE] of UE 1, periodic / proposed", "18.47² / 12.01² m²",
             f"{_sq(mse_p)} / {_sq(mse_q)}",
-            f"{_rel(math.sqrt(mse_p), 18.47)} / {_rel(math.sqrt(mse_q), 12.01)} (RMSE)", src),
+            f"{_rel(math.sqrt(mse_p), 18.47)} / {_rel(math.sqrt(mse_q), 12.01)} (RMSE)", src,
+            value=math.sqrt(mse_q), unit="² m² (proposed)"),
         Row("Fig. 11e", "per-UE failure-rate reduction vs periodic (15 UEs)", "76.2–96.3 %",
             f"{_pct(min(defined))}–{_pct(max(defined))}" if defined else "n/a", "", src,
             f"{len(red) - len(defined)} UE(s) without periodic failures" if

@@ -9,7 +9,7 @@ import numpy as np
 from . import analysis as an
 from .experiments import (SIL, SWEEP_LAMBDA, SWEEP_P_REQ, SWEEP_RMSE_M, SWEEP_SCHEMES,
                           Experiment, lp_name, mse_name)
-from .headline import Row, headline_rows
+from .variants import SideBySide, inconsistencies, model_choices, side_by_side
 from .store import atomic_write_text
 
 # Which experiments each figure is drawn from (the producer is read from their results).
@@ -35,11 +35,23 @@ def table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def headline_section(rows: list[Row]) -> str:
-    body = table(["figure", "quantity", "paper", "ours", "difference", "ours from", "note"],
-                 [[r.figure, r.quantity, r.paper, r.ours, r.diff, r.source, r.note]
-                  for r in rows])
-    return "## Headline numbers: paper vs ours\n\n" + body + "\n"
+def headline_section(rows: list[SideBySide]) -> str:
+    body = table(["figure", "quantity", "paper", "ours", "ours, printed B", "ours, whole-symbol θ",
+                  "optimized scheme", "one realisation: median; range over seeds (ours / "
+                  "printed B)", "difference (ours vs paper)", "ours from", "note"],
+                 [[s.row.figure, s.row.quantity, s.row.paper, s.row.ours, s.printed_b,
+                   s.integer_theta, s.optimized,
+                   f"{s.spread} / {s.spread_printed_b}" if s.spread else "",
+                   s.row.diff, s.row.source, s.row.note] for s in rows])
+    return ("## Headline numbers: paper vs ours\n\n"
+            "*ours*: the default model (exact ZOH discretisation, real-valued θ as eq. 72). "
+            "*printed B*: `dynamics.discretisation: paper` (eq. 59/65 as printed, in the plant "
+            "and the LQR). *whole-symbol θ*: `radio.integer_blocklength: true` (only the rows "
+            "it can move are run). *optimized scheme*: the beyond-paper scheme "
+            "(docs/schemes.md) in place of the proposed one on the same runs; = means the row "
+            "does not involve the proposed scheme. Rows that rest on one random realisation "
+            "(the 60/120-slot time series) give the median and range of the same number over "
+            "seeds (scenario seed + k); – is not run.\n\n" + body + "\n")
 
 
 def _producers(results: dict[str, dict], names: tuple[str, ...]) -> str:
@@ -152,7 +164,6 @@ def notes_section(results: dict[str, dict]) -> str:
         "the paper's 67.5–90.9 %.",
         "UE 1 is served by UAV_A 4, 6 and 7 as in the paper (UE placement seed chosen for it); "
         "the UEs' positions otherwise differ from the paper's, which are not given.",
-        "The panels (a) of Fig. 5 and 6 (maps of the system status) are not drawn.",
     ]
     row = [results[lp_name(0.8, p)]["metrics"]["service_failure_rate"]
            for p in SWEEP_P_REQ if p >= 0.80 - 1e-9 and lp_name(0.8, p) in results]
@@ -161,24 +172,22 @@ def notes_section(results: dict[str, dict]) -> str:
             f"Fig. 12b: at λ = 0.8 (the paper's default) and P_req ≥ 0.80 our failure rate is "
             f"{min(row):.1e}–{max(row):.1e}, above the paper's 1.435e-4 bound; the table says "
             "up to which λ the bound holds in our runs.")
-    r2 = results.get(mse_name("continuous", 2))
-    cont = results.get("fig07_continuous")
-    if r2 is not None and r2["metrics"]["service_failure_rate"] > 0.01:
-        typical = ""
-        if cont is not None:
-            mse = an.series(cont, "exp_mse")
-            typical = (f" (E[MSE] over all UEs and slots of the 60-s continuous run: median "
-                       f"{float(np.sqrt(np.median(mse))):.2f}² m², minimum "
-                       f"{float(np.sqrt(mse.min())):.2f}² m²)")
-        notes.append(
-            "Our closed-loop positioning MSE is larger than the paper's: with continuous "
-            f"sensing it sits near 2² m²{typical}, against the paper's maximum of 1.847² m² "
-            "for UE 1 (Fig. 7e); the continuous UAV_A 7 envelope is likewise wider (see the "
-            f"table). So at MSE_req = 2² m² even continuous sensing fails "
-            f"{r2['metrics']['service_failure_rate']:.1%} of UE-slots, the proposed scheme "
-            "(which then senses every slot) fails as often, and its reduction against the "
-            "periodic scheme at 2² (Fig. 12a) is bounded by that.")
     return "## Notes on differences\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
+
+
+def consistency_section(results: dict[str, dict]) -> str:
+    """The paper's internal inconsistencies and which model choice explains which number."""
+    inc = inconsistencies(results)
+    ch = model_choices(results)
+    return ("## Where the paper contradicts itself\n\n"
+            + ("\n".join(f"- {n}" for n in inc) if inc else "- (the runs it needs are missing)")
+            + "\n\n## Which model choice explains what\n\n"
+            "The paper's figures look simulated with eq. (59)/(65) as printed (B too large by "
+            "Δt²/2, MODEL_NOTES pitfall 1): printed B narrows the continuous envelope to the "
+            "paper's value and brings the Fig. 12b bound within reach, where the exact ZOH does "
+            "not. Real-valued θ (eq. 72, our default) gives each link exactly its target "
+            "success rate, whole symbols a little more; at P_req = 0.70 that margin matters "
+            "and moves Fig. 13b.\n\n" + "\n".join(f"- {c}" for c in ch) + "\n")
 
 
 def invocations_section(history: list[dict]) -> str:
@@ -209,7 +218,8 @@ def write_report(path: Path, results: dict[str, dict], experiments: list[Experim
             "experiments have results" + (f"; missing: {', '.join(missing)}" if missing else "")
             + ".\n\nEvery number below is computed from `results/*.json`; the paper's values are "
             "quoted from its Sec. V. Differences are reported as they are.\n")
-    parts = [head, headline_section(headline_rows(results)), figures_section(results, figures,
+    parts = [head, headline_section(side_by_side(results)), consistency_section(results),
+             figures_section(results, figures,
              root), sil_section(results), mse_sweep_section(results),
              lambda_p_section(results), seeds_section(results, experiments),
              notes_section(results), invocations_section(history)]
