@@ -146,6 +146,8 @@ def parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("reproduce", help="rebuild the figures and tables of Sec. V")
     rep.add_argument("--out", default="reproduction", metavar="DIR")
     rep.add_argument("--quick", action="store_true", help="10^4-slot sweeps")
+    rep.add_argument("--sweep-slots", type=int, default=None, metavar="N",
+                     help="slots per sweep point and long run (default 10^6; a reduced budget)")
     rep.add_argument("--workers", type=int, default=None)
     rep.add_argument("--cluster", default=None, metavar="ADDRESS", help="Dask scheduler address")
     rep.add_argument("--resume", action="store_true", help="skip finished experiments")
@@ -157,6 +159,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if getattr(args, "slots", None) is not None and args.slots < 1:
         print(f"scc: error: --slots must be >= 1 (got {args.slots})", file=sys.stderr)
+        return EXIT_CONFIG
+    if getattr(args, "sweep_slots", None) is not None and args.sweep_slots < 1:
+        print(f"scc: error: --sweep-slots must be >= 1 (got {args.sweep_slots})", file=sys.stderr)
         return EXIT_CONFIG
     if getattr(args, "seed", None) is not None and not 0 <= args.seed < 2**63:
         print(f"scc: error: --seed must be an integer in [0, 2^63) (got {args.seed})", file=sys.stderr)

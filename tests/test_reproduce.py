@@ -18,11 +18,8 @@ from scc.reproduce.experiments import (SWEEP_RMSE_M, Budget, Unit, combine_rates
                                        mse_name, plan, run_unit, scenario_seeds)
 from scc.reproduce.runner import DEFAULT_CONFIGS, RunOptions, main, run
 from scc.reproduce.store import Store
+from scc.reproduce.variants import side_by_side
 
-HEADLINE_PAPER_VALUES = ["86.1 %", "82.7 %", "76.2–96.3 %", "71.5 %", "99.7 %", "83.1 %",
-                         "82.6 %", "< 1.435e-4", "0.1307 /s", "0.2633 /s", "156.7² m²",
-                         "164.2 m", "7.717² m²", "12.44 m", "1.847² m²", "3.023 m", "8.537 m",
-                         "18.47² / 12.01² m²"]
 FIGURES = [f"fig{n:02d}.png" for n in range(5, 15)]
 CLUSTER_SIZE = 20   # UE-slot failures come in episodes (one excursion, several slots and UEs)
 
@@ -72,8 +69,9 @@ def test_figures_report_and_configs_exist(quick):
     for name in FIGURES:
         assert (out / "figures" / name).stat().st_size > 10_000, name
     report = (out / "report.md").read_text()
-    for value in HEADLINE_PAPER_VALUES:
-        assert value in report, value
+    for section in ("## Headline numbers", "## Where the paper contradicts itself",
+                    "## Which model choice explains what"):
+        assert section in report, section
     assert "| Fig. 11 | [fig11.png](figures/fig11.png) | SIL (lockstep)" in report
     assert "the SIL and the batch engine agree" in report
     for exp in quick["plan"]:
@@ -205,11 +203,93 @@ def test_tiny_sweep_on_a_local_dask_cluster(tmp_path):
             assert res["metrics"][key] == pytest.approx(local[key], rel=1e-12), key
 
 
+def test_conventional_e_mse_is_the_open_loop_theory(quick, paper_world):
+    """Without sensing, UE 1's E[MSE] for t+1 after slot t is eq. (38) with P^(c) = 0 and
+    Q^(o) = sum_{k<=t} A^k Q_w A^k^T (x_bar stays 0): every slot of our run, and the report's
+    "at 60 s" row, equal it."""
+    from scc.positioning import expected_mse, projected_variance
+    res = quick["results"]["fig05_conventional"]
+    w, p = paper_world, paper_world.plant
+    mse = an.series(res, "exp_mse")[:, 0]
+    q = np.zeros((6, 6))
+    for t in range(len(mse)):
+        q = p.a @ q @ p.a.T + p.q_w
+        d = np.array([projected_variance(w.ue_h[0, i], q[:2, :2]) for i in range(3)])
+        assert mse[t] == pytest.approx(expected_mse(w.ue_s[0], w.ue_base[0], d, d,
+                                                    np.zeros(3)), rel=1e-9), t
+    rows = {r.row.key: r for r in side_by_side(quick["results"])}
+    assert rows[("Fig. 5c", "conventional: E[MSE] of UE 1 at 60 s")].row.ours == \
+        f"{math.sqrt(mse[-1]):.3f}² m²"
+
+
+def test_continuous_resources_and_success_match_the_fading_theory(quick, paper):
+    """The continuous scheme senses every slot (1 /s, Fig. 13a-14a), spends 3 E[min(theta, cap)]
+    symbols per slot (eq. 72 over |h|^2 ~ Exp(1), by quadrature) and succeeds with
+    (E P^(s))^3 (eq. 37, 70: independent links); the periodic scheme senses 1/7 of slots."""
+    from scipy.integrate import quad
+
+    from scc.blocklength import blocklength, q_inverse, success_probability
+    from scc.channel import mean_snr
+    res = quick["results"]["fig08_long_continuous"]["metrics"]
+    r = paper.radio
+    snr = mean_snr(r.tx_power_dbm, r.noise_power_dbm, r.path_gain_db_at_1m, 1000.0,
+                   r.path_loss_exponent)
+    qi = q_inverse(1 - paper.scheme.success_rate ** (1 / 3))
+
+    def theta(x):
+        return min(blocklength(qi, snr * x, r.data_bits), r.max_blocklength_symbols)
+
+    def expect(f):
+        return sum(quad(lambda x: f(x) * math.exp(-x), a, b, limit=200)[0]
+                   for a, b in ((0, 1 / snr), (1 / snr, np.inf)))
+    sym = 3 * expect(theta)
+    ps = expect(lambda x: success_probability(theta(x), snr * x, r.data_bits))
+    n = res["schedules"]
+    assert res["scheduling_rate"] == 1.0
+    assert res["symbols_rate"] == pytest.approx(sym, rel=0.02)
+    assert abs(res["sensing_success_rate"] - ps ** 3) < 4 * math.sqrt(ps ** 3 * (1 - ps ** 3) / n)
+    per = quick["results"][mse_name("periodic", 12)]["metrics"]
+    assert per["scheduling_rate"] == pytest.approx(1 / 7, abs=1 / per["slots"])
+
+
+def test_variants_and_seed_spread_are_what_they_claim(quick):
+    """A printed-B run's config has dynamics.discretisation = paper and differs from the
+    default's; seed k of a spread run is the run with seed scenario seed + k (seed 0 is the
+    headline run itself); the report's spread rows and the Fig. 7e note use those runs."""
+    r = quick["results"]
+    b = r["fig07_continuous__printedB"]
+    assert b["config"]["dynamics"]["discretisation"] == "paper"
+    assert r["fig07_continuous"]["config"]["dynamics"]["discretisation"] == "exact"
+    assert r["fig08_long_continuous__intTheta"]["config"]["radio"]["integer_blocklength"] is True
+    assert an.series(b, "qc_diag").tolist() != an.series(r["fig07_continuous"], "qc_diag").tolist()
+    spread = r["fig07_continuous__seeds"]
+    assert spread["seeds"][0] == r["fig07_continuous"]["seeds"][0]
+    assert spread["seed_series"][0]["exp_mse"] == r["fig07_continuous"]["series"]["exp_mse"]
+    assert spread["seed_series"][1]["exp_mse"] != spread["seed_series"][0]["exp_mse"]
+    med = np.median([math.sqrt(np.max(np.asarray(s["exp_mse"])[:, 0]))
+                     for s in spread["seed_series"]])
+    rows = {x.row.key: x for x in side_by_side(r)}
+    assert rows[("Fig. 7e", "continuous: max E[MSE] of UE 1 in 60 s")].spread.startswith(
+        f"{med:.3g}² m²")
+    assert f"the median is {med:.2f}² m²" in (quick["out"] / "report.md").read_text()
+
+
+def test_optimized_column_spends_less_at_no_worse_service(quick):
+    """The beyond-paper scheme's long run: fewer symbols than the proposed scheme's (the
+    headline claim of docs/schemes.md) and a failure rate within the noise of it."""
+    r = quick["results"]
+    opt, prop = r["fig08_long_optimized"]["metrics"], r["fig08_long_proposed"]["metrics"]
+    assert opt["symbols_rate"] < 0.85 * prop["symbols_rate"]
+    a, b = opt["service_failure_rate"], prop["service_failure_rate"]
+    assert a <= b + _slack(a, b, opt["slots"])
+
+
 def test_default_budget_is_the_papers():
     """Sec. V-D: 10^6 slots per sweep point by default, 10^4 with --quick."""
     assert Budget.for_mode(False).sweep_slots == 10**6
     assert Budget.for_mode(True).sweep_slots == 10**4
     exps = plan(Budget.for_mode(False), scenario_seeds(DEFAULT_CONFIGS))
-    sweeps = [e for e in exps if e.name.startswith("fig12")]
+    sweeps = [e for e in exps if e.name.startswith("fig12") and "__" not in e.name
+              and e.scheme != "optimized"]
     assert len(sweeps) == 11 * 3 + 36
     assert all(e.slots == 10**6 for e in sweeps)

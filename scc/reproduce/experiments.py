@@ -55,6 +55,14 @@ class Budget:
             return cls(sweep_slots=10_000, chunk_slots=10_000, long_slots=10_000, spread_seeds=5)
         return cls()
 
+    @classmethod
+    def reduced(cls, sweep_slots: int) -> "Budget":
+        """``--sweep-slots N``: N slots per sweep point and long run, one chunk each (the
+        spread runs keep their 20 seeds)."""
+        if sweep_slots < 1:
+            raise ValueError(f"--sweep-slots must be >= 1 (got {sweep_slots})")
+        return cls(sweep_slots=sweep_slots, chunk_slots=sweep_slots, long_slots=sweep_slots)
+
 
 @dataclass(frozen=True)
 class Unit:

@@ -49,8 +49,8 @@ def headline_section(rows: list[SideBySide]) -> str:
             "and the LQR). *whole-symbol θ*: `radio.integer_blocklength: true` (only the rows "
             "it can move are run). *optimized scheme*: the beyond-paper scheme "
             "(docs/schemes.md) in place of the proposed one on the same runs; = means the row "
-            "does not involve the proposed scheme. Rows that rest on one random realisation "
-            "(the 60/120-slot time series) give the median and range of the same number over "
+            "does not involve the proposed scheme (the λ × P_req rows are not run for it). "
+            "Rows that rest on one random realisation (the 60/120-slot time series) give the median and range of the same number over "
             "seeds (scenario seed + k); – is not run.\n\n" + body + "\n")
 
 
@@ -140,7 +140,7 @@ def seeds_section(results: dict[str, dict], experiments: list[Experiment]) -> st
         rows.append([exp.name, exp.figure, exp.producer, exp.scheme, chunks, seeds,
                      f"[configs/{exp.name}.yaml](configs/{exp.name}.yaml)", status])
     return ("## Experiments, seeds and configs\n\n"
-            "Each sweep point of 10^6 slots (10^4 with --quick) runs as independent chunks with "
+            "Each sweep point of 10^6 slots (10^4 with --quick, N with --sweep-slots N) runs as independent chunks with "
             "consecutive seeds (scenario seed + k); each chunk starts at rest at the HPs, and the "
             "chunks' counts are summed (all metrics are rates). The same seeds are used at "
             "every sweep point (common random numbers). The resolved scenario of every "
@@ -212,7 +212,13 @@ def write_report(path: Path, results: dict[str, dict], experiments: list[Experim
     """Write report.md from the results present and the invocation history (run.json)."""
     root = Path(path).parent
     last = history[-1] if history else {}
-    mode = "--quick (10^4-slot sweeps)" if last.get("quick") else "default (10^6-slot sweeps)"
+    budget = last.get("budget") or {}
+    sweep = budget.get("sweep_slots", 10**4 if last.get("quick") else 10**6)
+    mode = ("--quick" if last.get("quick") else "default" if sweep == 10**6 else
+            f"reduced budget (--sweep-slots {sweep})")
+    mode += (f" ({sweep:,}-slot sweep points and {budget.get('long_slots', sweep):,}-slot long "
+             f"runs; {budget.get('spread_seeds', 20)} seeds for the spread of one-realisation "
+             "rows)")
     missing = [e.name for e in experiments if e.name not in results]
     head = (f"# Reproduction of Sec. V\n\nMode: {mode}. {len(results)} of {len(experiments)} "
             "experiments have results" + (f"; missing: {', '.join(missing)}" if missing else "")

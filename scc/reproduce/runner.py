@@ -49,7 +49,9 @@ class RunOptions:
                    quick=bool(getattr(args, "quick", False)),
                    workers=getattr(args, "workers", None),
                    cluster=getattr(args, "cluster", None),
-                   resume=bool(getattr(args, "resume", False)))
+                   resume=bool(getattr(args, "resume", False)),
+                   budget=Budget.reduced(args.sweep_slots)
+                   if getattr(args, "sweep_slots", None) else None)
 
     def resolved_budget(self) -> Budget:
         return self.budget or Budget.for_mode(self.quick)

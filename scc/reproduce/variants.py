@@ -89,6 +89,10 @@ def spreads(views: list[dict[str, dict]]) -> dict[tuple[str, str], Spread]:
                       units[k]) for k, v in values.items()}
 
 
+# Figures whose rows compare the proposed scheme with another (its quantity may not say so).
+PROPOSED_FIGURES = ("Fig. 8", "Fig. 10", "Fig. 11", "Fig. 12", "Fig. 13", "Fig. 14")
+
+
 @dataclass(frozen=True)
 class SideBySide:
     row: Row                    # default model
@@ -109,12 +113,13 @@ def side_by_side(results: dict[str, dict]) -> list[SideBySide]:
     sp, sp_b = spreads(seed_views(results)), spreads(seed_views(results, PRINTED_B))
     out = []
     for r in default:
-        def cell(rows, same_is_blank=False):
+        def cell(rows, other_schemes_only=False):
             o = rows.get(r.key)
             if o is None or o.ours == "not run" or r.quantity.startswith("SIL vs batch"):
                 return "–"
-            return "=" if same_is_blank and o.ours == r.ours else o.ours
-        out.append(SideBySide(r, cell(pb), cell(it), cell(opt, same_is_blank=True),
+            return "=" if other_schemes_only and o.ours == r.ours else o.ours
+        mine = "proposed" in r.quantity or r.figure.startswith(PROPOSED_FIGURES)
+        out.append(SideBySide(r, cell(pb), cell(it), cell(opt, other_schemes_only=not mine),
                               sp[r.key].text() if r.key in sp else "",
                               sp_b[r.key].text() if r.key in sp_b else ""))
     return out
