@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 import pytest
-from scipy import stats
+from scipy import optimize, stats
 
 from scc import engine
 from scc.blocklength import blocklength, success_probability
@@ -95,11 +95,15 @@ def test_plan_per_link_targets_with_a_capped_link(paper_world):
     gains = np.ones(w.n_beacon)
     j = 0
     deep = w.triples[j, 1]
-    gains[deep] = 1e-4
+    q_inv = stats.norm.isf(1.0 - P_REQ ** (1.0 / 3.0))
+    # a fade where the target needs 2,300 symbols: the cap (2,000) gives a P^(s) well above 0
+    fade = optimize.brentq(lambda x: blocklength(q_inv, w.mean_snr[deep] * x, 256.0) - 2300.0,
+                           1e-6, 1.0)
+    gains[deep] = fade
     pl = core.plan(0, gains)
     assert pl.cap_hit[j, 1] and pl.theta[j, 1] == 2000.0
-    ps_cap = success_probability(2000.0, w.mean_snr[deep] * 1e-4, 256.0)
-    assert pl.ps[j, 1] == pytest.approx(ps_cap, rel=1e-12) and ps_cap < 0.9
+    ps_cap = success_probability(2000.0, w.mean_snr[deep] * fade, 256.0)
+    assert pl.ps[j, 1] == pytest.approx(ps_cap, rel=1e-12) and 0.3 < ps_cap < P_REQ ** (1 / 3)
     assert pl.p_cl[j] == pytest.approx(ps_cap * P_REQ ** (2 / 3), rel=1e-9)
 
 
