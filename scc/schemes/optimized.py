@@ -3,7 +3,8 @@ needs it, and with the reliability the QoS needs (the derivation is in docs/sche
 
 Per UAV_A j and slot t, with g(Q) = max_m h^T Q h / sigma^2_dq,m over the UEs j serves (at most 1
 iff Prop. 1's per-UAV condition (46) holds for the second moment Q), and Q^o_t+k the open-loop
-second moment k slots ahead (eq. 29 with dt_c + k - 1, :func:`scc.stability.open_loop_moment_ahead`):
+second moment k slots ahead (eq. 29 with dt_c + k - 1, :func:`scc.stability.open_loop_moment_ahead`;
+the scheme fills ``pl.ahead`` itself with :func:`scc.scheduling.look_ahead`):
 
 * **critical**, g(Q^o_t+1) > 1 (without a success now, some UE's E{MSE} for t+1 may exceed
   MSE_req): sense, with the overall success target P = max(P_req, P_min), where
@@ -18,7 +19,8 @@ second moment k slots ahead (eq. 29 with dt_c + k - 1, :func:`scc.stability.open
 
 The three links of a sensed UAV_A get the same target P^(1/3) (eq. 52 with P for P_req).
 The defaults were chosen on 10^5-slot runs of configs/paper.yaml with seeds 101-103 (not the
-scenario's seed 2, on which the scheme is evaluated).
+scenario's seed 2, on which the scheme is evaluated): 25 % fewer symbols than ``proposed`` at
+about half its service failure rate (docs/schemes.md).
 """
 from __future__ import annotations
 
