@@ -153,7 +153,8 @@ def notes_section(results: dict[str, dict]) -> str:
     """Where and why our numbers differ (stated, not tuned away)."""
     notes = [
         "Time-series figures are single random realisations (scenario seed); the paper's are "
-        "others, so individual maxima (e.g. the max ILS error) are not expected to match.",
+        "others, so individual maxima (e.g. the max ILS error) are not expected to match; the "
+        "headline table gives the median and range of each such number over seeds.",
         "The ±3σ envelope uses the predicted second moment (eq. 29) of the mode actually "
         "taken in the previous slot (closed loop after a successful sensing, else open loop). "
         "Being a second moment it includes the square of the predicted mean (MODEL_NOTES "
@@ -171,7 +172,8 @@ def notes_section(results: dict[str, dict]) -> str:
         notes.append(
             f"Fig. 12b: at λ = 0.8 (the paper's default) and P_req ≥ 0.80 our failure rate is "
             f"{min(row):.1e}–{max(row):.1e}, above the paper's 1.435e-4 bound; the table says "
-            "up to which λ the bound holds in our runs.")
+            "up to which λ the bound holds in our runs (and the printed-B column what eq. 59/65 "
+            "as printed give).")
     return "## Notes on differences\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
 
 
