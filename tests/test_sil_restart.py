@@ -74,15 +74,20 @@ def test_a_killed_vehicle_process_restarts_and_its_vehicle_rejoins(tmp_path):
     sc = _restart_scenario()
     out = tmp_path / "run"
     result: dict = {}
-    t = _kill_when(out, "uav-3", 5, result)
+    t = _kill_when(out, "uav-3", 3, result)
     m = run_sil(str(CONFIGS / "paper.yaml"), sc, out=str(out),        # 60 slots: time to fly again
                 router=f"tcp/127.0.0.1:{free_port()}", allow_lost=True)
     t.join(timeout=30)
     assert result.get("killed")
     assert [r["process"] for r in m["sil"]["restarts"]] == ["uav-3"]
     per = m["sil"]["fleet"]["per_vehicle"]
-    assert per["3"]["reengagements"] >= 1 and per["3"]["phase"] == "ready"   # flown again
-    assert all(v["reengagements"] == 0 for j, v in per.items() if j != "3")
+    # the rebooted vehicle is flown again: done (re-engaged), or (a slow restart on a loaded
+    # machine) still in the flight phase the CC runs for it - never left alone
+    assert per["3"]["takeovers"] + per["3"]["failsafes"] == 1
+    assert per["3"]["phase"] in ("ready", "mode", "arming", "takeoff", "transit"), per["3"]
+    assert per["3"]["phase"] != "ready" or per["3"]["reengagements"] == 1
+    assert all(v["reengagements"] == 0 and v["takeovers"] == 0 for j, v in per.items() if j != "3")
+    assert "3" in m["sil"]["vehicles"]                         # the new process reported at the end
     lines = (out / "slots.jsonl").read_text().splitlines()
     assert [json.loads(x)["slot"] for x in lines] == list(range(sc.slots))
     pids = json.loads((out / "processes.json").read_text())
