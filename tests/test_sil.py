@@ -76,19 +76,22 @@ def _tool(name: str, *args: str) -> str:
 
 def check_tlog_with_pymavlink_tools(tlog: Path) -> None:
     """pymavlink's own tools read the CC's log: no loss on the autopilots' and the CC's links
-    (mavloss.py; the payload's parts that the radio dropped are its only gaps), and the time
-    per flight mode adds up to the log's real duration (mavflightmodes.py)."""
+    (mavloss.py; the payload's parts that the radio dropped are its only gaps), and
+    mavflightmodes.py finds the mission's modes with the time spent in GUIDED that the log's
+    own timestamps give (the tool extrapolates the last mode's time from the file's byte rate,
+    so only the modes between two changes are exact)."""
     for filt in (["--compid", "1"], ["--sysid", "255"]):
         out = _tool("mavloss.py", *filt, str(tlog))
         total = [ln for ln in out.splitlines() if ln.startswith("Total")][-1]
         assert re.search(r"packets, 0 lost 0\.0%", total), total
     log = mavutil.mavlink_connection(str(tlog))
-    first = last = None
-    while (msg := log.recv_match()) is not None:
-        first = msg._timestamp if first is None else first
-        last = msg._timestamp
+    changes: list[tuple[str, float]] = []           # (mode, time) as the tool follows them
+    while (msg := log.recv_match(type=["SYS_STATUS", "HEARTBEAT"],
+                                 condition=f'MAV.flightmode!="{log.flightmode}"')) is not None:
+        changes.append((log.flightmode, msg._timestamp))
     out = _tool("mavflightmodes.py", str(tlog))
-    rows = re.findall(r"^(\w+)\s+(\d+):(\d\d):(\d\d) ([\d.]+)%$", out, re.M)
-    assert {r[0] for r in rows} >= {"GUIDED", "LOITER"}, out
-    total_s = sum(int(h) * 3600 + int(m) * 60 + int(s) for _, h, m, s, _ in rows)
-    assert abs(total_s - (last - first)) <= len(rows) + 0.1 * (last - first), (total_s, last - first)
+    rows = {r[0]: int(r[1]) * 3600 + int(r[2]) * 60 + int(r[3])
+            for r in re.findall(r"^(\w+)\s+(\d+):(\d\d):(\d\d) ([\d.]+)%$", out, re.M)}
+    assert set(rows) >= {"GUIDED", "LOITER"}, out
+    guided = sum(t1 - t0 for (m0, t0), (_, t1) in zip(changes, changes[1:]) if m0 == "GUIDED")
+    assert guided > 0 and abs(rows["GUIDED"] - guided) <= 1.0, (rows, guided)

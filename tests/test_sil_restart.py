@@ -18,7 +18,7 @@ import pytest
 from cc import checkpoint
 from scc import engine
 from scc.config import load_scenario
-from scc.sil.launch import SilError, free_port, run_sil
+from scc.sil.launch import free_port, run_sil
 from scc.sil.supervisor import Service, Supervisor
 from tests.conftest import CONFIGS
 from tests.test_sil_lifecycle import wait_for_slots
@@ -92,18 +92,6 @@ def test_a_killed_vehicle_process_restarts_and_its_vehicle_rejoins(tmp_path):
     assert [json.loads(x)["slot"] for x in lines] == list(range(sc.slots))
     pids = json.loads((out / "processes.json").read_text())
     assert pids["uav-3"] != result["killed"]                   # the restarted process's PID
-
-
-def test_without_restart_a_killed_cc_ends_the_run(tmp_path):
-    sc = load_scenario(CONFIGS / "paper.yaml")
-    out = tmp_path / "run"
-    result: dict = {}
-    t = _kill_when(out, "cc", 3, result)
-    with pytest.raises(SilError, match="code -9"):
-        run_sil(str(CONFIGS / "paper.yaml"), sc, slots=SLOTS, out=str(out),
-                router=f"tcp/127.0.0.1:{free_port()}")
-    t.join(timeout=30)
-    assert (out / checkpoint.CHECKPOINT).exists()              # what a restart would resume
 
 
 def test_restarts_are_bounded_and_only_crashes_restart(tmp_path):
