@@ -101,6 +101,22 @@ class VehicleView:
     out_since: float | None = None
     out_of_control_s: float = 0.0
 
+    MISSION_COUNTERS = ("failsafes", "takeovers", "reengagements", "losses", "lost", "out_of_control_s")
+
+    def mission_record(self, now: float) -> dict:
+        """The mission bookkeeping as a checkpoint keeps it (time out of control so far as
+        ``out_for_s``: clocks do not survive a restart)."""
+        rec = {name: getattr(self, name) for name in self.MISSION_COUNTERS}
+        rec["out_for_s"] = None if self.out_since is None else now - self.out_since
+        return rec
+
+    def restore_mission(self, rec: dict, now: float) -> None:
+        """Take back what :meth:`mission_record` kept, on the clock ``now``."""
+        for name in self.MISSION_COUNTERS:
+            setattr(self, name, rec.get(name, getattr(self, name)))
+        if rec.get("out_for_s") is not None:
+            self.out_since = now - rec["out_for_s"]
+
     @property
     def in_control(self) -> bool:
         """Armed and in the flavour's mission mode (GUIDED / OFFBOARD)."""

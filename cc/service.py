@@ -563,11 +563,7 @@ class ControlCentre:
             os.fsync(f.fileno())
         self.tlog.sync()
         core, ty, now = self.core, self.core.tally, self.now()
-        fleet = {str(j): {"failsafes": v.failsafes, "takeovers": v.takeovers,
-                          "reengagements": v.reengagements, "losses": v.losses, "lost": v.lost,
-                          "out_of_control_s": v.out_of_control_s,
-                          "out_for_s": None if v.out_since is None else now - v.out_since}
-                 for j, v in self.fleet.views.items()}
+        fleet = {str(j): v.mission_record(now) for j, v in self.fleet.views.items()}
         meta = {**self.run_identity(), "slot": t, "jsonl_bytes": self.records.tell(),
                 "rows": self.row_file.count, "ue_errors": self.error_file.count,
                 "seq": self.links.seq, "prelude_s": self.prelude_s, "flight_s": self.flight_s,
@@ -605,11 +601,7 @@ class ControlCentre:
         counters (the watch re-engages any that left the CC's mode while the CC was down)."""
         now = self.now()
         for j, view in self.fleet.views.items():
-            rec = self.fleet_restore.get(str(j), {})
-            for name in ("failsafes", "takeovers", "reengagements", "losses", "lost", "out_of_control_s"):
-                setattr(view, name, rec.get(name, getattr(view, name)))
-            if rec.get("out_for_s") is not None:
-                view.out_since = now - rec["out_for_s"]
+            view.restore_mission(self.fleet_restore.get(str(j), {}), now)
             view.phase, view.phase_since = Phase.READY, now
         if self.realtime:
             self._start_streamer()

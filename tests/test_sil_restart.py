@@ -96,7 +96,8 @@ def test_a_killed_vehicle_process_restarts_and_its_vehicle_rejoins(tmp_path):
 
 def test_restarts_are_bounded_and_only_crashes_restart(tmp_path):
     crash = Service("crash", ("sh", "-c", "echo run >> runs.txt; exit 1"), restart_args=())
-    result = Service("result", ("sh", "-c", "exit 2"), restart_args=())
+    # (it outlives start(), which reports a side service that already ended with a result)
+    result = Service("result", ("sh", "-c", "sleep 0.5; exit 2"), restart_args=())
     seen = []
     sup = Supervisor(max_restarts=2, on_restart=lambda n, c, k: seen.append((n, c, k)))
     os.chdir(tmp_path)

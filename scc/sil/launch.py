@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import shutil
 import socket
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import yaml
@@ -185,7 +185,6 @@ def record_restarts(metrics_path: Path, restarts: list[dict]) -> None:
 
 def _restartable(service):
     """sil.restart: on-failure: the CC restarts with --resume, vehicle processes as they are."""
-    from dataclasses import replace
     if service.name == CC:
         return replace(service, restart_args=("--resume",))
     if service.name.startswith("uav-"):
@@ -198,7 +197,6 @@ def _with_cc_options(service, opts: RunOptions):
     if service.name != CC:
         return service
     extra = (("--gcs", opts.gcs) if opts.gcs else ()) + (("--allow-lost",) if opts.allow_lost else ())
-    from dataclasses import replace
     return replace(service, argv=(*service.argv, *extra))
 
 

@@ -17,7 +17,7 @@ import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from types import FrameType, TracebackType
 from typing import IO, Any
@@ -295,8 +295,7 @@ class Supervisor:
                       f"{self.max_restarts}\n".encode())
         args = s.restart_args
         argv = s.argv if not args or s.argv[-len(args):] == args else (*s.argv, *args)
-        restarted = Service(s.name, argv, s.ready_line, s.persistent, s.uavs, args)
-        self._spawn(restarted, self._env, child.log_path)
+        self._spawn(replace(s, argv=argv), self._env, child.log_path)
         if self.on_restart is not None:
             self.on_restart(s.name, code, n + 1)
         return True
