@@ -22,7 +22,10 @@ def serve(args):
                            resume=args.resume)
     except (GcsError, KeyFileError) as err:
         raise ProcessError(str(err)) from None
-    m = cc.run(ctx.slots)
+    try:
+        m = cc.run(ctx.slots)
+    finally:
+        cc.tlog.flush()                 # a run that failed keeps its log up to the failure
     lost = m["sil"]["fleet"]["vehicles_lost"]
     if lost and not args.allow_lost:
         raise VehiclesLost(f"{lost} vehicle(s) lost during the run (see metrics.json sil.fleet)")

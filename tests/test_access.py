@@ -108,7 +108,7 @@ def test_legitimate_flows_pass_and_receivers_only_get_their_keys(secured):
     with join(secured, "uav-1-4") as uav, join(secured, "link-emulator") as link, \
             join(secured, "cc") as cc, join(secured, access.OPERATOR) as op:
         at_link = link.subscribe_queue(K.uav_tx_all())
-        link.subscribe_queue(K.link_control(), at_link)
+        controls = link.subscribe_queue(K.link_control())   # another session: no order to it
         at_cc = cc.subscribe_queue(K.cc_rx_all())
         spy = cc.subscribe_queue(K.truth_all())               # not in the CC's role
         time.sleep(0.3)
@@ -117,7 +117,7 @@ def test_legitimate_flows_pass_and_receivers_only_get_their_keys(secured):
         op.put(K.link_control(), b'{"clear": true}')
         link.put(K.cc_rx(2), b"to the cc")
         assert received(at_link, K.uav_tx(2)) == [K.uav_tx(2)]
-        assert received(at_link, K.link_control()) == [K.link_control()]
+        assert received(controls, K.link_control()) == [K.link_control()]
         assert received(at_cc, K.cc_rx(2)) == [K.cc_rx(2)]
         time.sleep(0.5)
         assert spy.empty(), "the CC received a vehicle's truth"

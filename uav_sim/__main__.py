@@ -31,6 +31,10 @@ from .payload import RangingPayload
 from .vehicle import SimVehicle
 
 SETPOINT_WAIT_S = 2.0
+POLL_S = 0.02
+"""The vehicles' housekeeping (HEARTBEAT, streams, failsafe check) runs every POLL_S of wall
+time, not after every received frame: a process hosting 100 vehicles receives thousands of
+frames per second, and polling all of them each time was most of its CPU."""
 
 
 class ZenohLink:
@@ -41,8 +45,9 @@ class ZenohLink:
         ctx.bus.subscribe_queue(ctx.keys.uav_rx(j), q)
 
     def send(self, frames: list[bytes]) -> None:
-        for f in frames:
-            self.ctx.bus.put(self.ctx.keys.uav_tx(self.j), f)
+        """Frames produced together go out as one datagram (as a radio modem packs them)."""
+        if frames:
+            self.ctx.bus.put(self.ctx.keys.uav_tx(self.j), b"".join(frames))
 
 
 class UdpLink:
@@ -132,6 +137,7 @@ def serve(args):
 
     deferred: list = []                          # slot ticks waiting for the previous setpoint
     idle_since = time.monotonic()
+    next_poll = idle_since
     while True:
         if deferred:
             tick, since = deferred[0]
@@ -145,10 +151,12 @@ def serve(args):
                     return ctx
                 continue
         wall = time.monotonic()
-        for j, v in vehicles.items():             # housekeeping on the wall clock
-            links[j].send(v.poll(wall))
+        if wall >= next_poll:                     # housekeeping on the wall clock
+            for j, v in vehicles.items():
+                links[j].send(v.poll(wall))
+            next_poll = wall + POLL_S
         try:
-            key, data, _ = q.get(timeout=0.05)
+            key, data, _ = q.get(timeout=max(0.001, next_poll - time.monotonic()))
         except queue.Empty:
             if time.monotonic() - idle_since > ctx.scenario.sil.lockstep_timeout_s * 10:
                 raise timed_out(ctx.scenario.sil.lockstep_timeout_s * 10, "a clock tick", bus) from None

@@ -19,6 +19,10 @@ user                may put                                         may receive
 ``launcher``        _probe/* (the router check)                      _probe/*, link/stats
 ==================  ==============================================  ===========================================
 
+Every user is told which key expressions are subscribed to (not what is said on them): the
+processes publish through declared publishers, which send only once the router has told them of
+a matching subscriber.
+
 :func:`write_secrets` writes, into a directory of mode 0700, the router's configuration (users
 dictionary, ACL, listen endpoints, lease) and one client configuration per user (its
 credentials, mode 0600); every process takes its file with ``--zenoh-config``.
@@ -93,8 +97,12 @@ def roles(services: Iterable, k: Keys) -> list[Role]:
     return out + [role_of(OPERATOR, k), role_of(LAUNCHER, k)]
 
 
-def acl(all_roles: Sequence[Role]) -> dict:
-    """The router's ``access_control`` section: default deny, each user its own rules."""
+def acl(all_roles: Sequence[Role], prefix: str = Keys().prefix) -> dict:
+    """The router's ``access_control`` section: default deny, each user its own rules.
+
+    Every user also hears of the subscriptions under ``prefix`` (egress ``declare_subscriber``:
+    which key expressions are listened to, never a sample). Without that, the router never tells
+    a declared publisher that anyone listens, and the publisher sends nothing."""
     rules, subjects, policies = [], [], []
     for i, role in enumerate(all_roles):
         put_id, recv_id, subj = f"r{i}-put", f"r{i}-recv", f"s{i}"
@@ -104,8 +112,10 @@ def acl(all_roles: Sequence[Role]) -> dict:
                       "permission": "allow", "key_exprs": list(role.receives)})
         rules.append({"id": f"r{i}-sub", "messages": ["declare_subscriber"], "flows": ["ingress"],
                       "permission": "allow", "key_exprs": list(role.receives)})
+        rules.append({"id": f"r{i}-match", "messages": ["declare_subscriber"], "flows": ["egress"],
+                      "permission": "allow", "key_exprs": [f"{prefix}/**"]})
         subjects.append({"id": subj, "usernames": [role.user]})
-        policies.append({"rules": [put_id, recv_id, f"r{i}-sub"], "subjects": [subj]})
+        policies.append({"rules": [put_id, recv_id, f"r{i}-sub", f"r{i}-match"], "subjects": [subj]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,
             "subjects": subjects, "policies": policies}
 
@@ -139,7 +149,7 @@ def _write_private(path: Path, obj: dict) -> None:
 
 
 def write_secrets(directory: Path, all_roles: Sequence[Role], listen: Sequence[str],
-                  lease: int) -> Secrets:
+                  lease: int, prefix: str = Keys().prefix) -> Secrets:
     """A fresh password per user; the router's config (dictionary + ACL) and the clients'."""
     directory.mkdir(parents=True, exist_ok=True, mode=0o700)
     os.chmod(directory, 0o700)
@@ -155,7 +165,7 @@ def write_secrets(directory: Path, all_roles: Sequence[Role], listen: Sequence[s
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "transport": {"auth": {"usrpwd": {"dictionary_file": str(dictionary)}},
                       "link": {"tx": {"lease": lease}}},
-        "access_control": acl(all_roles),
+        "access_control": acl(all_roles, prefix),
     })
     users = {}
     for user, pw in passwords.items():

@@ -85,7 +85,7 @@ def write(directory: Path, services: Sequence[Service], keys: Keys, uavs: Sequen
                     out.keys(service.name))
     reuse = keep and out.router().exists() and all(out.zenoh(n).exists() for n in names if n != ROUTER_SERVICE)
     if auth and not reuse:
-        access.write_secrets(directory, access.roles(services, keys), listen, lease_ms)
+        access.write_secrets(directory, access.roles(services, keys), listen, lease_ms, keys.prefix)
     return out
 
 

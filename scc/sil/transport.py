@@ -185,6 +185,7 @@ class Bus:
         self._closed = False
         self._inbox: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._dispatcher: threading.Thread | None = None
+        self._publishers: dict[str, zenoh.Publisher] = {}
 
     @classmethod
     def connect(cls, endpoint: ZenohEndpoint = ZenohEndpoint(),
@@ -214,14 +215,29 @@ class Bus:
             raise RuntimeError("Bus is closed")
 
     def put(self, key: str, payload: Payload, attachment: bytes | None = None) -> None:
-        """Publish ``payload`` (bytes, or str sent as UTF-8) on ``key``, with an optional attachment."""
+        """Publish ``payload`` (bytes, or str sent as UTF-8) on ``key``, with an optional attachment.
+
+        Each key gets a declared publisher on first use (half the cost of ``Session.put`` per
+        sample, which resolves the key expression every time: it matters at thousands of frames
+        per second)."""
         self._check_open()
         data = payload.encode("utf-8") if isinstance(payload, str) else bytes(payload)
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self._publisher(key)
         if attachment is None:
-            self._session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK)
+            pub.put(data)
         else:
-            self._session.put(key, data, congestion_control=zenoh.CongestionControl.BLOCK,
-                              attachment=bytes(attachment))
+            pub.put(data, attachment=bytes(attachment))
+
+    def _publisher(self, key: str) -> zenoh.Publisher:
+        with self._lock:
+            pub = self._publishers.get(key)
+            if pub is None:
+                pub = self._session.declare_publisher(
+                    key, congestion_control=zenoh.CongestionControl.BLOCK)
+                self._publishers[key] = pub
+            return pub
 
     def put_json(self, key: str, obj: Any) -> None:
         """Publish ``obj`` as compact UTF-8 JSON on ``key``."""
@@ -292,7 +308,13 @@ class Bus:
                 return
             self._closed = True
             subs, self._subscribers = self._subscribers, []
+            pubs, self._publishers = list(self._publishers.values()), {}
             dispatcher = self._dispatcher
+        for pub in pubs:
+            try:
+                pub.undeclare()
+            except zenoh.ZError:
+                pass
         for sub in subs:
             try:
                 sub.undeclare()
