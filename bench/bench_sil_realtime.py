@@ -26,7 +26,8 @@ from scc.config import load_scenario, scenario_from_dict, scenario_to_dict
 from scc.sil.launch import run_sil
 
 
-def scenario(n_uav: int, per_process: int, slots: int, scheme: str) -> dict:
+def scenario(n_uav: int, per_process: int, slots: int, scheme: str, rate_hz: float,
+             telemetry_s: float | None, deadline: float = 0.5) -> dict:
     base = scenario_to_dict(load_scenario("configs/paper.yaml"))
     side = int(np.ceil(np.sqrt(n_uav)))
     g = np.linspace(-1200, 1200, side)
@@ -38,6 +39,9 @@ def scenario(n_uav: int, per_process: int, slots: int, scheme: str) -> dict:
     base["geometry"]["ue_square_side_m"] = 2000
     base["scheme"]["name"] = scheme
     base["sil"]["vehicles_per_process"] = per_process
+    base["sil"]["command_rate_hz"] = rate_hz
+    base["sil"]["report_deadline_fraction"] = deadline
+    base["sil"]["mission_telemetry_interval_s"] = telemetry_s
     base["sil"]["lockstep_timeout_s"] = 60
     return base
 
@@ -48,12 +52,18 @@ def main() -> None:
     ap.add_argument("--per-process", type=int, default=50)
     ap.add_argument("--slots", type=int, default=30)
     ap.add_argument("--scheme", default="proposed")
+    ap.add_argument("--rate", type=float, default=10.0, help="sil.command_rate_hz (setpoints per second)")
+    ap.add_argument("--telemetry", type=float, default=None, metavar="S",
+                    help="sil.mission_telemetry_interval_s (default: the autopilot's 1 Hz streams)")
+    ap.add_argument("--deadline", type=float, default=0.5, metavar="F",
+                    help="sil.report_deadline_fraction (of the slot)")
+    ap.add_argument("--keep", default=None, metavar="DIR", help="keep the run (logs, records) in DIR")
     a = ap.parse_args()
-    data = scenario(a.uavs, a.per_process, a.slots, a.scheme)
+    data = scenario(a.uavs, a.per_process, a.slots, a.scheme, a.rate, a.telemetry, a.deadline)
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "scale.yaml"
         cfg.write_text(yaml.safe_dump(data))
-        out = Path(tmp) / "run"
+        out = Path(a.keep) if a.keep else Path(tmp) / "run"
         rss: dict = {}
         sampler = threading.Thread(target=sample_rss, args=(out, a.slots // 2, rss), daemon=True)
         sampler.start()
@@ -66,13 +76,16 @@ def main() -> None:
     scheduled_parts = 3 * int(m["schedules"])
     judged = sum(v for k, v in link.items() if k.startswith("sense_") and k != "sense_dropped_late"
                  and k not in ("sense_dropped_unscheduled", "sense_dropped_early", "sense_dropped_malformed"))
-    late = link.get("sense_dropped_late", 0) + rej.get("report_late", 0)
-    on_time = (judged - rej.get("report_late", 0)) / scheduled_parts if scheduled_parts else None
+    late = link.get("sense_dropped_late", 0) + rej.get("report_parts_late", 0)
+    on_time = (judged - rej.get("report_parts_late", 0)) / scheduled_parts if scheduled_parts else None
     print(json.dumps({"uavs": a.uavs, "per_process": a.per_process, "slots": a.slots,
-                      "scheme": a.scheme, "wall_s": round(wall, 1),
+                      "scheme": a.scheme, "command_rate_hz": a.rate,
+                      "mission_telemetry_interval_s": a.telemetry,
+                      "report_deadline_fraction": a.deadline, "wall_s": round(wall, 1),
                       "deadline_misses": s["deadline_misses"],
                       "cc_compute_ms_median": round(s["cc_compute_ms_median"], 3),
                       "cc_compute_ms_p99": round(s["cc_compute_ms_p99"], 3),
+                      "reports_in_ms": s.get("reports_in_ms"),
                       "vehicle_failsafes": failsafes, "schedules": m["schedules"],
                       "successes": m["successes"], "report_parts_scheduled": scheduled_parts,
                       "report_parts_late": late,

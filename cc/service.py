@@ -20,6 +20,7 @@ The CC never reads the truth keys, and in the slot loop never an autopilot's own
 from __future__ import annotations
 
 import json
+import math
 import os
 import queue
 import sys
@@ -51,7 +52,18 @@ HOUSEKEEPING_PERIOD_S = 0.05
 FLIGHT_REPORT_S = 10.0
 """How often the CC says on stderr which vehicles the flight phase still waits for."""
 POSITION_STREAM_S = 0.2
-"""Real time: the GLOBAL_POSITION_INT interval the CC asks for during the flight phase."""
+"""Real time: the GLOBAL_POSITION_INT interval the CC asks for during the flight phase ..."""
+POSITION_REPORTS_PER_S = 500.0
+"""... or longer, so that the whole fleet sends at most this many position reports per second
+(a 500-vehicle fleet at 5 Hz would put 2500 a second on the radio)."""
+MISSION_THINNED = (mavlink2.MAVLINK_MSG_ID_SYS_STATUS, mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                   mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                   mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+"""The streams sil.mission_telemetry_interval_s slows down during the slots."""
+THIN_SETTLE_S = 3.0
+"""Real time: the CC handles the answers to those requests this long before slot 0 starts."""
+FLEET_STEP_S = 0.2
+"""Housekeeping steps the flight phase and the mission watch of every vehicle this often."""
 
 GROUND_TRUTH_MSG = {"ardupilot": mavlink2.MAVLINK_MSG_ID_SIM_STATE,
                     "px4": mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION}
@@ -72,6 +84,7 @@ class SilCounters:
 
     rejected: dict = field(default_factory=dict)
     compute_ms: list = field(default_factory=list)
+    reports_ms: list = field(default_factory=list)   # real time: slot start -> all reports in
     deadline_misses: int = 0
 
     def count(self, reason: str, n: int = 1) -> None:
@@ -101,7 +114,7 @@ class ControlCentre:
         self.assembler = mm.SensingAssembler(
             {j + 1: [int(b) + 1 for b in w.triples[j]] for j in range(w.n_uav)})
         self.tally = SilCounters()
-        self.q: queue.Queue = queue.Queue()
+        self.q: queue.SimpleQueue = queue.SimpleQueue()
         for key in (k.cc_rx_all(), k.link_csi(), k.link_slot_done(), k.eval_errors(),
                     k.eval_summary(), k.uav_stats_all()):
             ctx.bus.subscribe_queue(key, self.q)
@@ -119,7 +132,10 @@ class ControlCentre:
         self.sim_s = 0.0                              # lockstep: sim time of the last tick
         self.t0 = time.monotonic()
         self.last_beat = -HEARTBEAT_PERIOD_S
+        self.beats: dict[int, float] = {}             # the last HEARTBEAT sent to each vehicle
+        self.streaming = False                        # real time: the setpoint thread runs
         self.last_housekeeping = -HOUSEKEEPING_PERIOD_S
+        self.last_fleet_step = -FLEET_STEP_S
         self.last_report = time.monotonic()
         self.in_mission = False
         self.mission_over = False
@@ -128,6 +144,7 @@ class ControlCentre:
         self.fleet_restore: dict = {}
         self.open_records()
         self._stop = threading.Event()
+        self.new_targets = threading.Event()
 
     # ---- clocks ---------------------------------------------------------------------------
     def now(self) -> float:
@@ -219,11 +236,18 @@ class ControlCentre:
         self.last_housekeeping = wall
         if wall - self.last_beat >= HEARTBEAT_PERIOD_S:
             self.last_beat = wall
+            # a vehicle streamed in real time gets its HEARTBEAT inside a setpoint datagram;
+            # the others (and any the stream missed) here
+            late = HEARTBEAT_PERIOD_S + (1.5 / self.sc.sil.command_rate_hz if self.streaming else 0.0)
             for j in self.links:
-                self.send(j, _gcs_heartbeat)
+                if wall - self.beats.get(j, -math.inf) >= late:
+                    self.beats[j] = wall
+                    self.send(j, _gcs_heartbeat)
             if self.gcs is not None:
                 self.gcs.heartbeat()
-        if (self.realtime or self.in_mission) and not self.mission_over:
+        if ((self.realtime or self.in_mission) and not self.mission_over
+                and wall - self.last_fleet_step >= FLEET_STEP_S):
+            self.last_fleet_step = wall
             self.step_fleet()
         if not self.in_mission and wall - self.last_report >= FLIGHT_REPORT_S:
             self.last_report = wall
@@ -245,11 +269,29 @@ class ControlCentre:
         if self.realtime:
             for j, view in self.fleet.views.items():
                 self.send(j, message_interval(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-                                              POSITION_STREAM_S))
+                                              self.position_interval_s()))
         for j in self.external_autopilots:      # their SITL's ground truth, for the bridge's tap
             view = self.fleet.views[j]
             msg_id = GROUND_TRUTH_MSG[view.flavour.name]
             self.send(j, message_interval(view, msg_id, GROUND_TRUTH_INTERVAL_S))
+
+    def thin_telemetry(self) -> None:
+        """From slot 0 the CC needs only HEARTBEAT (the mission watch) from a vehicle: with
+        ``sil.mission_telemetry_interval_s`` set (and no ground station attached) it asks each
+        for its status and position streams at that interval."""
+        interval = self.sc.sil.mission_telemetry_interval_s
+        if interval is None or self.gcs is not None:
+            return
+        for j, view in self.fleet.views.items():
+            if view.sysid is not None:                   # the five requests in one datagram
+                builds = [message_interval(view, msg_id, interval) for msg_id in MISSION_THINNED]
+                self.send(j, lambda mav, bs=builds: b"".join(b(mav) for b in bs))
+        if self.realtime:
+            self.wait_until(time.monotonic() + THIN_SETTLE_S)   # their answers, before slot 0
+
+    def position_interval_s(self) -> float:
+        """The GLOBAL_POSITION_INT interval of the flight phase (see POSITION_REPORTS_PER_S)."""
+        return max(POSITION_STREAM_S, self.w.n_uav / POSITION_REPORTS_PER_S)
 
     def fly(self) -> None:
         """The flight phase: every vehicle armed, airborne and at its hovering point."""
@@ -292,28 +334,48 @@ class ControlCentre:
     # ---- streaming ------------------------------------------------------------------------
     def stream(self, time_ms: int) -> None:
         """One setpoint to every vehicle that needs one: the position target in transit, the
-        acceleration target u of eq. (11) in the mission."""
+        acceleration target u of eq. (11) in the mission. In real time a vehicle's 1 Hz
+        HEARTBEAT rides in the same datagram (one message instead of two on the radio: a fleet
+        of hundreds would otherwise double the radio's messages once a second)."""
+        wall = time.monotonic()
         for j, view in self.fleet.views.items():
             if view.sysid is None:
                 continue
             if self.fleet.streams_position(view):
-                self.send(j, self.fleet.plan.position_target(j, view.sysid, time_ms))
+                build = self.fleet.plan.position_target(j, view.sysid, time_ms)
             elif self.targets is not None:
                 ax, ay = float(self.targets[j - 1, 0]), float(self.targets[j - 1, 1])
-                self.send(j, lambda mav, s=view.sysid, x=ax, y=ay:
-                          mm.encode_accel_target(mav, s, time_ms, x, y))
+                build = (lambda mav, s=view.sysid, x=ax, y=ay:
+                         mm.encode_accel_target(mav, s, time_ms, x, y))
+            else:
+                continue
+            if self.streaming and wall - self.beats.get(j, -math.inf) >= HEARTBEAT_PERIOD_S:
+                self.beats[j] = wall
+                build = (lambda mav, b=build: _gcs_heartbeat(mav) + b(mav))
+            self.send(j, build)
 
     def _start_streamer(self) -> None:
+        self.streaming = True
         threading.Thread(target=self._stream_loop, daemon=True, name="setpoints").start()
 
     def _stream_loop(self) -> None:
-        """Real time: setpoints at command_rate_hz on their own thread (no gap from the loop)."""
+        """Real time: setpoints at command_rate_hz on their own thread (no gap from the loop).
+        New targets (:attr:`new_targets`, set when a slot's u is computed) go out at once and
+        the period starts again from them: at a low rate (a large fleet's 2 Hz) u would
+        otherwise wait up to half a slot and reach the vehicle after the slot it is for."""
         period = 1.0 / self.sc.sil.command_rate_hz
         nxt = time.monotonic()
         while not self._stop.is_set():
-            nxt += period
-            self.stream(time_ms=int(self.now() * 1000))
-            self._stop.wait(max(0.0, nxt - time.monotonic()))
+            try:
+                self.stream(time_ms=int(self.now() * 1000))
+            except RuntimeError:
+                if self.ctx.bus.closed:            # the run ended (or failed) under this thread
+                    return
+                raise
+            nxt = max(nxt + period, time.monotonic() - period)
+            if self.new_targets.wait(max(0.0, nxt - time.monotonic())):
+                self.new_targets.clear()
+                nxt = time.monotonic()
 
     # ---- one slot -------------------------------------------------------------------------
     def run_slot(self, t: int, t0: float) -> dict:
@@ -336,8 +398,10 @@ class ControlCentre:
             deadline = t0 + (t + sc.sil.report_deadline_fraction) * sc.dynamics.slot_s
             try:
                 self.pump(max(deadline - time.monotonic(), 0.0), "", lambda: t in self.done_slots)
+                self.tally.reports_ms.append((time.monotonic() - t0 - t * sc.dynamics.slot_s) * 1000)
             except ProcessError:
                 pass                                     # the deadline: use what arrived
+            self.assembler.close()                       # what comes after it is late
         else:
             self.await_slot_done(t, links, phi)
         success = np.zeros(na, np.bool_)
@@ -358,6 +422,8 @@ class ControlCentre:
         if not self.realtime:
             self.stream(time_ms=slot_ms)
             self.poll_heartbeats()
+        else:
+            self.new_targets.set()                       # the streamer sends them now
         row = self.core.trace_row()
         exp_mse = row["exp_mse"]
         self.records.write(json.dumps({
@@ -439,8 +505,11 @@ class ControlCentre:
                 self.rejoin()
             else:
                 self.fly()
+                if self.realtime:         # at rest until slot 0's u (the batch's u before it)
+                    self.targets = np.zeros((self.w.n_uav, 2))
         except FleetError as err:
             raise ProcessError(str(err)) from None
+        self.thin_telemetry()
         self.in_mission = True
         dt = self.sc.dynamics.slot_s
         t0 = time.monotonic()
@@ -462,6 +531,7 @@ class ControlCentre:
                 self.commit(t, row)
         finally:
             self._stop.set()
+            self.new_targets.set()                          # wake the streamer to end
         self.loop_s = time.monotonic() - t0 - (self.start_slot * dt if self.realtime else 0.0)
         self.fleet.close_mission(self.now())
         self.mission_over = True                        # no re-engagement from here on
@@ -498,6 +568,7 @@ class ControlCentre:
         m["sil"] = {"mode": "realtime" if self.realtime else "lockstep",
                     "cc_compute_ms_median": float(np.median(cms)) if cms.size else None,
                     "cc_compute_ms_p99": float(np.percentile(cms, 99)) if cms.size else None,
+                    "reports_in_ms": _spread(ty.reports_ms, len(ty.compute_ms)) if self.realtime else None,
                     "deadline_misses": ty.deadline_misses,
                     "resumes": self.resumes,
                     "slot_loop_s": self.loop_s,
@@ -509,7 +580,9 @@ class ControlCentre:
                                  for j, c in sorted(self.vehicle_stats.items())},
                     "rejected": {**ty.rejected,
                                  **{f"frame_{k}": v for k, v in self.links.parse_errors().items() if v},
-                                 **{f"report_{k}": v for k, v in self.assembler.rejected.items() if v}}}
+                                 **{f"report_{k}": v for k, v in self.assembler.rejected.items() if v},
+                                 **({"report_parts_late": self.assembler.late_parts}
+                                    if self.assembler.late_parts else {})}}
         traces = alloc_traces(slots, self.w)
         for i, flat in enumerate(self.row_file.read()):
             for key, v in self.layout.unflatten(flat).items():
@@ -605,6 +678,15 @@ class ControlCentre:
             view.phase, view.phase_since = Phase.READY, now
         if self.realtime:
             self._start_streamer()
+
+
+def _spread(ms: list, slots: int) -> dict:
+    """Real time: when a slot's last report part was in (ms after the slot started), over the
+    slots where that happened before the report deadline (``in_time`` of ``slots``)."""
+    a = np.array(ms)
+    return {"median": float(np.median(a)) if a.size else None,
+            "p99": float(np.percentile(a, 99)) if a.size else None,
+            "in_time": int(a.size), "slots": slots}
 
 
 def _row_layout(w) -> RowLayout:

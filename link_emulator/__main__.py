@@ -1,8 +1,10 @@
 """`python -m link_emulator --config CFG --connect ROUTER --seed S [--slots N] [--realtime]`
 
 The radio moves bytes by key and never parses MAVLink: commands ``cc/tx/j`` -> ``uav/j/rx``,
-telemetry ``uav/j/tx`` -> ``cc/rx/j``, and sensing-report parts ``uav/j/sense/k`` (the slot in
-the attachment) -> ``cc/rx/j`` through the loss model of :class:`~link_emulator.emulator.LinkModel`.
+telemetry ``uav/j/tx`` -> ``cc/rx/j``, and the sensing report ``uav/j/sense`` (the slot in the
+attachment, one part per beacon link k) -> ``cc/rx/j``: each part through the loss model of
+:class:`~link_emulator.emulator.LinkModel` on its own link, the parts that got through forwarded
+together.
 """
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ def serve(args):
     ctx = setup("link_emulator", args)
     k, bus, w = ctx.keys, ctx.bus, ctx.world
     model = LinkModel(w, ctx.seed)
-    q: queue.Queue = queue.Queue()
+    q: queue.SimpleQueue = queue.SimpleQueue()
     for key in (k.clock(), k.link_alloc(), k.link_control(), k.uav_tx_all(), k.uav_sense_all(),
                 k.cc_tx_all()):
         bus.subscribe_queue(key, q)
@@ -67,7 +69,7 @@ def serve(args):
                     model.request_lost(j - 1, protocol.decode_slot_attachment(attachment, key))
                     done_if_complete()
             elif key.startswith(prefix_uav):
-                j, kind, idx = k.parse_uav_key(key)
+                j, kind = k.parse_uav_key(key)
                 if j > w.n_uav:
                     raise ValueError(f"no UAV_A {j}")
                 if kind == "tx":
@@ -75,8 +77,10 @@ def serve(args):
                     deliver(k.cc_rx(j), data)
                 elif kind == "sense":
                     slot = protocol.decode_slot_attachment(attachment, key)
-                    if model.sensing_part(j - 1, idx, slot):
-                        deliver(k.cc_rx(j), data)
+                    report = protocol.ReportParts.decode(data, key)
+                    passed = [blob for kk, blob in report.parts if model.sensing_part(j - 1, kk, slot)]
+                    if passed:
+                        deliver(k.cc_rx(j), b"".join(passed))
                     done_if_complete()
         except (ValueError, KeyError, TypeError, ProcessError) as err:
             model.counts["bad_input"] += 1

@@ -160,7 +160,7 @@ def serve(args):
     if not 1 <= j <= ctx.world.n_uav:
         raise ProcessError(f"--uav {j}: the scenario has UAV_A 1..{ctx.world.n_uav}")
     k, bus = ctx.keys, ctx.bus
-    q: queue.Queue = queue.Queue()
+    q: queue.SimpleQueue = queue.SimpleQueue()
     endpoint = Endpoint(args.mavlink, q, "endpoint")
     tap = TruthTap(ctx.world, j) if args.truth else None
     bus.subscribe_queue(k.uav_rx(j), q)

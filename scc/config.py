@@ -243,6 +243,10 @@ class Sil(_Strict):
     autopilot: Literal["ardupilot", "px4"] = Field(
         "ardupilot", description="flavour of the simulated vehicles' autopilot")
     command_rate_hz: float = Field(10.0, ge=2.0, description="acceleration targets streamed at this rate")
+    mission_telemetry_interval_s: float | None = Field(
+        None, gt=0, le=3600, description="from slot 0 the CC asks every vehicle for its status and "
+        "position streams at this interval (a large fleet's radio budget); default: as the "
+        "autopilot streams them. Not with a ground station (--gcs), which wants them")
     report_deadline_fraction: float = Field(0.5, gt=0, lt=1, description="of a slot, real-time mode")
     lockstep_timeout_s: float = Field(20.0, gt=0, le=_DAY_S)
     failsafe_timeout_s: float = Field(3.0, gt=0, le=_DAY_S)

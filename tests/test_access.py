@@ -78,7 +78,7 @@ def test_no_credentials_or_wrong_password_cannot_join(secured, tmp_path):
 FORGERIES = [
     ("uav-1-4", K.cc_tx(6), "setpoint to another vehicle, as if from the CC"),
     ("uav-1-4", K.uav_tx(5), "telemetry of a vehicle it does not host"),
-    ("uav-1-4", K.uav_sense(6, 0), "a sensing report of another UAV_A"),
+    ("uav-1-4", K.uav_sense(6), "a sensing report of another UAV_A"),
     ("uav-1-4", K.cc_rx(2), "a frame past the radio, straight to the CC"),
     ("uav-1-4", K.link_csi(), "channel state (a NaN gain or a short list)"),
     ("uav-1-4", K.clock_air(), "a clock tick"),

@@ -32,7 +32,8 @@ def _valid_payloads() -> list[bytes]:
             protocol.Alloc(3, ((1, 0, 120.0), (1, 1, 80.5))).encode(),
             protocol.SlotDone(3, {"sense_delivered": 3}).encode(),
             protocol.Truth(3, np.arange(6.0)).encode(), protocol.UeErrors(3, np.ones(15)).encode(),
-            protocol.EvalSummary(3, 1.5, 2.0, 45).encode(), protocol.encode_counters({"a": 1})]
+            protocol.EvalSummary(3, 1.5, 2.0, 45).encode(), protocol.encode_counters({"a": 1}),
+            protocol.ReportParts(((0, b"\xfd" * 30), (2, b"\xfd" * 12))).encode()]
 
 
 DECODERS = [
@@ -45,6 +46,7 @@ DECODERS = [
     lambda d: protocol.EvalSummary.decode(d, "k"),
     lambda d: protocol.decode_counters(d, "k"),
     lambda d: protocol.decode_slot_attachment(d, "k"),
+    lambda d: protocol.ReportParts.decode(d, "k"),
     lambda d: protocol.json_object(d, "k"),
 ]
 
@@ -68,7 +70,7 @@ def test_payload_decoders_raise_only_protocol_errors(data, which):
 
 
 @FUZZ
-@given(which=st.integers(0, len(DECODERS) - 1), base=st.integers(0, 7),
+@given(which=st.integers(0, len(DECODERS) - 1), base=st.integers(0, len(_valid_payloads()) - 1),
        flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)), max_size=6),
        cut=st.integers(0, 8))
 def test_mutated_valid_payloads_raise_only_protocol_errors(which, base, flips, cut):
@@ -131,3 +133,22 @@ def test_truth_codec_round_trip_is_exact():
     assert back.slot == 5 and np.array_equal(back.x, x)
     with pytest.raises(protocol.ProtocolError):
         protocol.Truth.decode(struct.pack("<q6d", 1, *([np.nan] * 6)), "k")
+
+
+def test_report_parts_round_trip_and_every_malformed_shape_refused():
+    parts = ((2, b"\xfd" + bytes(range(40))), (0, b"\xfd\x01"), (1, b"\xfd" * 300))
+    assert protocol.ReportParts.decode(protocol.ReportParts(parts).encode(), "k").parts == parts
+    good = protocol.ReportParts(parts[:1]).encode()
+    bad = {
+        "empty": b"",
+        "truncated header": good[:2],
+        "truncated part": good[:-1],
+        "trailing byte": good + b"\x00",
+        "link 3": struct.pack("<BH", 3, 1) + b"x",
+        "link repeated": protocol.ReportParts(((1, b"a"), (1, b"b"))).encode(),
+        "zero length": struct.pack("<BH", 0, 0),
+        "too long": struct.pack("<BH", 0, protocol.MAX_PART_BYTES + 1) + bytes(protocol.MAX_PART_BYTES + 1),
+    }
+    for what, data in bad.items():
+        with pytest.raises(protocol.ProtocolError):
+            protocol.ReportParts.decode(data, what)

@@ -302,6 +302,22 @@ def test_late_part_rejected(payload):
         assembler.set_slot(SLOT_MS)
 
 
+def test_parts_after_the_deadline_are_late_and_counted_per_beacon_link(payload):
+    """Real time: once the CC closed the slot at its report deadline, the rest of that slot's
+    report is late (missed work), not a report completed after it was used."""
+    assembler = mm.SensingAssembler({UAV: TRIPLE})
+    assembler.set_slot(SLOT_MS)
+    blobs = report_blobs(payload, slot_ms=SLOT_MS)
+    feed(assembler, blobs[1])                             # in time
+    assembler.close()
+    assert feed(assembler, blobs[0]) + feed(assembler, blobs[2]) == []
+    assert assembler.late_parts == 2                      # two beacon links, not five frames
+    assert assembler.rejected["late"] == 4                # blob 0 holds velocity and IMU too
+    assembler.set_slot(SLOT_MS + 1000)                    # the next slot is open again
+    assert feed(assembler, report_blobs(payload, slot_ms=SLOT_MS + 1000)[0]) == []
+    assert assembler.late_parts == 2
+
+
 def test_nan_range_rejected(payload):
     assembler = mm.SensingAssembler({UAV: TRIPLE})
     blobs = report_blobs(payload, ranges=(1523.0, math.nan, 900.0))

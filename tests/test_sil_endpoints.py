@@ -11,6 +11,7 @@ import yaml
 from scc import engine
 from scc.config import load_scenario, scenario_from_dict, scenario_to_dict
 from scc.sil import mavlink_map as mm
+from scc.sil import protocol
 from scc.sil.keys import Keys
 from scc.sil.launch import free_port, operator_endpoint, run_sil
 from scc.sil.transport import Bus, ZenohEndpoint
@@ -107,8 +108,9 @@ def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
             bus.put(keys.uav_rx(2), frame)
         replayed = 0
         while replayed < 6:                                  # duplicates / late parts to the CC
-            key, blob, _ = parts.get(timeout=120)
+            key, data, _ = parts.get(timeout=120)
             j = keys.parse_uav_key(key)[0]
+            blob = b"".join(part for _, part in protocol.ReportParts.decode(data, key).parts)
             bus.put(keys.cc_rx(j), blob)
             bus.put(keys.cc_rx(j), blob)
             replayed += 1

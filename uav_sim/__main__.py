@@ -3,7 +3,7 @@
 One OS process hosting one (or several) simulated UAV_A of a SIL run. Each vehicle follows the
 SIL clock (ticks on the Zenoh key ``clock/air``: never a MAVLink message), publishes its truth
 (evaluation and payload only) and runs its ranging payload, whose reports go out over the beacon
-link keys ``uav/j/sense/k`` with the slot in the attachment. The autopilot's MAVLink link is the
+links' key ``uav/j/sense`` (one part per link) with the slot in the attachment. The autopilot's MAVLink link is the
 vehicle's Zenoh keys ``uav/j/tx`` / ``uav/j/rx`` by default or, with ``--mavlink URL``, a real
 MAVLink connection (e.g. ``udpout:127.0.0.1:14560``) that the bridge (``python -m
 link_emulator.bridge``) carries into the SIL, as an external autopilot's would be; the clock
@@ -89,7 +89,7 @@ def serve(args):
     if args.mavlink and len(ids) != 1:
         raise ProcessError("--mavlink serves exactly one UAV_A (give a single --uav)")
     k, bus = ctx.keys, ctx.bus
-    q: queue.Queue = queue.Queue()
+    q: queue.SimpleQueue = queue.SimpleQueue()
     bus.subscribe_queue(k.clock_air(), q)
     vehicles = {j: SimVehicle(ctx.world, j, ctx.seed) for j in ids}
     payloads = {j: RangingPayload(ctx.world, j, ctx.seed, vehicles[j].sysid) for j in ids}
@@ -114,8 +114,7 @@ def serve(args):
     print(f"uav_sim {ids} ready", file=sys.stderr, flush=True)
 
     def send_reports(j: int) -> None:
-        for kk, slot, blob in payloads[j].reports():
-            bus.put(k.uav_sense(j, kk), blob, attachment=protocol.slot_attachment(slot))
+        payloads[j].publish_report(bus, k, j)
 
     def do_tick(tick: protocol.Tick) -> bool:
         clock["sim_s"] = protocol.tick_time_s(tick, slot_s, subs)
@@ -175,8 +174,9 @@ def serve(args):
         j = rx_of[key]                           # from the radio: autopilot (Zenoh link) and payload
         if args.mavlink is None:
             links[j].send(vehicles[j].handle(data, time.monotonic()))
-        for ack in payloads[j].handle(data):
-            bus.put(k.uav_tx(j), ack)
+        acks = payloads[j].handle(data)
+        if acks:
+            bus.put(k.uav_tx(j), b"".join(acks))
         send_reports(j)
 
 

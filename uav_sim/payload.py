@@ -25,6 +25,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc import streams
 from scc.sil import mavlink_map as mm
+from scc.sil import protocol
 from scc.sil.signing import secure
 from scc.slot import vehicle_sense
 from scc.world import World
@@ -102,6 +103,14 @@ class RangingPayload:
         self.counts["request_accepted"] += 1
         return mavlink2.MAV_RESULT_ACCEPTED
 
+    def publish_report(self, bus, keys, j: int) -> None:
+        """Send the report requested for the current slot, if any: its three parts in one
+        message on the beacon links' key, the slot in the attachment."""
+        reports = self.reports()
+        if reports:
+            parts = protocol.ReportParts(tuple((kk, blob) for kk, _, blob in reports))
+            bus.put(keys.uav_sense(j), parts.encode(), attachment=protocol.slot_attachment(reports[0][1]))
+
     def reports(self) -> list[tuple[int, int, bytes]]:
         """``(k, slot, blob)`` of the report requested for the current slot (once), else []."""
         now = self.slot_ms_now
@@ -124,7 +133,6 @@ def serve(args):
     import queue
     import sys
 
-    from scc.sil import protocol
     from scc.sil.process import ProcessError, setup
     from scc.sil.signing import KeyFileError, KeyRing
 
@@ -138,7 +146,7 @@ def serve(args):
             payload.sign_with(KeyRing.read(args.key_file, [j]).key(j))
         except KeyFileError as err:
             raise ProcessError(str(err)) from None
-    q: queue.Queue = queue.Queue()
+    q: queue.SimpleQueue = queue.SimpleQueue()
     for key in (k.clock_air(), k.truth(j), k.uav_rx(j)):
         bus.subscribe_queue(key, q)
     print(f"payload {j} ready", file=sys.stderr, flush=True)
@@ -155,10 +163,10 @@ def serve(args):
                 if truth.slot > payload.slot:
                     payload.measure(truth.slot, truth.x)
             else:
-                for ack in payload.handle(data):
-                    bus.put(k.uav_tx(j), ack)
-            for kk, slot, blob in payload.reports():
-                bus.put(k.uav_sense(j, kk), blob, attachment=protocol.slot_attachment(slot))
+                acks = payload.handle(data)
+                if acks:
+                    bus.put(k.uav_tx(j), b"".join(acks))
+            payload.publish_report(bus, k, j)
         except protocol.ProtocolError as err:
             payload.counts["bad_input"] += 1
             print(f"payload {j}: dropped {err}", file=sys.stderr, flush=True)

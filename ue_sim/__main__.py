@@ -22,7 +22,7 @@ def serve(args):
     ctx = setup("ue_sim", args)
     k = ctx.keys
     ev = UeEvaluator(ctx.world, ctx.seed)
-    q: queue.Queue = queue.Queue()
+    q: queue.SimpleQueue = queue.SimpleQueue()
     ctx.bus.subscribe_queue(k.clock_air(), q)
     ctx.bus.subscribe_queue(k.truth_all(), q)
     print("ue_sim ready", file=sys.stderr, flush=True)

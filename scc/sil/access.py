@@ -10,11 +10,11 @@ user                may put                                         may receive
 ==================  ==============================================  ===========================================
 ``cc``              clock, cc/tx/*, link/alloc                       cc/rx/*, link/csi, link/slot_done, eval/*, uav/*/stats
 ``link-emulator``   clock/air, uav/*/rx, cc/rx/*, link/csi,          clock, link/alloc, link/control, uav/*/tx,
-                    link/slot_done, link/stats                       uav/*/sense/*, cc/tx/*
+                    link/slot_done, link/stats                       uav/*/sense, cc/tx/*
 ``evaluator``       eval/errors, eval/summary                        clock/air, truth/*
-``uav-J``           uav/J/tx, uav/J/sense/*, truth/J, uav/J/stats    clock/air, uav/J/rx (its own J only)
+``uav-J``           uav/J/tx, uav/J/sense, truth/J, uav/J/stats      clock/air, uav/J/rx (its own J only)
 ``bridge-J``        uav/J/tx, truth/J                                clock/air, uav/J/rx
-``payload-J``       uav/J/tx, uav/J/sense/*, uav/J/stats             clock/air, uav/J/rx, truth/J
+``payload-J``       uav/J/tx, uav/J/sense, uav/J/stats               clock/air, uav/J/rx, truth/J
 ``operator``        link/control (fault injection)                   everything (read only)
 ``launcher``        _probe/* (the router check)                      _probe/*, link/stats
 ==================  ==============================================  ===========================================
@@ -75,14 +75,14 @@ def role_of(service: str, k: Keys, uavs: tuple[int, ...] = ()) -> Role:
         raise ValueError(f"service {service!r} names no UAV_A")
     if service.startswith("uav-"):
         ids = uavs
-        puts = [key for j in ids for key in (k.uav_tx(j), f"{p}/uav/{j}/sense/*", k.truth(j), k.uav_stats(j))]
+        puts = [key for j in ids for key in (k.uav_tx(j), k.uav_sense(j), k.truth(j), k.uav_stats(j))]
         return Role(service, tuple(puts), (k.clock_air(), *(k.uav_rx(j) for j in ids)))
     if service.startswith("bridge-"):
         (j,) = uavs
         return Role(service, (k.uav_tx(j), k.truth(j)), (k.clock_air(), k.uav_rx(j)))
     if service.startswith("payload-"):
         (j,) = uavs
-        return Role(service, (k.uav_tx(j), f"{p}/uav/{j}/sense/*", k.uav_stats(j)),
+        return Role(service, (k.uav_tx(j), k.uav_sense(j), k.uav_stats(j)),
                     (k.clock_air(), k.uav_rx(j), k.truth(j)))
     if service == OPERATOR:
         return Role(service, (k.link_control(),), (f"{p}/**",))

@@ -9,6 +9,11 @@ everywhere the same way. UAV_A indices ``j`` are 1-based, beacon link indices
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
+
+_cached = lru_cache(maxsize=16384, typed=True)
+"""Per-frame keys are built and parsed thousands of times a second in a large fleet: memoised
+(typed, so that ``True`` is never taken for ``1``; errors are not cached and raise each time)."""
 
 UAV_KINDS: tuple[str, ...] = ("tx", "rx", "sense", "stats")
 """Kinds of per-vehicle keys below ``{prefix}/uav/{j}/``."""
@@ -45,14 +50,18 @@ class Keys:
         return f"{self.prefix}/clock/air"
 
     # --- vehicles ----------------------------------------------------------
+    @_cached
     def uav_tx(self, j: int) -> str:
         """Vehicle ``j`` -> link emulator, command/telemetry MAVLink frames."""
         return f"{self.prefix}/uav/{_check_index('j', j, 1)}/tx"
 
-    def uav_sense(self, j: int, k: int) -> str:
-        """Vehicle ``j`` -> link emulator, sensing report on beacon link ``k``."""
-        return f"{self.prefix}/uav/{_check_index('j', j, 1)}/sense/{_check_index('k', k, 0)}"
+    @_cached
+    def uav_sense(self, j: int) -> str:
+        """Vehicle ``j`` -> link emulator, its sensing report (the parts of its three beacon
+        links in one message, :class:`scc.sil.protocol.ReportParts`)."""
+        return f"{self.prefix}/uav/{_check_index('j', j, 1)}/sense"
 
+    @_cached
     def uav_rx(self, j: int) -> str:
         """Link emulator -> vehicle ``j``, MAVLink frames from the CC."""
         return f"{self.prefix}/uav/{_check_index('j', j, 1)}/rx"
@@ -70,10 +79,11 @@ class Keys:
         return f"{self.prefix}/uav/*/stats"
 
     def uav_sense_all(self) -> str:
-        """Wildcard over :meth:`uav_sense` of every vehicle and beacon link."""
-        return f"{self.prefix}/uav/*/sense/*"
+        """Wildcard over :meth:`uav_sense` of every vehicle."""
+        return f"{self.prefix}/uav/*/sense"
 
     # --- control centre ----------------------------------------------------
+    @_cached
     def cc_tx(self, j: int) -> str:
         """CC -> link emulator, MAVLink frames for vehicle ``j``."""
         return f"{self.prefix}/cc/tx/{_check_index('j', j, 1)}"
@@ -82,6 +92,7 @@ class Keys:
         """Wildcard over :meth:`cc_tx` of every vehicle."""
         return f"{self.prefix}/cc/tx/*"
 
+    @_cached
     def cc_rx(self, j: int) -> str:
         """Link emulator -> CC, MAVLink frames that crossed vehicle ``j``'s links (telemetry
         and, from the beacon links, the sensing report)."""
@@ -113,6 +124,7 @@ class Keys:
         return f"{self.prefix}/link/stats"
 
     # --- evaluation --------------------------------------------------------
+    @_cached
     def truth(self, j: int) -> str:
         """Vehicle ``j`` -> evaluator, true state (8 float64 LE)."""
         return f"{self.prefix}/truth/{_check_index('j', j, 1)}"
@@ -149,23 +161,20 @@ class Keys:
             raise ValueError(f"bad index {text!r} in key {key!r}")
         return int(text)
 
-    def parse_uav_key(self, key: str) -> tuple[int, str, int | None]:
-        """Split a vehicle key into ``(j, kind, k)``.
-
-        ``kind`` is ``"tx"``, ``"rx"`` or ``"sense"``; ``k`` is the beacon link
-        index for ``"sense"`` and ``None`` otherwise.
+    @_cached
+    def parse_uav_key(self, key: str) -> tuple[int, str]:
+        """Split a vehicle key into ``(j, kind)``, ``kind`` one of :data:`UAV_KINDS`.
 
         Raises:
-            ValueError: if ``key`` is not one of :meth:`uav_tx`,
-                :meth:`uav_rx`, :meth:`uav_sense` under this prefix.
+            ValueError: if ``key`` is not one of :meth:`uav_tx`, :meth:`uav_rx`,
+                :meth:`uav_sense`, :meth:`uav_stats` under this prefix.
         """
         parts = self._strip(key, "uav")
-        if len(parts) == 2 and parts[1] in ("tx", "rx", "stats"):
-            return self._index(key, parts[0], 1), parts[1], None
-        if len(parts) == 3 and parts[1] == "sense":
-            return self._index(key, parts[0], 1), "sense", self._index(key, parts[2], 0)
-        raise ValueError(f"key {key!r} is not a vehicle key (.../uav/j/tx|rx|sense/k)")
+        if len(parts) == 2 and parts[1] in UAV_KINDS:
+            return self._index(key, parts[0], 1), parts[1]
+        raise ValueError(f"key {key!r} is not a vehicle key (.../uav/j/tx|rx|sense|stats)")
 
+    @_cached
     def parse_cc_tx_key(self, key: str) -> int:
         """Vehicle index ``j`` of a :meth:`cc_tx` key."""
         parts = self._strip(key, "cc/tx")
@@ -173,6 +182,7 @@ class Keys:
             raise ValueError(f"key {key!r} is not a cc/tx/j key")
         return self._index(key, parts[0], 1)
 
+    @_cached
     def parse_cc_rx_key(self, key: str) -> int:
         """Vehicle index ``j`` of a :meth:`cc_rx` key."""
         parts = self._strip(key, "cc/rx")
@@ -180,6 +190,7 @@ class Keys:
             raise ValueError(f"key {key!r} is not a cc/rx/j key")
         return self._index(key, parts[0], 1)
 
+    @_cached
     def parse_truth_key(self, key: str) -> int:
         """Vehicle index ``j`` of a :meth:`truth` key."""
         parts = self._strip(key, "truth")

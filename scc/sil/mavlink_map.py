@@ -40,7 +40,7 @@ channel state |h_i|^2       not MAVLink: Zenoh JSON                1      JSON  
 [1] coordinate_frame MAV_FRAME_LOCAL_NED, type_mask 0x0C3F (:data:`ACCEL_ONLY_TYPE_MASK`:
     position, velocity, yaw, yaw rate ignored), time_boot_ms = slot_ms. Key ``scc/cc/tx/j``.
 [2] one frame per beacon link k = 0..2 of the triple N_B^{A_j}, time_boot_ms = slot_ms,
-    sent by the ranging payload component; key ``scc/uav/j/sense/k``.
+    sent by the ranging payload component; part k of key ``scc/uav/j/sense``.
 [3] x = y = NaN, z = -h_v, vz = 0, time_boot_ms = slot_ms; in the blob of link 0. The
     autopilot (component 1) sends the same message as telemetry on ``scc/uav/j/tx``.
 [4] zacc = 0, fields_updated = 0x7 (xacc | yacc | zacc), time_usec = slot_ms * 1000,
@@ -653,7 +653,9 @@ class SensingAssembler:
     ``beacon_not_in_triple``, ``duplicate`` (part already received, also after completion),
     ``invalid_part`` (HIGHRES_IMU without xacc/yacc flagged or a time not on a millisecond).
     Incomplete reports of slots left behind by :meth:`set_slot` are dropped and counted in
-    :attr:`expired`.
+    :attr:`expired`. After :meth:`close` (real time: the slot's report deadline has passed)
+    the current slot's parts are late too; :attr:`late_parts` counts the late beacon-link parts
+    (one range each), the work that missed its deadline.
     """
 
     def __init__(self, triples: Mapping[int, Sequence[int]]) -> None:
@@ -668,6 +670,8 @@ class SensingAssembler:
         self._current_slot_ms: int | None = None
         self.rejected: dict[str, int] = {reason: 0 for reason in PART_REJECT_REASONS}
         self.expired = 0
+        self.late_parts = 0
+        self._closed = False
 
     @property
     def current_slot_ms(self) -> int | None:
@@ -679,11 +683,16 @@ class SensingAssembler:
         if self._current_slot_ms is not None and slot_ms < self._current_slot_ms:
             raise ValueError(f"slot went backwards: {slot_ms} < {self._current_slot_ms}")
         self._current_slot_ms = slot_ms
+        self._closed = False
         stale = [key for key in self._partial if key[1] < slot_ms]
         for key in stale:
             del self._partial[key]
         self.expired += len(stale)
         self._completed = {key for key in self._completed if key[1] >= slot_ms}
+
+    def close(self) -> None:
+        """The current slot's reports have been used: its parts from now on are late."""
+        self._closed = True
 
     def accept(self, msg: Message) -> SensingReport | None:
         """Feed one decoded message; returns the report it completes. Non-parts are ignored."""
@@ -695,6 +704,8 @@ class SensingAssembler:
         reason = self._rejection(part)
         if reason is not None:
             self.rejected[reason] += 1
+            if reason == "late" and part.kind == "range":
+                self.late_parts += 1
             return None
         key = (part.uav, part.slot_ms)
         parts = self._partial.setdefault(key, {})
@@ -706,7 +717,8 @@ class SensingAssembler:
         triple = self._triples.get(part.uav)
         if triple is None:
             return "unknown_uav"
-        if self._current_slot_ms is not None and part.slot_ms < self._current_slot_ms:
+        current = self._current_slot_ms
+        if current is not None and (part.slot_ms < current or (self._closed and part.slot_ms == current)):
             return "late"
         if not part.valid:
             return "invalid_part"

@@ -12,7 +12,8 @@ Payloads (keys in :mod:`scc.sil.keys`, the contract in docs/sil.md):
 what               payload                                                 codec
 =================  ======================================================  ==============
 clock tick         JSON ``{"slot": t, "sub": s, "final": bool}``           :class:`Tick`
-sense attachment   int64 LE slot of a sensing-report part                  :func:`slot_attachment`
+sense attachment   int64 LE slot of a sensing report                       :func:`slot_attachment`
+sensing report     per part: u8 beacon link k, u16 LE length, the frames   :class:`ReportParts`
 truth              int64 slot + 6 float64 (the paper's x), LE              :class:`Truth`
 channel state      JSON ``{"slot": t, "gain": [|h_i|^2 ...]}``             :class:`Csi`
 allocation         JSON ``{"slot": t, "links": [[j, k, theta] ...]}``      :class:`Alloc`
@@ -138,6 +139,43 @@ def decode_slot_attachment(attachment: bytes | None, where: str) -> int:
     if attachment is None or len(attachment) != _SLOT.size:
         raise ProtocolError(f"{where}: a sensing part needs an 8-byte slot attachment")
     return _int(_SLOT.unpack(attachment)[0], where, "slot")
+
+
+_PART = struct.Struct("<BH")
+MAX_PART_BYTES = 4096
+
+
+@dataclass(frozen=True)
+class ReportParts:
+    """One UAV_A's sensing report of a slot: one part per beacon link k (0..2), each the MAVLink
+    frames that cross that link. One message carries them all (a message per part cost the
+    radio a Zenoh message each: the bottleneck of a 500-vehicle fleet); the radio still judges
+    every part on its own link and forwards the ones that got through."""
+
+    parts: tuple[tuple[int, bytes], ...]
+
+    def encode(self) -> bytes:
+        return b"".join(_PART.pack(k, len(blob)) + blob for k, blob in self.parts)
+
+    @classmethod
+    def decode(cls, data: bytes, where: str) -> ReportParts:
+        parts, seen, i, n = [], set(), 0, len(data)
+        while i < n:
+            if i + _PART.size > n:
+                raise ProtocolError(f"{where}: truncated part header at byte {i}")
+            k, length = _PART.unpack_from(data, i)
+            i += _PART.size
+            if k > 2 or k in seen:
+                raise ProtocolError(f"{where}: beacon link {k} is not one of 0..2 or repeated")
+            if not 0 < length <= MAX_PART_BYTES or i + length > n:
+                raise ProtocolError(f"{where}: part of link {k} has length {length} "
+                                    f"({n - i} bytes left)")
+            seen.add(k)
+            parts.append((k, bytes(data[i:i + length])))
+            i += length
+        if not parts:
+            raise ProtocolError(f"{where}: a report without parts")
+        return cls(tuple(parts))
 
 
 # --- truth -------------------------------------------------------------------------------------

@@ -287,14 +287,16 @@ class Bus:
             except Exception:  # noqa: BLE001 - one bad message must not stop the dispatcher
                 _LOG.exception("subscriber callback for %s failed", sample.key)
 
-    def subscribe_queue(self, key: str, q: queue.Queue[Message] | None = None) -> queue.Queue[Message]:
+    def subscribe_queue(self, key: str, q: queue.SimpleQueue | queue.Queue | None = None
+                        ) -> queue.SimpleQueue | queue.Queue:
         """Queue every sample matching ``key`` as a :class:`Sample` ``(key, payload, attachment)``.
 
-        The queue is unbounded and filled on the Zenoh receive thread. Passing
+        The queue (a ``queue.SimpleQueue``, a third of ``queue.Queue``'s cost per sample, unless
+        one is given) is unbounded and filled on the Zenoh receive thread. Passing
         the same ``q`` for several keys merges them into one queue in arrival
         order (FIFO across keys from one publishing session).
         """
-        target: queue.Queue[Message] = queue.Queue() if q is None else q
+        target = queue.SimpleQueue() if q is None else q
         self._declare(key, target.put)
         return target
 
