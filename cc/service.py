@@ -115,7 +115,7 @@ class ControlCentre:
             {j + 1: [int(b) + 1 for b in w.triples[j]] for j in range(w.n_uav)})
         self.tally = SilCounters()
         self.q: queue.SimpleQueue = queue.SimpleQueue()
-        for key in (k.cc_rx_all(), k.link_csi(), k.link_slot_done(), k.eval_errors(),
+        for key in (k.cc_rx_all(), k.link_csi(), k.link_slot_done(), k.link_stats(), k.eval_errors(),
                     k.eval_summary(), k.uav_stats_all()):
             ctx.bus.subscribe_queue(key, self.q)
         self.reports: dict[int, mm.SensingReport] = {}
@@ -126,6 +126,7 @@ class ControlCentre:
         self.csi: dict[int, np.ndarray] = {}
         self.done_slots: set[int] = set()
         self.link_counts: dict = {}
+        self.link_final = False                       # link_counts are the radio's last word
         self.vehicle_stats: dict[int, dict] = {}
         self.layout = _row_layout(w)
         self.start_slot = 0                           # the first slot this process runs
@@ -184,7 +185,11 @@ class ControlCentre:
             elif key == k.link_slot_done():
                 done = protocol.SlotDone.decode(data, key)
                 self.done_slots.add(done.slot)
-                self.link_counts = dict(done.counts)
+                if not self.link_final:
+                    self.link_counts = dict(done.counts)
+            elif key == k.link_stats():                  # the radio's counters at the end
+                self.link_counts = protocol.decode_counters(data, key)
+                self.link_final = True
             elif key == k.eval_errors():
                 errs = protocol.UeErrors.decode(data, key, w.n_ue)
                 self.ue_errors[errs.slot] = errs.errors
@@ -541,7 +546,7 @@ class ControlCentre:
         self.pump(self.sc.sil.lockstep_timeout_s, "the evaluator's summary",
                   lambda: self.eval_summary is not None)
         try:
-            self.pump(5.0, "", lambda: len(self.vehicle_stats) == self.w.n_uav)
+            self.pump(5.0, "", lambda: len(self.vehicle_stats) == self.w.n_uav and self.link_final)
         except ProcessError:
             pass                                         # an external autopilot does not report
         return self.finish(slots)

@@ -91,8 +91,10 @@ def test_awaits_setpoint_for_the_previous_slot(paper_world, cc):
     v = ready(paper_world, cc)
     assert not v.awaits_setpoint(0)
     assert v.awaits_setpoint(1)
+    assert v.awaits_setpoint(0, sub=1)                # sub-slot ticks of slot 0 follow u_0
     v.handle(mm.encode_accel_target(cc, UAV, 0, 0.1, 0.0), BOOT + 1)
     assert not v.awaits_setpoint(1) and v.awaits_setpoint(2)
+    assert not v.awaits_setpoint(0, sub=3) and v.awaits_setpoint(1, sub=1)
     v.handle(mm.encode_set_mode(cc, UAV, 5), BOOT + 1)
     assert not v.awaits_setpoint(2)                                       # not in GUIDED
 

@@ -134,7 +134,7 @@ def serve(args):
                 bus.put(k.uav_stats(j), protocol.encode_counters(counters))
         return tick.final
 
-    deferred: list = []                          # slot ticks waiting for the previous setpoint
+    deferred: list = []                          # ticks waiting for the setpoint sent before them
     idle_since = time.monotonic()
     next_poll = idle_since
     while True:
@@ -142,8 +142,8 @@ def serve(args):
             tick, since = deferred[0]
             # a setpoint over --mavlink takes another path than the tick (the bridge) and may be
             # overtaken by it; on the Zenoh link both pass the link emulator in order
-            waiting = (args.mavlink is not None and not args.realtime and tick.sub == 0
-                       and any(v.awaits_setpoint(tick.slot) for v in vehicles.values()))
+            waiting = (args.mavlink is not None and not args.realtime and tick.slot >= 0
+                       and any(v.awaits_setpoint(tick.slot, tick.sub) for v in vehicles.values()))
             if not waiting or time.monotonic() - since > SETPOINT_WAIT_S:
                 deferred.pop(0)
                 if do_tick(tick):

@@ -158,13 +158,18 @@ class SimVehicle:
             self._sim_s = max(self._sim_s, sim_s)
         return self.autopilot.poll(self._sim_s, self._wall)
 
-    def awaits_setpoint(self, t: int) -> bool:
-        """Lockstep: armed in GUIDED/OFFBOARD and the acceleration target of slot t-1 not in."""
+    def awaits_setpoint(self, t: int, sub: int = 0) -> bool:
+        """Lockstep: armed in GUIDED/OFFBOARD and the acceleration target the CC sent before
+        tick (t, sub) not in: slot t-1's before the slot's first tick, slot t's before the
+        sub-slot ticks (the CC sends u_t as it closes slot t, then ticks (t, 1), (t, 2) ...).
+        A target that came in after a sub-slot tick would take effect from that tick's time,
+        not from the slot's start, and the truth would leave the batch engine's."""
         ap = self.autopilot
-        if t < 1 or not ap.in_mission_mode or ap.in_failsafe:
+        need = t - 1 if sub == 0 else t
+        if need < 0 or not ap.in_mission_mode or ap.in_failsafe:
             return False
         last = ap.last_accel_slot_ms
-        return last is None or last < self.slot_ms(t - 1)
+        return last is None or last < self.slot_ms(need)
 
     # --- clocks ----------------------------------------------------------------------------------
     def _catch_up(self, wall_s: float) -> float:

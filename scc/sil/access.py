@@ -8,7 +8,7 @@ receive only what it needs:
 ==================  ==============================================  ===========================================
 user                may put                                         may receive
 ==================  ==============================================  ===========================================
-``cc``              clock, cc/tx/*, link/alloc                       cc/rx/*, link/csi, link/slot_done, eval/*, uav/*/stats
+``cc``              clock, cc/tx/*, link/alloc                       cc/rx/*, link/csi, link/slot_done, link/stats, eval/*, uav/*/stats
 ``link-emulator``   clock/air, uav/*/rx, cc/rx/*, link/csi,          clock, link/alloc, link/control, uav/*/tx,
                     link/slot_done, link/stats                       uav/*/sense, cc/tx/*
 ``evaluator``       eval/errors, eval/summary                        clock/air, truth/*
@@ -63,7 +63,8 @@ def role_of(service: str, k: Keys, uavs: tuple[int, ...] = ()) -> Role:
     p = k.prefix
     if service == "cc":
         return Role(service, (k.clock(), k.cc_tx_all(), k.link_alloc()),
-                    (k.cc_rx_all(), k.link_csi(), k.link_slot_done(), f"{p}/eval/*", k.uav_stats_all()))
+                    (k.cc_rx_all(), k.link_csi(), k.link_slot_done(), k.link_stats(), f"{p}/eval/*",
+                     k.uav_stats_all()))
     if service == "link-emulator":
         return Role(service, (k.clock_air(), f"{p}/uav/*/rx", k.cc_rx_all(), k.link_csi(),
                               k.link_slot_done(), k.link_stats()),
