@@ -25,6 +25,11 @@ FrameBuilder = Callable[[mm.Mav], bytes]
 """Builds one or several frames with the given packer (e.g. ``lambda mav: mm.encode_arm(...)``)."""
 
 
+def together(*builds: FrameBuilder) -> FrameBuilder:
+    """One builder of the frames of ``builds``, in order: they go out as one datagram."""
+    return lambda mav: b"".join(build(mav) for build in builds)
+
+
 class VehicleLinks:
     """Links to UAV_A ``uavs`` with one shared sequence counter, every frame logged to ``tlog``."""
 

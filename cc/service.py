@@ -44,7 +44,7 @@ from . import checkpoint
 from .checkpoint import CheckpointError, RecordFile, RowLayout
 from .fleet import Fleet, FleetError, FlightPlan, Phase, message_interval, request_message, set_mode
 from .gcs import GcsOutput
-from .links import FrameBuilder, VehicleLinks
+from .links import FrameBuilder, VehicleLinks, together
 from .tlog import TlogWriter
 
 HEARTBEAT_PERIOD_S = 1.0
@@ -289,8 +289,8 @@ class ControlCentre:
             return
         for j, view in self.fleet.views.items():
             if view.sysid is not None:                   # the five requests in one datagram
-                builds = [message_interval(view, msg_id, interval) for msg_id in MISSION_THINNED]
-                self.send(j, lambda mav, bs=builds: b"".join(b(mav) for b in bs))
+                self.send(j, together(*(message_interval(view, msg_id, interval)
+                                        for msg_id in MISSION_THINNED)))
         if self.realtime:
             self.wait_until(time.monotonic() + THIN_SETTLE_S)   # their answers, before slot 0
 
@@ -356,7 +356,7 @@ class ControlCentre:
                 continue
             if self.streaming and wall - self.beats.get(j, -math.inf) >= HEARTBEAT_PERIOD_S:
                 self.beats[j] = wall
-                build = (lambda mav, b=build: _gcs_heartbeat(mav) + b(mav))
+                build = together(_gcs_heartbeat, build)
             self.send(j, build)
 
     def _start_streamer(self) -> None:
@@ -569,11 +569,11 @@ class ControlCentre:
     def finish(self, slots: int) -> dict:
         ev, ty = self.eval_summary, self.tally
         m = self.core.metrics(slots, self.ctx.seed, errors=ev.__dict__)
-        cms = np.array(ty.compute_ms)
+        compute = _median_p99(ty.compute_ms)
         m["sil"] = {"mode": "realtime" if self.realtime else "lockstep",
-                    "cc_compute_ms_median": float(np.median(cms)) if cms.size else None,
-                    "cc_compute_ms_p99": float(np.percentile(cms, 99)) if cms.size else None,
-                    "reports_in_ms": _spread(ty.reports_ms, len(ty.compute_ms)) if self.realtime else None,
+                    "cc_compute_ms_median": compute["median"], "cc_compute_ms_p99": compute["p99"],
+                    "reports_in_ms": ({**_median_p99(ty.reports_ms), "in_time": len(ty.reports_ms),
+                                       "slots": len(ty.compute_ms)} if self.realtime else None),
                     "deadline_misses": ty.deadline_misses,
                     "resumes": self.resumes,
                     "slot_loop_s": self.loop_s,
@@ -685,13 +685,13 @@ class ControlCentre:
             self._start_streamer()
 
 
-def _spread(ms: list, slots: int) -> dict:
-    """Real time: when a slot's last report part was in (ms after the slot started), over the
-    slots where that happened before the report deadline (``in_time`` of ``slots``)."""
-    a = np.array(ms)
+def _median_p99(values: list) -> dict:
+    """Median and 99th percentile of per-slot figures (None without any). ``reports_in_ms``:
+    when a slot's last report part was in (ms after the slot started), over the ``in_time``
+    slots where that happened before the report deadline, of ``slots``."""
+    a = np.array(values, dtype=float)
     return {"median": float(np.median(a)) if a.size else None,
-            "p99": float(np.percentile(a, 99)) if a.size else None,
-            "in_time": int(a.size), "slots": slots}
+            "p99": float(np.percentile(a, 99)) if a.size else None}
 
 
 def _row_layout(w) -> RowLayout:

@@ -113,9 +113,6 @@ def serve(args):
     subs = protocol.subticks(ctx.scenario.sil.command_rate_hz, slot_s)
     print(f"uav_sim {ids} ready", file=sys.stderr, flush=True)
 
-    def send_reports(j: int) -> None:
-        payloads[j].publish_report(bus, k, j)
-
     def do_tick(tick: protocol.Tick) -> bool:
         clock["sim_s"] = protocol.tick_time_s(tick, slot_s, subs)
         for j, v in vehicles.items():
@@ -125,7 +122,7 @@ def serve(args):
                 if moved:
                     bus.put(k.truth(j), protocol.Truth(v.slot, v.x).encode())
                     payloads[j].measure(v.slot, v.x)
-                send_reports(j)
+                payloads[j].publish_report(bus, k)
             else:
                 links[j].send(v.tick(tick.slot, clock["sim_s"]))   # the autopilot's timers run
         if tick.final:
@@ -174,10 +171,8 @@ def serve(args):
         j = rx_of[key]                           # from the radio: autopilot (Zenoh link) and payload
         if args.mavlink is None:
             links[j].send(vehicles[j].handle(data, time.monotonic()))
-        acks = payloads[j].handle(data)
-        if acks:
-            bus.put(k.uav_tx(j), b"".join(acks))
-        send_reports(j)
+        payloads[j].answer(bus, k, data)
+        payloads[j].publish_report(bus, k)
 
 
 def main(argv: list[str] | None = None) -> int:

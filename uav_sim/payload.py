@@ -103,13 +103,20 @@ class RangingPayload:
         self.counts["request_accepted"] += 1
         return mavlink2.MAV_RESULT_ACCEPTED
 
-    def publish_report(self, bus, keys, j: int) -> None:
+    def answer(self, bus, keys, data: bytes) -> None:
+        """Handle frames from the CC's link and send their ACKs in one datagram."""
+        acks = self.handle(data)
+        if acks:
+            bus.put(keys.uav_tx(self.uav), b"".join(acks))
+
+    def publish_report(self, bus, keys) -> None:
         """Send the report requested for the current slot, if any: its three parts in one
         message on the beacon links' key, the slot in the attachment."""
         reports = self.reports()
         if reports:
             parts = protocol.ReportParts(tuple((kk, blob) for kk, _, blob in reports))
-            bus.put(keys.uav_sense(j), parts.encode(), attachment=protocol.slot_attachment(reports[0][1]))
+            bus.put(keys.uav_sense(self.uav), parts.encode(),
+                    attachment=protocol.slot_attachment(reports[0][1]))
 
     def reports(self) -> list[tuple[int, int, bytes]]:
         """``(k, slot, blob)`` of the report requested for the current slot (once), else []."""
@@ -163,10 +170,8 @@ def serve(args):
                 if truth.slot > payload.slot:
                     payload.measure(truth.slot, truth.x)
             else:
-                acks = payload.handle(data)
-                if acks:
-                    bus.put(k.uav_tx(j), b"".join(acks))
-            payload.publish_report(bus, k, j)
+                payload.answer(bus, k, data)
+            payload.publish_report(bus, k)
         except protocol.ProtocolError as err:
             payload.counts["bad_input"] += 1
             print(f"payload {j}: dropped {err}", file=sys.stderr, flush=True)
