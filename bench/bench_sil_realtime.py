@@ -1,6 +1,7 @@
 """SIL in real time at scale: N_A vehicles (several per process), 1 s slots, deadlines.
 
     python bench/bench_sil_realtime.py [--uavs 200] [--per-process 50] [--slots 30] [--scheme proposed]
+        [--rate 10] [--telemetry S] [--deadline 0.5] [--keep DIR]
 
 Report parts on time = parts the radio judged in their slot (delivered or lost to the channel)
 minus those the CC got after it had closed the slot, over all scheduled parts (3 per sensing):
