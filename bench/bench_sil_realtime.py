@@ -86,7 +86,7 @@ def main() -> None:
                       "deadline_misses": s["deadline_misses"],
                       "cc_compute_ms_median": round(s["cc_compute_ms_median"], 3),
                       "cc_compute_ms_p99": round(s["cc_compute_ms_p99"], 3),
-                      "reports_in_ms": s.get("reports_in_ms"),
+                      "reports_in_ms": s.get("reports_in_ms"), "u_ready_ms": s.get("u_ready_ms"),
                       "vehicle_failsafes": failsafes, "schedules": m["schedules"],
                       "successes": m["successes"], "report_parts_scheduled": scheduled_parts,
                       "report_parts_late": late,

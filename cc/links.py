@@ -1,7 +1,10 @@
 """The CC's MAVLink links to its vehicles: one pymavlink connection over Zenoh per UAV_A.
 
-Vehicles are told apart by their link (the UAV_A index j of the keys ``cc/tx/j``,
-``cc/rx/j``), never by their system id: several ArduPilot SITLs all default to system id 1.
+Vehicles are told apart by their link (the UAV_A index j of an entry of the
+:class:`~scc.sil.protocol.LinkBundle` on ``cc/tx`` and ``cc/rx``), never by their system id:
+several ArduPilot SITLs all default to system id 1. What the CC sends to many vehicles at once
+(a round of setpoints, a slot's sensing requests) goes out as one bundle (:meth:`VehicleLinks.
+bundle`); the radio still carries each vehicle's datagram over that vehicle's own link.
 With a key ring every link is signed with its vehicle's key (:mod:`scc.sil.signing`). The CC
 is one MAVLink component (system 255, component 190), so all its links share one
 sequence counter: every frame it sends, to whichever vehicle, takes the next number, and the
@@ -11,9 +14,11 @@ sees only its share of the numbers, so it cannot measure the CC's loss from them
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 
 from scc.sil import mavlink_map as mm
+from scc.sil import protocol
 from scc.sil.keys import Keys
 from scc.sil.mavzenoh import MavZenoh
 from scc.sil.signing import KeyRing, secure
@@ -36,14 +41,17 @@ class VehicleLinks:
     def __init__(self, bus: Bus, keys: Keys, uavs: Iterable[int], tlog: TlogWriter,
                  ring: KeyRing | None = None) -> None:
         self.tlog = tlog
+        self._bus, self._key = bus, keys.cc_tx()
         self.links: dict[int, MavZenoh] = {
-            j: MavZenoh(bus, keys.cc_tx(j), source_system=mm.CC_SYSTEM_ID,
-                        source_component=mm.CC_COMPONENT_ID) for j in uavs}
+            j: MavZenoh(lambda frames, att, j=j: self._out(j, frames, att), f"zenoh:{self._key}#{j}",
+                        source_system=mm.CC_SYSTEM_ID, source_component=mm.CC_COMPONENT_ID)
+            for j in uavs}
         if ring is not None:                       # MAVLink 2 signing, one key per vehicle
             for j, link in self.links.items():
                 secure(link.mav, ring.key(j), link_id=j)
         self._seq = 0
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
+        self._pending: list[tuple[int, bytes, bytes | None]] | None = None
 
     @property
     def seq(self) -> int:
@@ -63,6 +71,27 @@ class VehicleLinks:
     def __iter__(self):
         return iter(self.links)
 
+    @contextmanager
+    def bundle(self) -> Iterator[None]:
+        """Everything sent in this block (by this thread: the other waits) goes out as one
+        bundle at its end. Nested blocks belong to the outermost one."""
+        with self._lock:
+            if self._pending is not None:
+                yield
+                return
+            self._pending = []
+            try:
+                yield
+            finally:
+                entries, self._pending = self._pending, None
+                if entries:
+                    self._bus.put(self._key, protocol.LinkBundle(tuple(entries)).encode())
+
+    def _out(self, j: int, frames: bytes, attachment: bytes | None) -> None:
+        """One datagram for vehicle j: into the open bundle, or a bundle of its own."""
+        with self.bundle():
+            self._pending.append((j, frames, attachment))
+
     def send(self, j: int, build: FrameBuilder, attachment: bytes | None = None) -> None:
         """Build frames with link j's packer at the shared sequence number, send and log them
         (with ``attachment`` for the radio, if given)."""
@@ -73,6 +102,10 @@ class VehicleLinks:
             self._seq = link.mav.seq
             link.write_with(frames, attachment)
             self.tlog.write(_split(frames))
+
+    def forward(self, j: int, frame: bytes) -> None:
+        """A frame packed elsewhere (a ground station's) to vehicle j, as it is."""
+        self.links[j].write(frame)
 
     def receive(self, j: int, data: bytes) -> list[mm.Message]:
         """Parse one datagram from link j (errors counted on the link), log the good frames."""

@@ -85,6 +85,7 @@ class SilCounters:
     rejected: dict = field(default_factory=dict)
     compute_ms: list = field(default_factory=list)
     reports_ms: list = field(default_factory=list)   # real time: slot start -> all reports in
+    u_ready_ms: list = field(default_factory=list)   # real time: slot start -> its u sent
     deadline_misses: int = 0
 
     def count(self, reason: str, n: int = 1) -> None:
@@ -115,7 +116,7 @@ class ControlCentre:
             {j + 1: [int(b) + 1 for b in w.triples[j]] for j in range(w.n_uav)})
         self.tally = SilCounters()
         self.q: queue.SimpleQueue = queue.SimpleQueue()
-        for key in (k.cc_rx_all(), k.link_csi(), k.link_slot_done(), k.link_stats(), k.eval_errors(),
+        for key in (k.cc_rx(), k.link_csi(), k.link_slot_done(), k.link_stats(), k.eval_errors(),
                     k.eval_summary(), k.uav_stats_all()):
             ctx.bus.subscribe_queue(key, self.q)
         self.reports: dict[int, mm.SensingReport] = {}
@@ -199,11 +200,11 @@ class ControlCentre:
             elif key.endswith("/stats"):
                 j = k.parse_uav_key(key)[0]
                 self.vehicle_stats[j] = protocol.decode_counters(data, key)
+            elif key == k.cc_rx():
+                for j, frames, _ in protocol.LinkBundle.decode(data, key, w.n_uav).entries:
+                    self.on_frames(j, self.links.receive(j, frames))
             else:
-                j = k.parse_cc_rx_key(key)
-                if j not in self.links:
-                    raise ValueError(f"{key}: no UAV_A {j}")
-                self.on_frames(j, self.links.receive(j, data))
+                raise ValueError(f"{key}: not a key the CC reads")
         except ValueError as err:            # ProtocolError and bad keys
             self.tally.count("bad_input")
             print(f"cc: dropped {err}", file=sys.stderr, flush=True)
@@ -228,9 +229,10 @@ class ControlCentre:
 
     def from_gcs(self, frame: bytes, target_system: int) -> None:
         """A ground station's frame: to every vehicle with that system id (0: to all)."""
-        for j, view in self.fleet.views.items():
-            if target_system in (0, view.sysid):
-                self.links[j].write(frame)
+        with self.links.bundle():
+            for j, view in self.fleet.views.items():
+                if target_system in (0, view.sysid):
+                    self.links.forward(j, frame)
 
     # ---- housekeeping ---------------------------------------------------------------------
     def housekeeping(self) -> None:
@@ -244,10 +246,11 @@ class ControlCentre:
             # a vehicle streamed in real time gets its HEARTBEAT inside a setpoint datagram;
             # the others (and any the stream missed) here
             late = HEARTBEAT_PERIOD_S + (1.5 / self.sc.sil.command_rate_hz if self.streaming else 0.0)
-            for j in self.links:
-                if wall - self.beats.get(j, -math.inf) >= late:
-                    self.beats[j] = wall
-                    self.send(j, _gcs_heartbeat)
+            with self.links.bundle():
+                for j in self.links:
+                    if wall - self.beats.get(j, -math.inf) >= late:
+                        self.beats[j] = wall
+                        self.send(j, _gcs_heartbeat)
             if self.gcs is not None:
                 self.gcs.heartbeat()
         if ((self.realtime or self.in_mission) and not self.mission_over
@@ -262,23 +265,25 @@ class ControlCentre:
 
     def step_fleet(self) -> None:
         now, wall = self.now(), time.monotonic()
-        for j, view in self.fleet.views.items():
-            for build in self.fleet.step(view, now, wall):
-                self.send(j, build)
+        with self.links.bundle():
+            for j, view in self.fleet.views.items():
+                for build in self.fleet.step(view, now, wall):
+                    self.send(j, build)
 
     # ---- connect and fly ------------------------------------------------------------------
     def connect(self) -> None:
         """Wait for every vehicle's HEARTBEAT; ask for position telemetry for the flight."""
         self.pump(self.sc.sil.connect_timeout_s, "a HEARTBEAT from every UAV_A",
                   lambda: all(v.flavour is not None for v in self.fleet.views.values()))
-        if self.realtime:
-            for j, view in self.fleet.views.items():
-                self.send(j, message_interval(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-                                              self.position_interval_s()))
-        for j in self.external_autopilots:      # their SITL's ground truth, for the bridge's tap
-            view = self.fleet.views[j]
-            msg_id = GROUND_TRUTH_MSG[view.flavour.name]
-            self.send(j, message_interval(view, msg_id, GROUND_TRUTH_INTERVAL_S))
+        with self.links.bundle():
+            if self.realtime:
+                for j, view in self.fleet.views.items():
+                    self.send(j, message_interval(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                                                  self.position_interval_s()))
+            for j in self.external_autopilots:  # their SITL's ground truth, for the bridge's tap
+                view = self.fleet.views[j]
+                msg_id = GROUND_TRUTH_MSG[view.flavour.name]
+                self.send(j, message_interval(view, msg_id, GROUND_TRUTH_INTERVAL_S))
 
     def thin_telemetry(self) -> None:
         """From slot 0 the CC needs only HEARTBEAT (the mission watch) from a vehicle: with
@@ -287,10 +292,11 @@ class ControlCentre:
         interval = self.sc.sil.mission_telemetry_interval_s
         if interval is None or self.gcs is not None:
             return
-        for j, view in self.fleet.views.items():
-            if view.sysid is not None:                   # the five requests in one datagram
-                self.send(j, together(*(message_interval(view, msg_id, interval)
-                                        for msg_id in MISSION_THINNED)))
+        with self.links.bundle():
+            for j, view in self.fleet.views.items():
+                if view.sysid is not None:               # the five requests in one datagram
+                    self.send(j, together(*(message_interval(view, msg_id, interval)
+                                            for msg_id in MISSION_THINNED)))
         if self.realtime:
             self.wait_until(time.monotonic() + THIN_SETTLE_S)   # their answers, before slot 0
 
@@ -327,9 +333,10 @@ class ControlCentre:
         """Lockstep: ask every vehicle not ready for its HEARTBEAT and position, wait for both."""
         want = {j: v for j, v in self.fleet.views.items() if v.phase is not Phase.READY}
         seen = {j: (v.last_heartbeat, id(v.position)) for j, v in want.items()}
-        for j, view in want.items():
-            self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
-            self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
+        with self.links.bundle():
+            for j, view in want.items():
+                self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
+                self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
 
         def answered() -> bool:
             return all(v.last_heartbeat != seen[j][0] and id(v.position) != seen[j][1]
@@ -343,21 +350,22 @@ class ControlCentre:
         HEARTBEAT rides in the same datagram (one message instead of two on the radio: a fleet
         of hundreds would otherwise double the radio's messages once a second)."""
         wall = time.monotonic()
-        for j, view in self.fleet.views.items():
-            if view.sysid is None:
-                continue
-            if self.fleet.streams_position(view):
-                build = self.fleet.plan.position_target(j, view.sysid, time_ms)
-            elif self.targets is not None:
-                ax, ay = float(self.targets[j - 1, 0]), float(self.targets[j - 1, 1])
-                build = (lambda mav, s=view.sysid, x=ax, y=ay:
-                         mm.encode_accel_target(mav, s, time_ms, x, y))
-            else:
-                continue
-            if self.streaming and wall - self.beats.get(j, -math.inf) >= HEARTBEAT_PERIOD_S:
-                self.beats[j] = wall
-                build = together(_gcs_heartbeat, build)
-            self.send(j, build)
+        with self.links.bundle():
+            for j, view in self.fleet.views.items():
+                if view.sysid is None:
+                    continue
+                if self.fleet.streams_position(view):
+                    build = self.fleet.plan.position_target(j, view.sysid, time_ms)
+                elif self.targets is not None:
+                    ax, ay = float(self.targets[j - 1, 0]), float(self.targets[j - 1, 1])
+                    build = (lambda mav, s=view.sysid, x=ax, y=ay:
+                             mm.encode_accel_target(mav, s, time_ms, x, y))
+                else:
+                    continue
+                if self.streaming and wall - self.beats.get(j, -math.inf) >= HEARTBEAT_PERIOD_S:
+                    self.beats[j] = wall
+                    build = together(_gcs_heartbeat, build)
+                self.send(j, build)
 
     def _start_streamer(self) -> None:
         self.streaming = True
@@ -464,22 +472,24 @@ class ControlCentre:
         k, bus = self.ctx.keys, self.ctx.bus
         slot_ms = int(round(t * self.sc.dynamics.slot_s * 1000))
         bus.put(k.link_alloc(), protocol.Alloc(t, tuple(links)).encode())
-        for j in np.flatnonzero(phi):
-            uav = int(j) + 1
-            sysid = self.fleet.views[uav].sysid
-            self.send(uav, lambda mav, s=sysid: mm.encode_request_sensing(
-                mav, s, slot_ms, target_component=mm.SENSING_COMPONENT_ID),
-                attachment=protocol.slot_attachment(t))      # the radio knows a lost request
+        attachment = protocol.slot_attachment(t)             # the radio knows a lost request
+        with self.links.bundle():
+            for j in np.flatnonzero(phi):
+                uav = int(j) + 1
+                sysid = self.fleet.views[uav].sysid
+                self.send(uav, lambda mav, s=sysid: mm.encode_request_sensing(
+                    mav, s, slot_ms, target_component=mm.SENSING_COMPONENT_ID), attachment=attachment)
 
     def poll_heartbeats(self) -> None:
         """Lockstep: ask every vehicle for its HEARTBEAT each slot, so the mission watch sees a
         mode change within a slot of sim time however fast the run goes (housekeeping HEARTBEATs
         come on the wall clock)."""
-        for j, view in self.fleet.views.items():
-            self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
-            if view.phase not in (Phase.READY, Phase.REENGAGING, Phase.CONNECTING):
-                # flying the phase again (a restarted vehicle): where it is, for the next step
-                self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
+        with self.links.bundle():
+            for j, view in self.fleet.views.items():
+                self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
+                if view.phase not in (Phase.READY, Phase.REENGAGING, Phase.CONNECTING):
+                    # flying the phase again (a restarted vehicle): where it is, for the next step
+                    self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
 
     def substeps(self, t: int) -> None:
         """Lockstep: the rest of slot t in sim time, one tick and one setpoint per sub-slot, so
@@ -531,8 +541,13 @@ class ControlCentre:
                 row = self.run_slot(t, t0)
                 if not self.realtime:
                     self.substeps(t)
-                elif time.monotonic() > t0 + (t + 1) * dt:
-                    self.tally.deadline_misses += 1      # u of slot t left after the slot ended
+                else:
+                    ready = time.monotonic() - t0 - t * dt
+                    self.tally.u_ready_ms.append(ready * 1000)
+                    if ready > dt:
+                        self.tally.deadline_misses += 1  # u of slot t left after the slot ended
+                        print(f"cc: slot {t} missed its deadline: u ready {ready * 1000:.0f} ms "
+                              f"after its start", file=sys.stderr, flush=True)
                 self.commit(t, row)
         finally:
             self._stop.set()
@@ -556,9 +571,10 @@ class ControlCentre:
         ground station would, and wait (a few seconds at most) until they say they are."""
         views = {j: v for j, v in self.fleet.views.items() if v.flavour is not None and v.sysid is not None}
         self.targets = None                             # no more acceleration targets
-        for j, view in views.items():
-            self.send(j, set_mode(view, view.flavour.hold_mode))
-            self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
+        with self.links.bundle():
+            for j, view in views.items():
+                self.send(j, set_mode(view, view.flavour.hold_mode))
+                self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
         try:
             self.pump(END_MISSION_WAIT_S, "", lambda: all(v.mode == v.flavour.hold_mode for v in views.values()))
         except ProcessError:
@@ -574,6 +590,8 @@ class ControlCentre:
                     "cc_compute_ms_median": compute["median"], "cc_compute_ms_p99": compute["p99"],
                     "reports_in_ms": ({**_median_p99(ty.reports_ms), "in_time": len(ty.reports_ms),
                                        "slots": len(ty.compute_ms)} if self.realtime else None),
+                    "u_ready_ms": ({**_median_p99(ty.u_ready_ms), "max": max(ty.u_ready_ms, default=None)}
+                                   if self.realtime else None),
                     "deadline_misses": ty.deadline_misses,
                     "resumes": self.resumes,
                     "slot_loop_s": self.loop_s,
@@ -688,7 +706,9 @@ class ControlCentre:
 def _median_p99(values: list) -> dict:
     """Median and 99th percentile of per-slot figures (None without any). ``reports_in_ms``:
     when a slot's last report part was in (ms after the slot started), over the ``in_time``
-    slots where that happened before the report deadline, of ``slots``."""
+    slots where that happened before the report deadline, of ``slots``. ``u_ready_ms``: when the
+    slot's u was computed and handed to the streamer (after the slot's length: a missed
+    deadline)."""
     a = np.array(values, dtype=float)
     return {"median": float(np.median(a)) if a.size else None,
             "p99": float(np.percentile(a, 99)) if a.size else None}

@@ -1,10 +1,13 @@
 """`python -m link_emulator --config CFG --connect ROUTER --seed S [--slots N] [--realtime]`
 
-The radio moves bytes by key and never parses MAVLink: commands ``cc/tx/j`` -> ``uav/j/rx``,
-telemetry ``uav/j/tx`` -> ``cc/rx/j``, and the sensing report ``uav/j/sense`` (the slot in the
-attachment, one part per beacon link k) -> ``cc/rx/j``: each part through the loss model of
+The radio moves bytes by key and never parses MAVLink: commands, the entries of a bundle on
+``cc/tx`` (one per vehicle link j), -> ``uav/j/rx``; telemetry ``uav/j/tx`` and the sensing
+report ``uav/j/sense`` (the slot in the attachment, one part per beacon link k) -> an entry for j
+of a bundle on ``cc/rx``: each part through the loss model of
 :class:`~link_emulator.emulator.LinkModel` on its own link, the parts that got through forwarded
-together.
+together. What is bound for the CC is bundled while more waits in the radio's queue, and sent
+before anything else the CC hears from the radio (channel state, slot done, counters), so the
+CC never hears of a slot's end before its reports.
 """
 from __future__ import annotations
 
@@ -13,9 +16,33 @@ import sys
 import threading
 
 from scc.sil import protocol
+from scc.sil.keys import Keys
 from scc.sil.process import ProcessError, get, parser, run_main, setup
 
 from .emulator import LinkModel
+
+MAX_BUNDLE_BYTES = 60_000
+"""A bundle to the CC is sent once it holds this much, whatever still waits."""
+
+
+class CcBundle:
+    """The radio's datagrams bound for the CC, sent together on ``cc/rx``."""
+
+    def __init__(self, bus, keys: Keys) -> None:
+        self.bus, self.key = bus, keys.cc_rx()
+        self.entries: list[tuple[int, bytes, None]] = []
+        self.size = 0
+
+    def add(self, j: int, frames: bytes) -> None:
+        self.entries.append((j, bytes(frames), None))
+        self.size += len(frames)
+        if self.size >= MAX_BUNDLE_BYTES:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.entries:
+            entries, self.entries, self.size = self.entries, [], 0
+            self.bus.put(self.key, protocol.LinkBundle(tuple(entries)).encode())
 
 
 def serve(args):
@@ -24,63 +51,75 @@ def serve(args):
     model = LinkModel(w, ctx.seed)
     q: queue.SimpleQueue = queue.SimpleQueue()
     for key in (k.clock(), k.link_alloc(), k.link_control(), k.uav_tx_all(), k.uav_sense_all(),
-                k.cc_tx_all()):
+                k.cc_tx()):
         bus.subscribe_queue(key, q)
     max_theta = float(ctx.scenario.radio.max_blocklength_symbols)
+    to_cc = CcBundle(bus, k)
     print("link_emulator ready", file=sys.stderr, flush=True)
 
-    def deliver(key: str, data: bytes) -> None:
-        lat = model.latency_s()
-        if lat > 0 and args.realtime:
-            threading.Timer(lat, bus.put, (key, data)).start()
-        else:
-            bus.put(key, data)
+    def deliver(j: int, data: bytes, to_vehicle: bool) -> None:
+        """A datagram that crossed vehicle j's link, after the link's latency (real time)."""
+        lat = model.latency_s() if args.realtime else 0.0
+        if lat <= 0:
+            if to_vehicle:
+                bus.put(k.uav_rx(j), data)
+            else:
+                to_cc.add(j, data)
+            return
+        key = k.uav_rx(j) if to_vehicle else k.cc_rx()
+        payload = data if to_vehicle else protocol.LinkBundle(((j, data, None),)).encode()
+        threading.Timer(lat, bus.put, (key, payload)).start()
+
+    def to_the_cc(key: str, data: bytes) -> None:
+        """Anything else for the CC: after the frames before it."""
+        to_cc.flush()
+        bus.put(key, data)
 
     def done_if_complete() -> None:
         if model.report_done():
-            bus.put(k.link_slot_done(), protocol.SlotDone(model.slot, dict(model.counts)).encode())
+            to_the_cc(k.link_slot_done(), protocol.SlotDone(model.slot, dict(model.counts)).encode())
 
-    prefix_cc_tx, prefix_uav = f"{k.prefix}/cc/tx/", f"{k.prefix}/uav/"
+    prefix_uav = f"{k.prefix}/uav/"
     while True:
+        if q.empty():
+            to_cc.flush()                                # nothing more waits: send what is bundled
         key, data, attachment = get(q, ctx.scenario.sil.lockstep_timeout_s * 10, "the control centre", bus)
         try:
             if key == k.clock():
                 tick = protocol.Tick.decode(data, key)
                 bus.put(k.clock_air(), data)             # after every command sent before it
                 if tick.final:
-                    bus.put(k.link_stats(), protocol.encode_counters(model.counts))
+                    to_the_cc(k.link_stats(), protocol.encode_counters(model.counts))
                     return ctx
                 if tick.sub == 0 and tick.slot >= 0:
                     gains = model.start_slot(tick.slot)
-                    bus.put(k.link_csi(), protocol.Csi(model.slot, gains).encode())
+                    to_the_cc(k.link_csi(), protocol.Csi(model.slot, gains).encode())
             elif key == k.link_alloc():
                 alloc = protocol.Alloc.decode(data, key, w.n_uav, max_theta)
                 model.allocate(alloc.slot, alloc.links)
                 done_if_complete()
             elif key == k.link_control():
                 model.control(protocol.json_object(data, key))
-            elif key.startswith(prefix_cc_tx):
-                j = k.parse_cc_tx_key(key)
-                if j > w.n_uav:
-                    raise ValueError(f"no UAV_A {j}")
-                if model.command(j - 1):
-                    deliver(k.uav_rx(j), data)
-                elif attachment is not None:            # a sensing request lost on the way
-                    model.request_lost(j - 1, protocol.decode_slot_attachment(attachment, key))
-                    done_if_complete()
+            elif key == k.cc_tx():
+                for j, frames, att in protocol.LinkBundle.decode(data, key, w.n_uav).entries:
+                    if model.command(j - 1):
+                        deliver(j, frames, to_vehicle=True)
+                    elif att is not None:               # a sensing request lost on the way
+                        model.request_lost(j - 1, protocol.decode_slot_attachment(att, key))
+                        done_if_complete()
             elif key.startswith(prefix_uav):
                 j, kind = k.parse_uav_key(key)
                 if j > w.n_uav:
                     raise ValueError(f"no UAV_A {j}")
                 if kind == "tx":
                     model.counts["telemetry_passed"] += 1
-                    deliver(k.cc_rx(j), data)
+                    deliver(j, data, to_vehicle=False)
                 elif kind == "sense":
                     slot = protocol.decode_slot_attachment(attachment, key)
                     report = protocol.ReportParts.decode(data, key)
                     passed = [blob for kk, blob in report.parts if model.sensing_part(j - 1, kk, slot)]
                     if passed:
-                        deliver(k.cc_rx(j), b"".join(passed))
+                        deliver(j, b"".join(passed), to_vehicle=False)
                     done_if_complete()
         except (ValueError, KeyError, TypeError, ProcessError) as err:
             model.counts["bad_input"] += 1

@@ -13,6 +13,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 CHUNK_SLOTS = 4096
+"""Slots drawn at once for a bulk :meth:`Stream.take` (the batch engine's long runs)."""
+SLOT_CHUNK_SLOTS = 64
+"""Slots drawn at once when a process asks slot by slot (:meth:`Stream.next`, the SIL): a
+4096-slot draw of 500 vehicles' streams took the link emulator 55 ms (200 ms under load) inside
+slot 0, past its real-time report deadline, and held 4096 slots of numbers per vehicle."""
 
 
 def stream_seed(run_seed: int, name: str) -> np.random.SeedSequence:
@@ -61,7 +66,7 @@ class Stream:
         done = 0
         while done < n_slots:
             if self._pos == len(self._buf):
-                self._buf = self._draw(CHUNK_SLOTS)
+                self._buf = self._draw(max(SLOT_CHUNK_SLOTS, min(CHUNK_SLOTS, n_slots - done)))
                 self._pos = 0
             k = min(n_slots - done, len(self._buf) - self._pos)
             out[done:done + k] = self._buf[self._pos:self._pos + k]

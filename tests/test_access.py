@@ -76,10 +76,10 @@ def test_no_credentials_or_wrong_password_cannot_join(secured, tmp_path):
 
 # (who forges, the key it puts on, what the forgery would have done)
 FORGERIES = [
-    ("uav-1-4", K.cc_tx(6), "setpoint to another vehicle, as if from the CC"),
+    ("uav-1-4", K.cc_tx(), "setpoint to another vehicle, as if from the CC"),
     ("uav-1-4", K.uav_tx(5), "telemetry of a vehicle it does not host"),
     ("uav-1-4", K.uav_sense(6), "a sensing report of another UAV_A"),
-    ("uav-1-4", K.cc_rx(2), "a frame past the radio, straight to the CC"),
+    ("uav-1-4", K.cc_rx(), "a frame past the radio, straight to the CC"),
     ("uav-1-4", K.link_csi(), "channel state (a NaN gain or a short list)"),
     ("uav-1-4", K.clock_air(), "a clock tick"),
     ("uav-1-4", K.link_control(), "a fault command"),
@@ -109,15 +109,15 @@ def test_legitimate_flows_pass_and_receivers_only_get_their_keys(secured):
             join(secured, "cc") as cc, join(secured, access.OPERATOR) as op:
         at_link = link.subscribe_queue(K.uav_tx_all())
         controls = link.subscribe_queue(K.link_control())   # another session: no order to it
-        at_cc = cc.subscribe_queue(K.cc_rx_all())
+        at_cc = cc.subscribe_queue(K.cc_rx())
         spy = cc.subscribe_queue(K.truth_all())               # not in the CC's role
         time.sleep(0.3)
         uav.put(K.truth(2), b"truth")                         # for the evaluator only
         uav.put(K.uav_tx(2), b"telemetry")
         op.put(K.link_control(), b'{"clear": true}')
-        link.put(K.cc_rx(2), b"to the cc")
+        link.put(K.cc_rx(), b"to the cc")
         assert received(at_link, K.uav_tx(2)) == [K.uav_tx(2)]
         assert received(controls, K.link_control()) == [K.link_control()]
-        assert received(at_cc, K.cc_rx(2)) == [K.cc_rx(2)]
+        assert received(at_cc, K.cc_rx()) == [K.cc_rx()]
         time.sleep(0.5)
         assert spy.empty(), "the CC received a vehicle's truth"

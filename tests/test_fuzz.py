@@ -33,7 +33,8 @@ def _valid_payloads() -> list[bytes]:
             protocol.SlotDone(3, {"sense_delivered": 3}).encode(),
             protocol.Truth(3, np.arange(6.0)).encode(), protocol.UeErrors(3, np.ones(15)).encode(),
             protocol.EvalSummary(3, 1.5, 2.0, 45).encode(), protocol.encode_counters({"a": 1}),
-            protocol.ReportParts(((0, b"\xfd" * 30), (2, b"\xfd" * 12))).encode()]
+            protocol.ReportParts(((0, b"\xfd" * 30), (2, b"\xfd" * 12))).encode(),
+            protocol.LinkBundle(((3, b"\xfd" * 20, b"\x01" * 8), (1, b"\xfd" * 9, None))).encode()]
 
 
 DECODERS = [
@@ -47,6 +48,7 @@ DECODERS = [
     lambda d: protocol.decode_counters(d, "k"),
     lambda d: protocol.decode_slot_attachment(d, "k"),
     lambda d: protocol.ReportParts.decode(d, "k"),
+    lambda d: protocol.LinkBundle.decode(d, "k", 8),
     lambda d: protocol.json_object(d, "k"),
 ]
 
@@ -92,7 +94,7 @@ def _frames() -> list[bytes]:
                                              max_size=8),
        cut=st.integers(0, 20), junk=st.binary(max_size=64), signed=st.booleans())
 def test_mavlink_links_drop_garbage_without_raising(base, flips, cut, junk, signed):
-    link = MavZenoh(None, "tx", source_system=255, source_component=190)
+    link = MavZenoh(lambda frames, attachment: None, "fuzz", source_system=255, source_component=190)
     if signed:
         signing.secure(link.mav, signing.key_of("fuzzing passphrase"))
     frame = _mutate(_frames()[base], flips, cut)
@@ -152,3 +154,27 @@ def test_report_parts_round_trip_and_every_malformed_shape_refused():
     for what, data in bad.items():
         with pytest.raises(protocol.ProtocolError):
             protocol.ReportParts.decode(data, what)
+
+
+def test_link_bundle_round_trip_and_every_malformed_shape_refused():
+    entries = ((7, b"\xfd" + bytes(range(60)), protocol.slot_attachment(12)), (1, b"\xfd\x01", None),
+               (7, b"\xfd" * 65_535, None))
+    back = protocol.LinkBundle.decode(protocol.LinkBundle(entries).encode(), "k", 7)
+    assert back.entries == entries                       # order, vehicle, frames and attachment kept
+    one = protocol.LinkBundle(entries[1:2]).encode()
+    assert one == struct.pack("<HHB", 1, 2, 0) + b"\xfd\x01"
+    bad = {
+        "empty": (b"", "empty bundle"),
+        "truncated header": (one[:4], "truncated entry header"),
+        "truncated frames": (one[:-1], "1 bytes left"),
+        "trailing byte": (one + b"\x00", "truncated entry header at byte 7"),
+        "vehicle 0": (struct.pack("<HHB", 0, 1, 0) + b"x", "UAV_A 0"),
+        "vehicle past the fleet": (struct.pack("<HHB", 8, 1, 0) + b"x", "UAV_A 8, the scenario has 1..7"),
+        "no frames": (struct.pack("<HHB", 2, 0, 0), "0 bytes of frames"),
+        "attachment past the end": (struct.pack("<HHB", 2, 1, 9) + b"x" * 5, "9 of attachment"),
+    }
+    for what, (data, says) in bad.items():
+        with pytest.raises(protocol.ProtocolError, match=says):
+            protocol.LinkBundle.decode(data, what, 7)
+    with pytest.raises(struct.error):                     # a datagram past u16 is not encoded short
+        protocol.LinkBundle(((1, bytes(65_536), None),)).encode()

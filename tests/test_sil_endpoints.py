@@ -111,8 +111,8 @@ def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
             key, data, _ = parts.get(timeout=120)
             j = keys.parse_uav_key(key)[0]
             blob = b"".join(part for _, part in protocol.ReportParts.decode(data, key).parts)
-            bus.put(keys.cc_rx(j), blob)
-            bus.put(keys.cc_rx(j), blob)
+            bus.put(keys.cc_rx(), protocol.LinkBundle(((j, blob, None),)).encode())
+            bus.put(keys.cc_rx(), protocol.LinkBundle(((j, blob, None), (j, blob, None))).encode())
             replayed += 1
         runner.join(timeout=300)
     finally:

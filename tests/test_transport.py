@@ -172,7 +172,7 @@ def test_wildcard_subscription_reports_concrete_keys(router: Router) -> None:
     with Bus.connect(ep) as rx, Bus.connect(ep) as tx:
         q_sense = rx.subscribe_queue(keys.uav_sense_all())
         q_truth = rx.subscribe_queue(keys.truth_all())
-        q_cc = rx.subscribe_queue(keys.cc_tx_all())
+        q_stats = rx.subscribe_queue(keys.uav_stats_all())
         wait_for_router(ep, timeout_s=5)  # let the declarations settle in the router
         deadline = time.monotonic() + 5
         while q_sense.empty() and time.monotonic() < deadline:  # wait until the route exists
@@ -182,7 +182,7 @@ def test_wildcard_subscription_reports_concrete_keys(router: Router) -> None:
             q_sense.get()
         tx.put(keys.uav_sense(4), b"s")
         tx.put(keys.truth(8), bytes(64))
-        tx.put(keys.cc_tx(5), b"\xfd\x09")
+        tx.put(keys.uav_stats(5), b"{}")
         tx.put(keys.uav_sense(5), b"t", attachment=b"\x07" * 8)
         key, data, att = q_sense.get(timeout=5)
         assert keys.parse_uav_key(key) == (4, "sense") and data == b"s" and att is None
@@ -190,8 +190,8 @@ def test_wildcard_subscription_reports_concrete_keys(router: Router) -> None:
         assert keys.parse_uav_key(key) == (5, "sense") and data == b"t" and att == b"\x07" * 8
         key, data, _ = q_truth.get(timeout=5)
         assert keys.parse_truth_key(key) == 8 and data == bytes(64)
-        key, data, _ = q_cc.get(timeout=5)
-        assert keys.parse_cc_tx_key(key) == 5 and data == b"\xfd\x09"
+        key, data, _ = q_stats.get(timeout=5)
+        assert keys.parse_uav_key(key) == (5, "stats") and data == b"{}"
     assert rx.closed and tx.closed
     with pytest.raises(RuntimeError, match="closed"):
         tx.put(keys.clock(), b"")
@@ -282,15 +282,14 @@ def test_endpoint_parsing() -> None:
 
 def test_keys_match_docs() -> None:
     k = Keys()
-    assert [k.clock(), k.clock_air(), k.uav_tx(1), k.uav_sense(2), k.uav_rx(3), k.cc_tx(4), k.cc_rx(6),
+    assert [k.clock(), k.clock_air(), k.uav_tx(1), k.uav_sense(2), k.uav_rx(3), k.cc_tx(), k.cc_rx(),
             k.link_csi(), k.link_alloc(), k.link_slot_done(), k.link_control(), k.link_stats(), k.truth(5),
             k.uav_stats(7), k.eval_errors(), k.eval_summary()] == [
-        "scc/clock", "scc/clock/air", "scc/uav/1/tx", "scc/uav/2/sense", "scc/uav/3/rx", "scc/cc/tx/4",
-        "scc/cc/rx/6", "scc/link/csi", "scc/link/alloc", "scc/link/slot_done", "scc/link/control",
+        "scc/clock", "scc/clock/air", "scc/uav/1/tx", "scc/uav/2/sense", "scc/uav/3/rx", "scc/cc/tx",
+        "scc/cc/rx", "scc/link/csi", "scc/link/alloc", "scc/link/slot_done", "scc/link/control",
         "scc/link/stats", "scc/truth/5", "scc/uav/7/stats", "scc/eval/errors", "scc/eval/summary"]
-    assert [k.uav_tx_all(), k.uav_sense_all(), k.cc_tx_all(), k.cc_rx_all(), k.truth_all(), k.uav_stats_all()] == [
-        "scc/uav/*/tx", "scc/uav/*/sense", "scc/cc/tx/*", "scc/cc/rx/*", "scc/truth/*", "scc/uav/*/stats"]
-    assert k.parse_cc_rx_key("scc/cc/rx/9") == 9
+    assert [k.uav_tx_all(), k.uav_sense_all(), k.truth_all(), k.uav_stats_all()] == [
+        "scc/uav/*/tx", "scc/uav/*/sense", "scc/truth/*", "scc/uav/*/stats"]
     assert Keys("run7/scc").uav_rx(2) == "run7/scc/uav/2/rx"
     assert k.parse_uav_key("scc/uav/12/tx") == (12, "tx")
     assert k.parse_uav_key("scc/uav/3/rx") == (3, "rx")

@@ -8,9 +8,9 @@ receive only what it needs:
 ==================  ==============================================  ===========================================
 user                may put                                         may receive
 ==================  ==============================================  ===========================================
-``cc``              clock, cc/tx/*, link/alloc                       cc/rx/*, link/csi, link/slot_done, link/stats, eval/*, uav/*/stats
-``link-emulator``   clock/air, uav/*/rx, cc/rx/*, link/csi,          clock, link/alloc, link/control, uav/*/tx,
-                    link/slot_done, link/stats                       uav/*/sense, cc/tx/*
+``cc``              clock, cc/tx, link/alloc                         cc/rx, link/csi, link/slot_done, link/stats, eval/*, uav/*/stats
+``link-emulator``   clock/air, uav/*/rx, cc/rx, link/csi,            clock, link/alloc, link/control, uav/*/tx,
+                    link/slot_done, link/stats                       uav/*/sense, cc/tx
 ``evaluator``       eval/errors, eval/summary                        clock/air, truth/*
 ``uav-J``           uav/J/tx, uav/J/sense, truth/J, uav/J/stats      clock/air, uav/J/rx (its own J only)
 ``bridge-J``        uav/J/tx, truth/J                                clock/air, uav/J/rx
@@ -62,14 +62,14 @@ def role_of(service: str, k: Keys, uavs: tuple[int, ...] = ()) -> Role:
     UAV_A a vehicle process, bridge or payload speaks for."""
     p = k.prefix
     if service == "cc":
-        return Role(service, (k.clock(), k.cc_tx_all(), k.link_alloc()),
-                    (k.cc_rx_all(), k.link_csi(), k.link_slot_done(), k.link_stats(), f"{p}/eval/*",
+        return Role(service, (k.clock(), k.cc_tx(), k.link_alloc()),
+                    (k.cc_rx(), k.link_csi(), k.link_slot_done(), k.link_stats(), f"{p}/eval/*",
                      k.uav_stats_all()))
     if service == "link-emulator":
-        return Role(service, (k.clock_air(), f"{p}/uav/*/rx", k.cc_rx_all(), k.link_csi(),
+        return Role(service, (k.clock_air(), f"{p}/uav/*/rx", k.cc_rx(), k.link_csi(),
                               k.link_slot_done(), k.link_stats()),
                     (k.clock(), k.link_alloc(), k.link_control(), k.uav_tx_all(), k.uav_sense_all(),
-                     k.cc_tx_all()))
+                     k.cc_tx()))
     if service == "evaluator":
         return Role(service, (k.eval_errors(), k.eval_summary()), (k.clock_air(), k.truth_all()))
     if service.startswith(("uav-", "bridge-", "payload-")) and not uavs:

@@ -83,24 +83,16 @@ class Keys:
         return f"{self.prefix}/uav/*/sense"
 
     # --- control centre ----------------------------------------------------
-    @_cached
-    def cc_tx(self, j: int) -> str:
-        """CC -> link emulator, MAVLink frames for vehicle ``j``."""
-        return f"{self.prefix}/cc/tx/{_check_index('j', j, 1)}"
+    def cc_tx(self) -> str:
+        """CC -> link emulator, MAVLink frames for the vehicles: one
+        :class:`scc.sil.protocol.LinkBundle` per message, an entry per vehicle link j."""
+        return f"{self.prefix}/cc/tx"
 
-    def cc_tx_all(self) -> str:
-        """Wildcard over :meth:`cc_tx` of every vehicle."""
-        return f"{self.prefix}/cc/tx/*"
-
-    @_cached
-    def cc_rx(self, j: int) -> str:
-        """Link emulator -> CC, MAVLink frames that crossed vehicle ``j``'s links (telemetry
-        and, from the beacon links, the sensing report)."""
-        return f"{self.prefix}/cc/rx/{_check_index('j', j, 1)}"
-
-    def cc_rx_all(self) -> str:
-        """Wildcard over :meth:`cc_rx` of every vehicle."""
-        return f"{self.prefix}/cc/rx/*"
+    def cc_rx(self) -> str:
+        """Link emulator -> CC, MAVLink frames that crossed the vehicles' links (telemetry and,
+        from the beacon links, the sensing reports): :class:`scc.sil.protocol.LinkBundle`,
+        the vehicle link j of each entry telling vehicles apart, never their system id."""
+        return f"{self.prefix}/cc/rx"
 
     # --- link emulator -----------------------------------------------------
     def link_csi(self) -> str:
@@ -173,22 +165,6 @@ class Keys:
         if len(parts) == 2 and parts[1] in UAV_KINDS:
             return self._index(key, parts[0], 1), parts[1]
         raise ValueError(f"key {key!r} is not a vehicle key (.../uav/j/tx|rx|sense|stats)")
-
-    @_cached
-    def parse_cc_tx_key(self, key: str) -> int:
-        """Vehicle index ``j`` of a :meth:`cc_tx` key."""
-        parts = self._strip(key, "cc/tx")
-        if len(parts) != 1:
-            raise ValueError(f"key {key!r} is not a cc/tx/j key")
-        return self._index(key, parts[0], 1)
-
-    @_cached
-    def parse_cc_rx_key(self, key: str) -> int:
-        """Vehicle index ``j`` of a :meth:`cc_rx` key."""
-        parts = self._strip(key, "cc/rx")
-        if len(parts) != 1:
-            raise ValueError(f"key {key!r} is not a cc/rx/j key")
-        return self._index(key, parts[0], 1)
 
     @_cached
     def parse_truth_key(self, key: str) -> int:

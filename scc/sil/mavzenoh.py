@@ -1,17 +1,18 @@
-"""MAVLink over Zenoh: a pymavlink connection whose wire is a pair of Zenoh keys.
+"""MAVLink over Zenoh: a pymavlink connection whose wire is the CC's link to one vehicle.
 
 :class:`MavZenoh` is to Zenoh what ``mavutil.mavudp`` is to a UDP socket: a
-``mavutil.mavfile`` whose ``write`` publishes each frame on a transmit key and whose ``recv``
-returns the next sample received on a receive key. Everything above the wire is pymavlink's:
+``mavutil.mavfile`` whose ``write`` hands each datagram to its owner's sender (the CC puts it,
+with the other vehicles' datagrams, in a :class:`~scc.sil.protocol.LinkBundle` on ``cc/tx``)
+and whose ``recv`` returns the next datagram received for its vehicle. Everything above the wire is pymavlink's:
 framing, sequence numbers (one counter per link and (system, component), as the MAVLink C
 library keeps one per channel), loss accounting per sender (``mav_loss``, ``packet_loss()``),
 message state (``messages``, ``flightmode``), MAVLink 2 signing (``setup_signing``). The CC,
 the simulated vehicles and the bridge all speak MAVLink through it; the link emulator in
 between only moves the bytes by key and never parses them.
 
-Receiving. A link either subscribes to its receive key itself (``rx_key``) or is fed by its
-owner (:meth:`MavZenoh.push`), which lets a process with hundreds of links take every sample
-from one queue in arrival order and hand each to its link. :meth:`MavZenoh.messages` parses
+Receiving. A link is fed by its owner (:meth:`MavZenoh.push`, or :meth:`MavZenoh.messages`
+directly), which lets a process with hundreds of links take every sample from one queue in
+arrival order and hand each datagram to its link. :meth:`MavZenoh.messages` parses
 one datagram (a Zenoh sample holds whole frames) into good messages and counts the rest in
 ``counters`` by reason (``bad_crc``, ``unsigned``, ``bad_signature``, ``replayed``,
 ``unknown_id``, ``bad_frame``; the signing ones only on a link set up with
@@ -21,12 +22,15 @@ from __future__ import annotations
 
 import collections
 import time
+from collections.abc import Callable
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from .signing import is_signed
-from .transport import Bus
+
+Sender = Callable[[bytes, "bytes | None"], None]
+"""Where a link's datagrams go: ``send(frames, attachment)``."""
 
 PARSE_ERRORS = ("bad_crc", "unsigned", "bad_signature", "replayed", "unknown_id", "bad_frame")
 _REASONS = (("invalid MAVLink CRC", "bad_crc"), ("Invalid signature", "signature"))
@@ -45,33 +49,28 @@ def classify(msg: mavlink2.MAVLink_message) -> str | None:
 
 
 class MavZenoh(mavutil.mavfile):
-    """A MAVLink 2 connection over Zenoh keys ``tx_key`` (out) and ``rx_key`` (in).
+    """A MAVLink 2 connection named ``name`` whose datagrams go to ``send``.
 
     Args:
-        bus: the process's Zenoh bus.
-        tx_key: every frame written is published there (with ``attachment`` if given).
-        rx_key: subscribe to it; ``None`` when the owner feeds samples with :meth:`push`.
+        send: called with every datagram written (and ``attachment``).
+        name: the link's name (pymavlink's ``address``), e.g. ``zenoh:cc/tx#7``.
         source_system, source_component: this end's MAVLink ids.
-        attachment: bytes sent with every frame (e.g. the slot of a report part).
+        attachment: bytes sent with every datagram (e.g. the slot of a request).
     """
 
-    def __init__(self, bus: Bus, tx_key: str, rx_key: str | None = None, *, source_system: int,
-                 source_component: int, attachment: bytes | None = None) -> None:
-        self._bus = bus
-        self.tx_key = tx_key
-        self.rx_key = rx_key
+    def __init__(self, send: Sender, name: str, *, source_system: int, source_component: int,
+                 attachment: bytes | None = None) -> None:
+        self._send = send
         self.attachment = attachment
         self._inbox: collections.deque[bytes] = collections.deque()
-        super().__init__(None, f"zenoh:{tx_key}", source_system=source_system,
+        super().__init__(None, name, source_system=source_system,
                          source_component=source_component)
         # MAVLink 2 from the first frame, whatever dialect mavutil was imported with
         self.mav = mavlink2.MAVLink(self, srcSystem=source_system, srcComponent=source_component)
         self.mav.robust_parsing = True
         self.WIRE_PROTOCOL_VERSION = "2.0"
         self.first_byte = False
-        self._counts: dict[str, int] = {name: 0 for name in PARSE_ERRORS}
-        if rx_key is not None:
-            bus.subscribe(rx_key, lambda _key, payload: self.push(payload))
+        self._counts: dict[str, int] = {reason: 0 for reason in PARSE_ERRORS}
 
     # --- mavfile transport ---------------------------------------------------------------
     def push(self, data: bytes) -> None:
@@ -86,12 +85,12 @@ class MavZenoh(mavutil.mavfile):
             return b""
 
     def write(self, buf: bytes) -> None:
-        """Publish one frame (or several concatenated) on the transmit key."""
-        self._bus.put(self.tx_key, buf, attachment=self.attachment)
+        """Send one frame (or several concatenated) as one datagram."""
+        self._send(bytes(buf), self.attachment)
 
     def write_with(self, buf: bytes, attachment: bytes | None) -> None:
-        """Publish frames with this attachment (e.g. the radio's marker of a sensing request)."""
-        self._bus.put(self.tx_key, buf, attachment=attachment)
+        """Send frames with this attachment (e.g. the radio's marker of a sensing request)."""
+        self._send(bytes(buf), attachment)
 
     def select(self, timeout: float) -> bool:
         """True if a datagram is waiting (pymavlink's blocking helpers poll through this)."""

@@ -14,6 +14,8 @@ what               payload                                                 codec
 clock tick         JSON ``{"slot": t, "sub": s, "final": bool}``           :class:`Tick`
 sense attachment   int64 LE slot of a sensing report                       :func:`slot_attachment`
 sensing report     per part: u8 beacon link k, u16 LE length, the frames   :class:`ReportParts`
+link bundle        per vehicle: u16 j, u16 length, u8 attachment length,   :class:`LinkBundle`
+                   the attachment, the frames (CC <-> radio)
 truth              int64 slot + 6 float64 (the paper's x), LE              :class:`Truth`
 channel state      JSON ``{"slot": t, "gain": [|h_i|^2 ...]}``             :class:`Csi`
 allocation         JSON ``{"slot": t, "links": [[j, k, theta] ...]}``      :class:`Alloc`
@@ -176,6 +178,55 @@ class ReportParts:
         if not parts:
             raise ProtocolError(f"{where}: a report without parts")
         return cls(tuple(parts))
+
+
+_ENTRY = struct.Struct("<HHB")
+
+
+@dataclass(frozen=True)
+class LinkBundle:
+    """The MAVLink traffic between the CC and the radio (the link emulator) in one message:
+    per UAV_A link j the frames that cross it (one datagram of that link) and the attachment
+    that goes with them (the slot of a sensing request, for the radio), in order.
+
+    The radio still carries every vehicle's datagram over that vehicle's own link (its loss and
+    latency); only the ground side, the CC's connection to its radio, takes them together. A
+    message per vehicle cost the CC and the radio a Zenoh message each, and the CC's Python
+    threads a turn of the interpreter lock each: the bottleneck of a 500-vehicle fleet."""
+
+    entries: tuple[tuple[int, bytes, bytes | None], ...]
+
+    def encode(self) -> bytes:
+        out = []
+        for j, frames, attachment in self.entries:
+            att = b"" if attachment is None else attachment
+            out.append(_ENTRY.pack(j, len(frames), len(att)))
+            out.append(att)
+            out.append(frames)
+        return b"".join(out)
+
+    @classmethod
+    def decode(cls, data: bytes, where: str, n_uav: int) -> LinkBundle:
+        """Check the framing and that every j is one of 1..``n_uav`` with frames in it."""
+        entries, i, n = [], 0, len(data)
+        while i < n:
+            if i + _ENTRY.size > n:
+                raise ProtocolError(f"{where}: truncated entry header at byte {i}")
+            j, length, att_len = _ENTRY.unpack_from(data, i)
+            i += _ENTRY.size
+            if not 1 <= j <= n_uav:
+                raise ProtocolError(f"{where}: entry {len(entries)} is for UAV_A {j}, "
+                                    f"the scenario has 1..{n_uav}")
+            if length == 0 or i + att_len + length > n:
+                raise ProtocolError(f"{where}: entry {len(entries)} (UAV_A {j}) has {length} bytes "
+                                    f"of frames and {att_len} of attachment, {n - i} bytes left")
+            attachment = bytes(data[i:i + att_len]) if att_len else None
+            i += att_len
+            entries.append((j, bytes(data[i:i + length]), attachment))
+            i += length
+        if not entries:
+            raise ProtocolError(f"{where}: an empty bundle")
+        return cls(tuple(entries))
 
 
 # --- truth -------------------------------------------------------------------------------------
