@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from scc.sil.process import ProcessError, parser, run_main, setup
+from scc.sil.process import ProcessError, freeze_heap, parser, run_main, setup
 
 from scc.sil.signing import KeyFileError, KeyRing
 
@@ -14,6 +14,7 @@ from .service import EXIT_VEHICLE_LOST, ControlCentre
 
 def serve(args):
     ctx = setup("cc", args)
+    freeze_heap()
     print("cc ready", file=sys.stderr, flush=True)
     try:
         ring = (KeyRing.read(args.key_file, range(1, ctx.world.n_uav + 1))

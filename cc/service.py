@@ -37,7 +37,7 @@ from scc.engine import alloc_traces
 from scc.sil import mavlink_map as mm
 from scc.sil import protocol
 from scc.sil.geodesy import Origin
-from scc.sil.process import Context, ProcessError, timed_out
+from scc.sil.process import Context, ProcessError, freeze_heap, timed_out
 from scc.sil.signing import KeyRing
 
 from . import checkpoint
@@ -526,6 +526,7 @@ class ControlCentre:
             raise ProcessError(str(err)) from None
         self.thin_telemetry()
         self.in_mission = True
+        freeze_heap()                     # the flight phase's state: never scanned in a slot
         dt = self.sc.dynamics.slot_s
         t0 = time.monotonic()
         if not self.resumed:

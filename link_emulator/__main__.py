@@ -17,7 +17,7 @@ import threading
 
 from scc.sil import protocol
 from scc.sil.keys import Keys
-from scc.sil.process import ProcessError, get, parser, run_main, setup
+from scc.sil.process import ProcessError, freeze_heap, get, parser, run_main, setup
 
 from .emulator import LinkModel
 
@@ -55,6 +55,7 @@ def serve(args):
         bus.subscribe_queue(key, q)
     max_theta = float(ctx.scenario.radio.max_blocklength_symbols)
     to_cc = CcBundle(bus, k)
+    freeze_heap()
     print("link_emulator ready", file=sys.stderr, flush=True)
 
     def deliver(j: int, data: bytes, to_vehicle: bool) -> None:

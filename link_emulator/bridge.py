@@ -30,7 +30,7 @@ from scc.sil import mavlink_map as mm
 from scc.sil import protocol
 from scc.sil.geodesy import Origin
 from scc.sil.mavzenoh import classify
-from scc.sil.process import ProcessError, parser, run_main, setup
+from scc.sil.process import ProcessError, freeze_heap, parser, run_main, setup
 from scc.sil.transport import Sample
 
 SCHEMES = ("udpin:", "udpout:", "tcp:", "tcpin:")
@@ -165,6 +165,7 @@ def serve(args):
     tap = TruthTap(ctx.world, j) if args.truth else None
     bus.subscribe_queue(k.uav_rx(j), q)
     bus.subscribe_queue(k.clock_air(), q)
+    freeze_heap()
     print(f"bridge UAV_A {j} <-> {args.mavlink} ready", file=sys.stderr, flush=True)
     while True:
         key, data, _ = q.get()

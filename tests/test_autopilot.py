@@ -18,7 +18,8 @@ from scc.sil.flavours import flavour
 from scc.sil.geodesy import Origin
 from scc.world import World
 from tests.conftest import CONFIGS
-from uav_sim.vehicle import SimVehicle
+from uav_sim.telemetry import StreamSchedule
+from uav_sim.vehicle import SimVehicle, stream_phase
 
 UAV = 3
 FLAVOURS = ("ardupilot", "px4")
@@ -199,13 +200,36 @@ def test_px4_refuses_offboard_until_setpoints_stream(paper_world, gcs):
 @pytest.mark.parametrize("name", FLAVOURS)
 def test_heartbeat_1hz_and_light_default_streams_without_any_tick(paper_world, name):
     v = SimVehicle(paper_world, UAV, 2, flavour=name, clocked=True, boot_wall_s=BOOT)
-    frames = v.poll(BOOT) + run(v, BOOT, 10.0, step=0.05)
-    kinds = [m.get_type() for m in msgs(frames)]
-    assert kinds.count("HEARTBEAT") == 11
-    for kind in ("SYS_STATUS", "EXTENDED_SYS_STATE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"):
-        assert 10 <= kinds.count(kind) <= 11, kind
+    sent = [(BOOT + i * 0.05, m.get_type()) for i in range(201) for m in msgs(v.poll(BOOT + i * 0.05))]
+    kinds = [kind for _, kind in sent]
+    phase = stream_phase(UAV)                  # 0.854 s after boot, then every second
+    assert 0.8 < phase < 0.9
+    for kind in ("HEARTBEAT", "SYS_STATUS", "EXTENDED_SYS_STATE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"):
+        late = [wall - (BOOT + phase + n) for n, wall in enumerate(w for w, k in sent if k == kind)]
+        assert len(late) == 10 and all(0 <= x < 0.05 for x in late), (kind, late)
     assert "ATTITUDE" not in kinds and "SIM_STATE" not in kinds and "HIL_STATE_QUATERNION" not in kinds
     assert v.poll(BOOT + 10.01) == []        # nothing due: nothing sent
+
+
+def test_a_changed_interval_keeps_the_vehicles_phase_and_a_fleet_spreads_its_sends():
+    s = StreamSchedule(origin_s=100.0, phase=0.25)
+    s.set({1: 1.0, 2: 5.0}, 100.0)
+    assert s.earliest == 100.25                           # 1 s grid: 100.25, 101.25, ...
+    assert s.due(100.25) == [1] and s.due(101.0) == [] and s.due(101.3) == [1, 2]   # 5 s: 101.25
+    s.set({1: 1.0, 2: 5.0}, 101.4)                        # unchanged: nothing moves
+    assert s.due(102.0) == [] and s.earliest == 102.25
+    s.set({1: 5.0, 2: 5.0}, 102.0)                        # 1 -> 5 s: the next point of its 5 s grid
+    assert s.due(106.0) == [] and s.due(106.25) == [1, 2]
+    assert s.due(120.0) == [1, 2] and s.earliest == 121.25   # late: no catching up, phase kept
+    with pytest.raises(ValueError):
+        StreamSchedule(phase=1.0)
+    # 500 vehicles told at once to send every 5 s: at most 3 of them in any 20 ms (not 500)
+    schedules = [StreamSchedule(0.0, stream_phase(j)) for j in range(1, 501)]
+    for sch in schedules:
+        sch.set({1: 5.0}, 3.0)
+    firsts = sorted(sch.earliest for sch in schedules)
+    assert 3.0 <= firsts[0] and firsts[-1] < 8.0
+    assert max(np.searchsorted(firsts, t + 0.02) - np.searchsorted(firsts, t) for t in firsts) <= 3
 
 
 def test_one_sequence_counter_for_the_autopilot(paper_world, gcs):

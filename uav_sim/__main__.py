@@ -22,7 +22,7 @@ import time
 from pymavlink import mavutil
 
 from scc.sil import protocol
-from scc.sil.process import ProcessError, parser, run_main, setup, timed_out
+from scc.sil.process import ProcessError, freeze_heap, parser, run_main, setup, timed_out
 from scc.sil.signing import KeyFileError, KeyRing
 from scc.sil.transport import Sample
 
@@ -111,6 +111,7 @@ def serve(args):
     clock = {"sim_s": 0.0}                         # lockstep: the time of the last tick
     slot_s = ctx.scenario.dynamics.slot_s
     subs = protocol.subticks(ctx.scenario.sil.command_rate_hz, slot_s)
+    freeze_heap()
     print(f"uav_sim {ids} ready", file=sys.stderr, flush=True)
 
     def do_tick(tick: protocol.Tick) -> bool:

@@ -100,6 +100,9 @@ class AutopilotSetup:
     origin: Origin
     home_ne: tuple[float, float]
     params: dict[str, float]
+    stream_phase: float = 0.0
+    """When its HEARTBEAT and streams go out, as a fraction of their interval (the vehicles of a
+    fleet booted at different times): see :class:`~uav_sim.telemetry.StreamSchedule`."""
 
 
 #: (MAV_RESULT, what to send after the COMMAND_ACK): frames are built after the ACK is packed,
@@ -140,9 +143,9 @@ class Autopilot:
         self.guidance_log: list[tuple[float, Guidance]] = []
         self._outbox: list[bytes] = []
         self._quiet_until = -math.inf            # no failsafe can fire before this flight time
-        self._streams = StreamSchedule()
+        self._streams = StreamSchedule(boot_wall_s, setup.stream_phase)
         self._overrides: dict[int, float] = {}
-        self._next_heartbeat = boot_wall_s
+        self._next_heartbeat = boot_wall_s + setup.stream_phase * HEARTBEAT_S
         self._groups = group_messages(self.flavour)
         self._reschedule(boot_wall_s)
         self._commands: dict[int, Callable[[mm.Message, float, float], _Result]] = {

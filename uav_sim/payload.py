@@ -140,7 +140,7 @@ def serve(args):
     import queue
     import sys
 
-    from scc.sil.process import ProcessError, setup
+    from scc.sil.process import ProcessError, freeze_heap, setup
     from scc.sil.signing import KeyFileError, KeyRing
 
     ctx = setup("payload", args)
@@ -156,6 +156,7 @@ def serve(args):
     q: queue.SimpleQueue = queue.SimpleQueue()
     for key in (k.clock_air(), k.truth(j), k.uav_rx(j)):
         bus.subscribe_queue(key, q)
+    freeze_heap()
     print(f"payload {j} ready", file=sys.stderr, flush=True)
     while True:
         key, data, _ = q.get()

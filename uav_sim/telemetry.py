@@ -218,19 +218,38 @@ class TelemetryEncoder:
 class StreamSchedule:
     """When each streamed message is due: O(1) to ask when nothing is due.
 
-    ``interval_s`` per message id (absent = off). :meth:`due` returns the messages due at
-    ``wall_s`` and reschedules them one interval on (without catching up missed sends).
+    ``interval_s`` per message id (absent = off). A message at interval i is due at the points
+    ``origin_s + (phase + n) i`` of its grid: ``phase`` (a fraction of the interval) stands for
+    when this vehicle booted. The vehicles of a fleet, each with its own phase, do not all send
+    at once: 500 vehicles told to send five streams every 5 s would otherwise send 2500 frames in
+    the same 20 ms. :meth:`due` returns the messages due at ``wall_s`` and moves each to its
+    next grid point after ``wall_s`` (missed sends are not caught up).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, origin_s: float = 0.0, phase: float = 0.0) -> None:
+        if not 0.0 <= phase < 1.0:
+            raise ValueError(f"stream phase {phase} is not in [0, 1)")
+        self._origin, self._phase = origin_s, phase
         self._interval: dict[int, float] = {}
         self._next: dict[int, float] = {}
         self._earliest = math.inf
 
+    def _after(self, interval: float, wall_s: float, strictly: bool) -> float:
+        """The first point of the grid of ``interval`` at (or, ``strictly``, after) ``wall_s``."""
+        start = self._origin + self._phase * interval
+        if wall_s < start:
+            return start
+        t = start + math.ceil((wall_s - start) / interval) * interval
+        if t < wall_s:                                   # rounding
+            t += interval
+        return t + interval if strictly and t <= wall_s else t
+
     def set(self, intervals: Mapping[int, float], wall_s: float) -> None:
-        """Replace the schedule; a message keeps its next due time if it stays on."""
+        """Replace the schedule: a message that stays on at its interval keeps its next due
+        time; a new one, or one whose interval changed, is due at its grid's next point."""
+        old_interval, old_next = self._interval, self._next
         self._interval = {m: i for m, i in intervals.items() if i > 0 and math.isfinite(i)}
-        self._next = {m: min(self._next.get(m, wall_s), wall_s + i)
+        self._next = {m: old_next[m] if old_interval.get(m) == i else self._after(i, wall_s, False)
                       for m, i in self._interval.items()}
         self._earliest = min(self._next.values(), default=math.inf)
 
@@ -250,6 +269,6 @@ class StreamSchedule:
         ids = sorted(m for m, t in self._next.items() if t <= wall_s)
         for m in ids:
             nxt = self._next[m] + self._interval[m]
-            self._next[m] = nxt if nxt > wall_s else wall_s + self._interval[m]
+            self._next[m] = nxt if nxt > wall_s else self._after(self._interval[m], wall_s, True)
         self._earliest = min(self._next.values(), default=math.inf)
         return ids

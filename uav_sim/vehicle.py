@@ -44,6 +44,12 @@ def default_sysid(uav: int) -> int:
     return uav if uav <= 254 else ((uav - 1) % 254) + 1
 
 
+def stream_phase(uav: int) -> float:
+    """UAV_A ``uav``'s phase of its periodic messages: the golden-ratio sequence, so that the
+    vehicles of a fleet of any size spread their sends evenly over an interval."""
+    return (uav * 0.6180339887498949) % 1.0
+
+
 def default_params(world: World, sysid: int, flavour: str, clocked: bool) -> dict[str, float]:
     """The autopilot's parameter values (SI units) from the scenario.
 
@@ -88,7 +94,8 @@ class SimVehicle:
         wall = time.monotonic() if boot_wall_s is None else boot_wall_s
         hp = world.hps[self.j]
         setup = AutopilotSetup(fl, self.sysid, Origin.of(sc), (float(hp[0]), float(hp[1])),
-                               default_params(world, self.sysid, fl.name, clocked))
+                               default_params(world, self.sysid, fl.name, clocked),
+                               stream_phase=stream_phase(uav))
         self.autopilot = Autopilot(setup, boot_wall_s=wall, boot_now_s=wall)
         self.flight = FlightModel(sc.dynamics.lag_time_constant_s,
                                   self.autopilot.params["accel_limit_mps2"])

@@ -10,7 +10,7 @@ import queue
 import sys
 
 from scc.sil import protocol
-from scc.sil.process import get, parser, run_main, setup
+from scc.sil.process import freeze_heap, get, parser, run_main, setup
 
 from .evaluator import UeEvaluator
 
@@ -25,6 +25,7 @@ def serve(args):
     q: queue.SimpleQueue = queue.SimpleQueue()
     ctx.bus.subscribe_queue(k.clock_air(), q)
     ctx.bus.subscribe_queue(k.truth_all(), q)
+    freeze_heap()
     print("ue_sim ready", file=sys.stderr, flush=True)
     final_slot = None
     dropped = 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import faulthandler
+import gc
 import os
 import queue
 import signal
@@ -87,6 +88,16 @@ def warm_up(world: World) -> None:
     vehicle_sense(f(6), w.hps[0], w.beacons_of(0), 1.0, 0.5, 0.1, f(7), f(3), f(4))
     step_truth(p.a, p.b, p.q_w_chol, f(6), f(2), f(6), f(6))
     ue_errors(UeModel.build(w), f((w.n_uav, 6)), f((m, w.serving.shape[1])), f(m))
+
+
+def freeze_heap() -> None:
+    """Collect garbage, then put every object alive now out of the collector's reach for good
+    (``gc.freeze``): a process's long-lived state (hundreds of vehicles' links, parsers, models)
+    is never scanned again. Called once that state is built (before a process says it is ready,
+    and by the CC again before slot 0): a full collection of the CC's heap at 500 vehicles took
+    180-240 ms, inside a real-time slot."""
+    gc.collect()
+    gc.freeze()
 
 
 def setup(name: str, args: argparse.Namespace) -> Context:
