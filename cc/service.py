@@ -64,6 +64,9 @@ THIN_SETTLE_S = 3.0
 """Real time: the CC handles the answers to those requests this long before slot 0 starts."""
 FLEET_STEP_S = 0.2
 """Housekeeping steps the flight phase and the mission watch of every vehicle this often."""
+STREAM_BUNDLE = 100
+"""A round of setpoints goes out in bundles of this many vehicles, the streaming thread giving
+way in between: a whole fleet's round held the links for a slot's requests to wait on."""
 
 GROUND_TRUTH_MSG = {"ardupilot": mavlink2.MAVLINK_MSG_ID_SIM_STATE,
                     "px4": mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION}
@@ -350,22 +353,32 @@ class ControlCentre:
         HEARTBEAT rides in the same datagram (one message instead of two on the radio: a fleet
         of hundreds would otherwise double the radio's messages once a second)."""
         wall = time.monotonic()
-        with self.links.bundle():
-            for j, view in self.fleet.views.items():
-                if view.sysid is None:
-                    continue
-                if self.fleet.streams_position(view):
-                    build = self.fleet.plan.position_target(j, view.sysid, time_ms)
-                elif self.targets is not None:
-                    ax, ay = float(self.targets[j - 1, 0]), float(self.targets[j - 1, 1])
-                    build = (lambda mav, s=view.sysid, x=ax, y=ay:
-                             mm.encode_accel_target(mav, s, time_ms, x, y))
-                else:
-                    continue
-                if self.streaming and wall - self.beats.get(j, -math.inf) >= HEARTBEAT_PERIOD_S:
-                    self.beats[j] = wall
-                    build = together(_gcs_heartbeat, build)
-                self.send(j, build)
+        views = list(self.fleet.views.items())
+        for first in range(0, len(views), STREAM_BUNDLE):
+            if first:
+                time.sleep(0)               # the main thread may send between two bundles
+            with self.links.bundle():
+                for j, view in views[first:first + STREAM_BUNDLE]:
+                    build = self._setpoint(j, view, time_ms, wall)
+                    if build is not None:
+                        self.send(j, build)
+
+    def _setpoint(self, j: int, view, time_ms: int, wall: float) -> FrameBuilder | None:
+        """What vehicle j is streamed now (None: nothing)."""
+        if view.sysid is None:
+            return None
+        if self.fleet.streams_position(view):
+            build = self.fleet.plan.position_target(j, view.sysid, time_ms)
+        elif self.targets is not None:
+            ax, ay = float(self.targets[j - 1, 0]), float(self.targets[j - 1, 1])
+            build = (lambda mav, s=view.sysid, x=ax, y=ay:
+                     mm.encode_accel_target(mav, s, time_ms, x, y))
+        else:
+            return None
+        if self.streaming and wall - self.beats.get(j, -math.inf) >= HEARTBEAT_PERIOD_S:
+            self.beats[j] = wall
+            build = together(_gcs_heartbeat, build)
+        return build
 
     def _start_streamer(self) -> None:
         self.streaming = True
@@ -393,7 +406,6 @@ class ControlCentre:
     # ---- one slot -------------------------------------------------------------------------
     def run_slot(self, t: int, t0: float) -> dict:
         sc, w = self.sc, self.w
-        k, bus = self.ctx.keys, self.ctx.bus
         slot_ms = int(round(t * sc.dynamics.slot_s * 1000))
         self.tick(t)
         self.pump(sc.sil.lockstep_timeout_s, f"channel state of slot {t}", lambda: t in self.csi)

@@ -1,21 +1,23 @@
 """Finite-blocklength success probability and blocklength allocation (eq. 52, 70-72).
 
-Q^-1 is taken from scipy.stats once per scenario (the target success rate is fixed); Q itself is
-evaluated in compiled code as 0.5 erfc(x / sqrt 2), checked against scipy.stats.norm.sf in tests.
+Q^-1 is taken from scipy once per scenario (the target success rate is fixed): ``ndtri`` from
+scipy.special, the function scipy.stats.norm.isf is built on (scipy.stats itself takes a second
+to import, in every SIL process); Q itself is evaluated in compiled code as 0.5 erfc(x / sqrt 2),
+both checked against scipy.stats.norm in tests.
 """
 from __future__ import annotations
 
 import math
 
 import numba
-from scipy.stats import norm
+from scipy.special import ndtri
 
 LN2 = math.log(2.0)
 
 
 def q_inverse(p: float) -> float:
-    """Q^-1(p), Q the Gaussian tail function (scipy.stats.norm.isf)."""
-    return float(norm.isf(p))
+    """Q^-1(p), Q the Gaussian tail function: -ndtri(p), as scipy.stats.norm.isf(p)."""
+    return float(-ndtri(p))
 
 
 # Acklam's rational approximation of the standard normal quantile (relative error < 1.2e-9),

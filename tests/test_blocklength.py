@@ -21,6 +21,12 @@ def test_q_function_is_gaussian_tail(x):
     assert q_function(x) == pytest.approx(norm.sf(x), rel=1e-12, abs=1e-300)
 
 
+@pytest.mark.parametrize("p", [1e-12, 1e-4, 0.0169, 0.3, 0.5, 0.9, 1 - 1e-9])
+def test_q_inverse_is_the_gaussian_tails_inverse(p):
+    assert q_inverse(p) == pytest.approx(norm.isf(p), rel=1e-12, abs=1e-12)
+    assert q_function(q_inverse(p)) == pytest.approx(p, rel=1e-9)
+
+
 def test_mean_snr_is_17_db():
     assert 10 * math.log10(mean_snr(30, -107, -60, 1000, 2)) == pytest.approx(17.0)
 

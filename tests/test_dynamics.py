@@ -102,7 +102,8 @@ def test_plant_cache_equals_python_control(tmp_path, monkeypatch):
 
 def test_sil_processes_do_not_import_matplotlib():
     """With a warm plant cache, the SIL processes' modules and a World of configs/paper.yaml
-    load neither python-control nor matplotlib."""
+    load neither python-control nor matplotlib, nor scipy.stats and scipy.integrate (a second
+    of every SIL process's start between them)."""
     import subprocess
     import sys
 
@@ -112,7 +113,8 @@ def test_sil_processes_do_not_import_matplotlib():
     subprocess.run([sys.executable, "-c", build], check=True, cwd=ROOT)        # warm the cache
     probe = ("import sys; import cc.service, uav_sim.vehicle, link_emulator.emulator, "
              f"ue_sim.evaluator; {build}; "
-             "print(sorted(m for m in ('matplotlib', 'control') if m in sys.modules))")
+             "print(sorted(m for m in ('matplotlib', 'control', 'scipy.stats', 'scipy.integrate') "
+             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", probe], check=True, cwd=ROOT,
                          capture_output=True, text=True).stdout
     assert out.strip() == "[]", out

@@ -20,7 +20,7 @@ from scc.config import load_scenario
 from scc.sil.keys import Keys
 from scc.sil.launch import free_port, operator_endpoint, run_sil
 from scc.sil.transport import Bus
-from tests.conftest import CONFIGS, ROOT
+from tests.conftest import CONFIGS, GROUPED, ROOT, grouped_config
 from tests.test_sil_endpoints import write_secrets
 from tests.test_sil_lifecycle import alive, run_pids, start, wait_for_slots
 
@@ -82,7 +82,8 @@ def test_an_out_that_holds_a_run_is_refused_unless_force(tmp_path):
     assert p.returncode == 2 and "holds a run (metrics.json)" in p.stderr and "--force" in p.stderr
     assert (tmp_path / "metrics.json").read_text() == "{}"           # nothing was touched
     p = subprocess.run([sys.executable, "-m", "scc.cli", "sil", "configs/paper.yaml", "--slots", "2",
-                        "--out", str(tmp_path), "--force", "--json"], cwd=ROOT, capture_output=True,
+                        "--out", str(tmp_path), "--force", "--json",
+                        "--set", f"sil.vehicles_per_process={GROUPED}"], cwd=ROOT, capture_output=True,
                        text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert json.loads((tmp_path / "metrics.json").read_text())["slots"] == 2
@@ -107,15 +108,15 @@ def test_run_time_radio_faults_act_and_bad_fault_commands_are_refused(tmp_path):
     """Forced loss on every sensing part, then command loss, then a clear, with three malformed
     commands in between: each fault shows in the link counters and in the sensing outcomes,
     the bad commands are dropped and counted, nothing crashes."""
-    sc = load_scenario(CONFIGS / "paper.yaml")
+    cfg, sc = grouped_config(tmp_path)
     router = f"tcp/127.0.0.1:{free_port()}"
-    secrets = write_secrets(CONFIGS / "paper.yaml", router, tmp_path / "secrets")
+    secrets = write_secrets(cfg, router, tmp_path / "secrets")
     op = operator(router, secrets, [
         (2, {"forced_loss_rate": 1.0}),
         (2, {"forced_loss_rate": "lots"}), (2, {"flood": True}), (2, {"block": {"uav": True}}),
         (12, {"clear": True, "command_loss_rate": 0.5}),
         (18, {"clear": True})])
-    m = run_sil(str(CONFIGS / "paper.yaml"), sc, slots=24, out=str(tmp_path / "run"),
+    m = run_sil(str(cfg), sc, slots=24, out=str(tmp_path / "run"),
                 router=router, secrets=secrets, allow_lost=True)
     op.join(timeout=10)
     link = m["sil"]["link"]

@@ -15,7 +15,7 @@ from pymavlink import mavutil
 from scc import engine
 from scc.config import load_scenario
 from scc.sil.launch import run_sil
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, grouped_config
 
 SLOTS = 120
 
@@ -36,10 +36,12 @@ def assert_same_metrics(batch: dict, sil: dict) -> None:
 
 @pytest.mark.parametrize("name", ["paper", "low_success", "link_blocking"])
 def test_lockstep_sil_reproduces_batch(tmp_path, name):
-    sc = load_scenario(CONFIGS / f"{name}.yaml")
-    sil = run_sil(str(CONFIGS / f"{name}.yaml"), sc, slots=SLOTS, out=str(tmp_path))
+    # the paper's run as `scc sil` runs it (a process per vehicle), the others four to a process
+    path, sc = ((CONFIGS / "paper.yaml", load_scenario(CONFIGS / "paper.yaml")) if name == "paper"
+                else grouped_config(tmp_path, name))
+    sil = run_sil(str(path), sc, slots=SLOTS, out=str(tmp_path / "run"))
     batch = engine.run(sc, slots=SLOTS, traces=True)
-    tr = np.load(tmp_path / "traces.npz")
+    tr = np.load(tmp_path / "run" / "traces.npz")
     np.testing.assert_array_equal(tr["phi"], batch.traces["phi"])
     np.testing.assert_array_equal(tr["success"], batch.traces["success"])
     np.testing.assert_allclose(tr["exp_mse"], batch.traces["exp_mse"], rtol=1e-9, atol=1e-9)
@@ -53,7 +55,7 @@ def test_lockstep_sil_reproduces_batch(tmp_path, name):
     if name == "link_blocking":
         assert link["sense_dropped_blocked"] > 0
     # the CC's telemetry log is a real .tlog that pymavlink reads
-    log = mavutil.mavlink_connection(str(tmp_path / "cc.tlog"))
+    log = mavutil.mavlink_connection(str(tmp_path / "run" / "cc.tlog"))
     kinds = {}
     while (msg := log.recv_match()) is not None:
         kinds[msg.get_type()] = kinds.get(msg.get_type(), 0) + 1
@@ -61,10 +63,12 @@ def test_lockstep_sil_reproduces_batch(tmp_path, name):
     assert kinds["HEARTBEAT"] >= sc.n_uav
     assert kinds["NAMED_VALUE_FLOAT"] >= 3 * sil["successes"]
     assert kinds["COMMAND_ACK"] >= 2 * sc.n_uav
-    resolved = (tmp_path / "config.yaml").read_text()
+    resolved = (tmp_path / "run" / "config.yaml").read_text()
     assert f"name: {name}" in resolved
     if name == "paper":
-        check_tlog_with_pymavlink_tools(tmp_path / "cc.tlog")
+        check_tlog_with_pymavlink_tools(tmp_path / "run" / "cc.tlog")
+    else:
+        assert "vehicles_per_process: 4" in resolved
 
 
 def _tool(name: str, *args: str) -> str:

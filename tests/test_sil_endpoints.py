@@ -15,7 +15,7 @@ from scc.sil import protocol
 from scc.sil.keys import Keys
 from scc.sil.launch import free_port, operator_endpoint, run_sil
 from scc.sil.transport import Bus, ZenohEndpoint
-from tests.conftest import CONFIGS, ROOT
+from tests.conftest import CONFIGS, ROOT, grouped_config
 from tests.test_mavlink import craft_v2_frame
 
 SLOTS = 40
@@ -38,12 +38,12 @@ def write_secrets(cfg, router: str, out) -> str:
 def paper_run_in_background(tmp_path, insecure: bool = False):
     """Start a lockstep SIL run of paper.yaml in a thread; return it and an operator's bus on
     its router (secured runs: with the operator's credentials)."""
-    sc = load_scenario(CONFIGS / "paper.yaml")
+    cfg, sc = grouped_config(tmp_path)
     router = f"tcp/127.0.0.1:{free_port()}"
-    secrets = None if insecure else write_secrets(CONFIGS / "paper.yaml", router, tmp_path / "secrets")
+    secrets = None if insecure else write_secrets(cfg, router, tmp_path / "secrets")
     result: dict = {}
     runner = threading.Thread(target=lambda: result.update(
-        run_sil(str(CONFIGS / "paper.yaml"), sc, slots=SLOTS, out=str(tmp_path), router=router,
+        run_sil(str(cfg), sc, slots=SLOTS, out=str(tmp_path / "run"), router=router,
                 insecure=insecure, secrets=secrets)))
     runner.start()
     endpoint = operator_endpoint(tmp_path / "secrets", router)
@@ -126,10 +126,10 @@ def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
     assert rejected.get("report_duplicate", 0) + rejected.get("report_late", 0) >= 6
     assert rejected.get("statustext", 0) >= 3               # denials were explained
     batch = engine.run(sc, slots=SLOTS, traces=True)
-    tr = np.load(tmp_path / "traces.npz")
+    tr = np.load(tmp_path / "run" / "traces.npz")
     np.testing.assert_array_equal(tr["phi"], batch.traces["phi"])
     np.testing.assert_array_equal(tr["success"], batch.traces["success"])
-    lines = (tmp_path / "slots.jsonl").read_text().splitlines()
+    lines = (tmp_path / "run" / "slots.jsonl").read_text().splitlines()
     assert [json.loads(x)["slot"] for x in lines] == list(range(SLOTS))
 
 
@@ -148,7 +148,7 @@ def test_run_time_fault_blocks_a_uav(tmp_path):
     finally:
         bus.close()
     assert result
-    tr = np.load(tmp_path / "traces.npz")
+    tr = np.load(tmp_path / "run" / "traces.npz")
     assert tr["phi"][5:, 1].sum() > 0 and not tr["success"][5:, 1].any()
     link = result["sil"]["link"]
     assert link["sense_dropped_blocked"] >= 3 * tr["phi"][5:, 1].sum()

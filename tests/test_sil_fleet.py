@@ -8,9 +8,8 @@ import json
 import subprocess
 import sys
 
-from scc.config import load_scenario
 from scc.sil.launch import free_port, run_sil
-from tests.conftest import CONFIGS, ROOT
+from tests.conftest import ROOT, grouped_config
 from tests.test_reliability import operator
 from tests.test_sil_endpoints import write_secrets
 
@@ -21,11 +20,11 @@ def fault_at(router: str, secrets: str, slot: int, command: dict):
 
 
 def test_failsafe_is_noticed_and_the_vehicle_re_engaged(tmp_path):
-    sc = load_scenario(CONFIGS / "paper.yaml")
+    cfg, sc = grouped_config(tmp_path)
     router = f"tcp/127.0.0.1:{free_port()}"
-    secrets = write_secrets(CONFIGS / "paper.yaml", router, tmp_path / "secrets")
+    secrets = write_secrets(cfg, router, tmp_path / "secrets")
     op = fault_at(router, secrets, 3, {"block_commands": {"uav": 4, "slots": 8}})
-    m = run_sil(str(CONFIGS / "paper.yaml"), sc, slots=30, out=str(tmp_path / "run"),
+    m = run_sil(str(cfg), sc, slots=30, out=str(tmp_path / "run"),
                 router=router, secrets=secrets)
     op.join(timeout=10)
     fleet = m["sil"]["fleet"]
@@ -44,10 +43,11 @@ def test_failsafe_is_noticed_and_the_vehicle_re_engaged(tmp_path):
 
 def test_a_vehicle_left_out_of_control_is_lost_and_the_run_exits_3(tmp_path):
     router = f"tcp/127.0.0.1:{free_port()}"
-    secrets = write_secrets(CONFIGS / "paper.yaml", router, tmp_path / "secrets")
+    cfg, _ = grouped_config(tmp_path)
+    secrets = write_secrets(cfg, router, tmp_path / "secrets")
     fault_at(router, secrets, 2, {"block_commands": {"uav": 6, "slots": 1000}})
     out = tmp_path / "run"
-    p = subprocess.run([sys.executable, "-m", "scc.cli", "sil", "configs/paper.yaml", "--slots", "20",
+    p = subprocess.run([sys.executable, "-m", "scc.cli", "sil", str(cfg), "--slots", "20",
                         "--out", str(out), "--json", "--secrets", secrets,
                         "--set", f"sil.router_listen={router}", "--set", "sil.vehicle_lost_s=4"],
                        cwd=ROOT, capture_output=True, text=True, timeout=300)

@@ -9,7 +9,6 @@ import json
 import os
 import signal
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +19,7 @@ from scc import engine
 from scc.config import load_scenario
 from scc.sil.launch import free_port, run_sil
 from scc.sil.supervisor import Service, Supervisor
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, GROUPED
 from tests.test_sil_lifecycle import wait_for_slots
 
 SLOTS = 30
@@ -37,13 +36,13 @@ def _kill_when(out: Path, name: str, after_slots: int, result: dict) -> threadin
     return t
 
 
-def _restart_scenario():
+def _restart_scenario(**sil):
     sc = load_scenario(CONFIGS / "paper.yaml")
-    return sc.model_copy(update={"sil": sc.sil.model_copy(update={"restart": "on-failure"})})
+    return sc.model_copy(update={"sil": sc.sil.model_copy(update={"restart": "on-failure", **sil})})
 
 
 def test_a_killed_cc_resumes_from_its_checkpoint_and_the_run_equals_the_batch_engine(tmp_path):
-    sc = _restart_scenario()
+    sc = _restart_scenario(vehicles_per_process=GROUPED)
     out = tmp_path / "run"
     result: dict = {}
     t = _kill_when(out, "cc", 12, result)

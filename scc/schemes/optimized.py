@@ -28,7 +28,6 @@ import math
 
 import numba
 import numpy as np
-from scipy.integrate import quad
 
 from ..blocklength import blocklength, per_link_target, q_inverse, q_inverse_compiled
 from ..scheduling import look_ahead
@@ -48,6 +47,7 @@ def mean_link_symbols(q_inv: float, mean_snr: float, data_bits: float, cap: floa
     def integrand(x: float) -> float:
         return min(blocklength(q_inv, mean_snr * x, data_bits), cap) * math.exp(-x)
     edge = 1.0 / mean_snr            # below ~ this the cap binds; split there for accuracy
+    from scipy.integrate import quad        # here: a quarter second of every SIL process's start
     return quad(integrand, 0.0, edge, limit=200)[0] + quad(integrand, edge, np.inf, limit=200)[0]
 
 
