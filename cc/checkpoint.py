@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from scc import atomic
+
 CHECKPOINT = "cc.checkpoint.npz"
 ROWS = "cc.rows"
 UE_ERRORS = "cc.ue_errors"
@@ -111,13 +113,8 @@ class RowLayout:
 
 def write(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
     """Replace the checkpoint at `path` atomically with `arrays` and the JSON `meta`."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, meta=np.frombuffer(json.dumps({**meta, "format": FORMAT}).encode(), np.uint8),
-                 **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    meta_bytes = np.frombuffer(json.dumps({**meta, "format": FORMAT}).encode(), np.uint8)
+    atomic.replace_file(path, lambda f: np.savez(f, meta=meta_bytes, **arrays))
     fsync_dir(path.parent)
 
 

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from scc import atomic
 from scc.cc_core import CcCore
 from scc.engine import alloc_traces
 from scc.sil import mavlink_map as mm
@@ -628,9 +629,7 @@ class ControlCentre:
                 traces["ils_err"][slot] = errs
         traces.pop("x")                                  # truth: not the CC's to know
         np.savez_compressed(self.out / "traces.npz", **traces)
-        tmp = self.out / "metrics.json.tmp"
-        tmp.write_text(json.dumps(m, indent=2) + "\n")
-        os.replace(tmp, self.out / "metrics.json")
+        atomic.write_text(self.out / "metrics.json", json.dumps(m, indent=2) + "\n")
         self.tlog.close()
         for f in (self.records, self.row_file, self.error_file):
             f.close()

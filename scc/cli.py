@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from . import schemes
+from . import atomic, schemes
 from .config import ConfigError, Scenario, load_scenario, scenario_to_dict
 from .geometry import GeometryError
 
@@ -34,9 +34,7 @@ def write_run(out: Path, sc: Scenario, metrics: dict, traces: dict | None) -> No
     (out / "config.yaml").write_text(yaml.safe_dump(scenario_to_dict(sc), sort_keys=False))
     if traces is not None:
         np.savez_compressed(out / "traces.npz", **traces)
-    tmp = out / "metrics.json.tmp"
-    tmp.write_text(json.dumps(metrics, indent=2) + "\n")
-    tmp.replace(out / "metrics.json")
+    atomic.write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
 
 
 def print_summary(m: dict) -> None:

@@ -16,12 +16,13 @@ import hashlib
 import importlib.metadata
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numba
 import numpy as np
+
+from . import atomic
 
 
 def continuous_model(rho: float) -> tuple[np.ndarray, np.ndarray]:
@@ -148,10 +149,7 @@ def discretised_plant(rho: float, dt: float, q_weights, r_weights,
     k = lqr_gain(a, b, q_weights, r_weights)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
-        with os.fdopen(fd, "wb") as out:
-            np.savez(out, a=a, b=b, k=k)
-        os.replace(tmp, path)
+        atomic.replace_file(path, lambda out: np.savez(out, a=a, b=b, k=k))
     except OSError:
         pass
     return a, b, k

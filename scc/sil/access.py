@@ -37,6 +37,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from .. import atomic
 from .keys import Keys
 
 OPERATOR = "operator"
@@ -142,11 +143,7 @@ class Secrets:
 
 
 def _write_private(path: Path, obj: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(obj, fh, indent=1)
-    os.replace(tmp, path)
+    atomic.write_text(path, json.dumps(obj, indent=1), private=True)
 
 
 def write_secrets(directory: Path, all_roles: Sequence[Role], listen: Sequence[str],
@@ -156,9 +153,7 @@ def write_secrets(directory: Path, all_roles: Sequence[Role], listen: Sequence[s
     os.chmod(directory, 0o700)
     passwords = {role.user: secrets.token_urlsafe(24) for role in all_roles}
     dictionary = directory / "zenoh-users.txt"
-    fd = os.open(dictionary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "w") as fh:
-        fh.writelines(f"{user}:{pw}\n" for user, pw in passwords.items())
+    atomic.write_text(dictionary, "".join(f"{user}:{pw}\n" for user, pw in passwords.items()), private=True)
     router = directory / "zenoh-router.json5"
     _write_private(router, {
         "mode": "router",

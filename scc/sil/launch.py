@@ -17,6 +17,7 @@ from pathlib import Path
 
 import yaml
 
+from .. import atomic
 from ..config import Scenario, scenario_to_dict
 from ..world import World
 from . import access, secrets as run_secrets
@@ -47,9 +48,7 @@ def free_port() -> int:
 
 def write_pids(path: Path, sup: Supervisor) -> None:
     """``processes.json``: every service's OS process id (operators and tests signal by PID)."""
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps({name: sup.pid(name) for name in sup.names()}, indent=1) + "\n")
-    tmp.replace(path)
+    atomic.write_text(path, json.dumps({name: sup.pid(name) for name in sup.names()}, indent=1) + "\n")
 
 
 @dataclass(frozen=True)
@@ -178,9 +177,7 @@ def record_restarts(metrics_path: Path, restarts: list[dict]) -> None:
     """Add the supervisor's restarts to metrics.json (``sil.restarts``), atomically."""
     m = json.loads(metrics_path.read_text())
     m.setdefault("sil", {})["restarts"] = restarts
-    tmp = metrics_path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(m, indent=2) + "\n")
-    tmp.replace(metrics_path)
+    atomic.write_text(metrics_path, json.dumps(m, indent=2) + "\n")
 
 
 def _restartable(service):

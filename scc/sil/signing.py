@@ -22,13 +22,14 @@ from __future__ import annotations
 import hashlib
 import hmac
 import json
-import os
 import secrets
 import struct
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from types import MethodType
+
+from .. import atomic
 
 KEY_FILE_FORMAT = "scc-mavlink-keys/1"
 _EPOCH_2015 = 1420070400
@@ -68,11 +69,7 @@ class KeyRing:
         data = json.dumps({"format": KEY_FILE_FORMAT,
                            "passphrases": {str(j): p for j, p in sorted(self.passphrases.items())}},
                           indent=1) + "\n"
-        tmp = path.with_name(path.name + ".tmp")
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-        with os.fdopen(fd, "w") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
+        atomic.write_text(path, data, private=True)
 
     @classmethod
     def read(cls, path: Path, uavs) -> "KeyRing":
