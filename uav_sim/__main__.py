@@ -3,11 +3,11 @@
 One OS process hosting one (or several) simulated UAV_A of a SIL run. Each vehicle follows the
 SIL clock (ticks on the Zenoh key ``clock/air``: never a MAVLink message), publishes its truth
 (evaluation and payload only) and runs its ranging payload, whose reports go out over the beacon
-links' key ``uav/j/sense`` (one part per link) with the slot in the attachment. The autopilot's MAVLink link is the
-vehicle's Zenoh keys ``uav/j/tx`` / ``uav/j/rx`` by default or, with ``--mavlink URL``, a real
-MAVLink connection (e.g. ``udpout:127.0.0.1:14560``) that the bridge (``python -m
-link_emulator.bridge``) carries into the SIL, as an external autopilot's would be; the clock
-still comes from the SIL, as in PX4's SITL lockstep.
+links' key ``uav/j/sense`` (one part per link) with the slot in the attachment. The autopilot's
+MAVLink link is the vehicle's Zenoh keys ``uav/j/tx`` / ``uav/j/rx`` by default or, with
+``--mavlink URL``, a real MAVLink connection (e.g. ``udpout:127.0.0.1:14560``) that the bridge
+(``python -m link_emulator.bridge``) carries into the SIL, as an external autopilot's would be;
+the clock still comes from the SIL, as in PX4's SITL lockstep.
 
 Without ``--connect`` the vehicle runs standalone (see :mod:`uav_sim.standalone`).
 """

@@ -13,8 +13,9 @@ The CC asks for a report with COMMAND_LONG MAV_CMD_REQUEST_MESSAGE, param1 = 251
 payload answers COMMAND_ACK at once and sends the report of that slot as soon as it has
 measured it (a request that overtook the clock waits for its slot; requests for a slot already
 left behind are refused). The report travels over the three beacon links (the UAV_B relay it to
-their BS), one blob per link k, not over the autopilot's link: :meth:`RangingPayload.reports`
-returns ``(k, slot, blob)`` for the transport to put on the beacon link keys.
+their BS), one part per link k, not over the autopilot's link: :meth:`RangingPayload.report`
+builds the parts, :meth:`RangingPayload.publish_report` puts them in one message on the beacon
+links' key ``uav/j/sense``, the slot in the attachment.
 """
 from __future__ import annotations
 
@@ -112,23 +113,23 @@ class RangingPayload:
     def publish_report(self, bus, keys) -> None:
         """Send the report requested for the current slot, if any: its three parts in one
         message on the beacon links' key, the slot in the attachment."""
-        reports = self.reports()
-        if reports:
-            parts = protocol.ReportParts(tuple((kk, blob) for kk, _, blob in reports))
+        parts = self.report()
+        if parts is not None:
             bus.put(keys.uav_sense(self.uav), parts.encode(),
-                    attachment=protocol.slot_attachment(reports[0][1]))
+                    attachment=protocol.slot_attachment(self.slot))
 
-    def reports(self) -> list[tuple[int, int, bytes]]:
-        """``(k, slot, blob)`` of the report requested for the current slot (once), else []."""
+    def report(self) -> protocol.ReportParts | None:
+        """The parts (one per beacon link k) of the report requested for the current slot
+        (once), else None."""
         now = self.slot_ms_now
         if self.slot < 0 or now not in self.requested:
             self.requested = {ms for ms in self.requested if ms > now}
-            return []
+            return None
         self.requested = {ms for ms in self.requested if ms > now}
         blobs = mm.encode_sensing_report(
             self.mav, now, self.beacon_ids, list(self.ranges), (self.kin[0], self.kin[1]),
             (self.kin[2], self.kin[3]), self.world.scenario.geometry.altitude_m)
-        return [(k, self.slot, blob) for k, blob in enumerate(blobs)]
+        return protocol.ReportParts(tuple(enumerate(blobs)))
 
 
 # --- the payload as its own process (next to an external autopilot) -------------------------
@@ -179,8 +180,6 @@ def serve(args):
 
 
 def main(argv: list[str] | None = None) -> int:
-    import sys
-
     from scc.sil.process import parser, run_main
     ap = parser("uav_sim.payload")
     ap.add_argument("--uav", required=True, type=int, help="the UAV_A whose payload this is")

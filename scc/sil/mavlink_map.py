@@ -38,7 +38,8 @@ channel state |h_i|^2       not MAVLink: Zenoh JSON                1      JSON  
 ==========================  =====================================  =====  ========  =========
 
 [1] coordinate_frame MAV_FRAME_LOCAL_NED, type_mask 0x0C3F (:data:`ACCEL_ONLY_TYPE_MASK`:
-    position, velocity, yaw, yaw rate ignored), time_boot_ms = slot_ms. Key ``scc/cc/tx`` (vehicle j's entry).
+    position, velocity, yaw, yaw rate ignored), time_boot_ms = slot_ms. Key ``scc/cc/tx``
+    (vehicle j's entry).
 [2] one frame per beacon link k = 0..2 of the triple N_B^{A_j}, time_boot_ms = slot_ms,
     sent by the ranging payload component; part k of key ``scc/uav/j/sense``.
 [3] x = y = NaN, z = -h_v, vz = 0, time_boot_ms = slot_ms; in the blob of link 0. The
