@@ -1,4 +1,4 @@
-"""docker-compose.yml is valid, is exactly what scc/sil/graph.py generates, and (when a Docker
+"""docker-compose.yml is valid, is exactly what scc/sil/compose.py generates, and (when a Docker
 daemon answers) really runs: `docker-compose up` finishes and its metrics equal `scc sim`."""
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ import yaml
 
 from scc import engine
 from scc.config import load_scenario
-from scc.sil.graph import (CC, COMPOSE_IMAGE, COMPOSE_ROUTER, COMPOSE_SEED, PYTHON, ROUTER, SECRETS,
-                           SECRETS_DIR, ZENOHD_IMAGE, compose_services, compose_text, process_graph,
-                           with_executable)
+from scc.sil.compose import SECRETS, SECRETS_DIR, compose_services, compose_text
+from scc.sil.graph import (CC, COMPOSE_IMAGE, COMPOSE_ROUTER, COMPOSE_SEED, PYTHON, ROUTER, ZENOHD_IMAGE,
+                           process_graph, with_executable)
 
 REPO = Path(__file__).resolve().parents[1]
 COMPOSE = REPO / "docker-compose.yml"
@@ -89,8 +89,8 @@ def test_one_image_secrets_first_cc_last(normalised: dict[str, Any]) -> None:
 
 def test_committed_file_is_up_to_date() -> None:
     assert COMPOSE.read_text() == compose_text(CONFIG, load_scenario(REPO / CONFIG)), (
-        "docker-compose.yml is stale: run `python -m scc.sil.graph --compose configs/paper.yaml > docker-compose.yml`")
-    proc = subprocess.run([sys.executable, "-m", "scc.sil.graph", "--compose", CONFIG], cwd=REPO,
+        "docker-compose.yml is stale: run `python -m scc.sil.compose configs/paper.yaml > docker-compose.yml`")
+    proc = subprocess.run([sys.executable, "-m", "scc.sil.compose", CONFIG], cwd=REPO,
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout == COMPOSE.read_text()

@@ -115,7 +115,7 @@ def with_secrets(services: Sequence[Service], secrets: RunSecrets | None,
 def main(argv: list[str] | None = None) -> int:
     """Write the secrets of a scenario's process graph (docker-compose's ``secrets`` service)."""
     from ..config import ConfigError, load_scenario
-    from .graph import COMPOSE_ROUTER_LISTEN, compose_services, external_sil_vehicles
+    from .graph import COMPOSE_ROUTER_LISTEN, compose_graph, external_sil_vehicles
 
     ap = argparse.ArgumentParser(prog="python -m scc.sil.secrets", description=__doc__.splitlines()[0])
     ap.add_argument("--config", required=True)
@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     (Path(args.out) / READY_NAME).unlink(missing_ok=True)
     try:
         sc = load_scenario(args.config)
-        services = compose_services(args.config, sc)
+        services = compose_graph(args.config, sc)
         services += external_sil_vehicles(sc)
         write(Path(args.out), services, Keys(sc.sil.key_prefix), list(range(1, sc.n_uav + 1)),
               (args.listen,), access.lease_ms(sc.sil.lockstep_timeout_s),
