@@ -21,7 +21,8 @@ import numpy as np
 
 from scc.config import load_scenario
 from scc.sil import mavlink_map as mm
-from scc.sil.flavours import flavour as flavour_named
+from scc import flavours
+from scc.flavours import flavour as flavour_named
 from scc.world import World
 from uav_sim.vehicle import SimVehicle
 
@@ -74,7 +75,7 @@ def free_run(vehicles: list[SimVehicle], cc: mm.Mav, flavour: str, seconds: int)
         v.handle(vel(v), wall)
         v.handle(mm.encode_mode_command(cc, v.sysid, c.base_mode, c.main, c.sub), wall)
         v.handle(mm.encode_arm(cc, v.sysid, True), wall)
-        v.handle(mm.pack(cc, cc.command_long_encode(v.sysid, 1, 22, 0, *([float("nan")] * 6 if flavour == "px4" else [0] * 6), 20.0)), wall)
+        v.handle(mm.pack(cc, cc.command_long_encode(v.sysid, 1, 22, 0, *[0] * 6, 20.0)), wall)
     cpu0 = time.process_time()
     for _ in range(int(seconds / POLL_S)):
         wall += POLL_S
@@ -89,7 +90,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--vehicles", type=int, default=50)
     ap.add_argument("--seconds", type=int, default=30)
-    ap.add_argument("--flavour", default="ardupilot", choices=("ardupilot", "px4"))
+    ap.add_argument("--flavour", default="ardupilot", choices=flavours.names())
     args = ap.parse_args()
     world = world_for(args.vehicles)
     cc = mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)

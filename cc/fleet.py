@@ -30,7 +30,8 @@ from enum import Enum
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from scc.sil import flavours
+from scc import flavours
+from scc.flavours import Flavour
 from scc.sil import mavlink_map as mm
 from scc.sil.geodesy import Origin
 
@@ -41,8 +42,6 @@ RETRY_S = 1.0
 
 ALTITUDE_TOLERANCE_M = 1.0
 SPEED_TOLERANCE_MPS = 0.5
-PX4_STREAM_BEFORE_OFFBOARD_S = 1.0
-"""PX4 refuses OFFBOARD unless setpoints arrive at > 2 Hz; the CC streams this long first."""
 
 #: SET_POSITION_TARGET_GLOBAL_INT type_mask: position only (velocity, acceleration, yaw ignored).
 POSITION_ONLY_TYPE_MASK = (
@@ -81,7 +80,7 @@ class VehicleView:
     uav: int
     expected_sysid: int | None = None
     sysid: int | None = None
-    flavour: flavours.Flavour | None = None
+    flavour: Flavour | None = None
     mode: str = ""
     armed: bool = False
     status: int = 0
@@ -165,9 +164,7 @@ class FlightPlan:
 
     def takeoff(self, view: VehicleView) -> FrameBuilder:
         """MAV_CMD_NAV_TAKEOFF: ArduCopter takes param7 relative to home, PX4 AMSL."""
-        alt = self.altitude_m
-        if view.flavour is flavours.PX4:
-            alt += self.origin.alt_m
+        alt = view.flavour.takeoff_param7(self.altitude_m, self.origin.alt_m)
         return _command(view.sysid, mavlink2.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan,
                         math.nan, alt)
 
@@ -219,11 +216,11 @@ class Fleet:
     def _on_heartbeat(self, view: VehicleView, msg: mm.Message, now: float) -> None:
         if msg.type == mavlink2.MAV_TYPE_GCS or msg.get_srcComponent() == mm.SENSING_COMPONENT_ID:
             return
-        flavour = flavours.of_heartbeat(msg)
+        flavour = flavours.of_autopilot(msg.autopilot)
         if flavour is None:
+            known = ", ".join(f"{flavours.flavour(n).autopilot} ({n})" for n in flavours.names())
             raise FleetError(f"UAV_A {view.uav}: autopilot {msg.autopilot} (MAV_AUTOPILOT) is "
-                             f"neither ArduPilot ({flavours.ARDUPILOT.autopilot}) nor PX4 "
-                             f"({flavours.PX4.autopilot})")
+                             f"none of the known flavours: {known}")
         sysid = msg.get_srcSystem()
         if view.expected_sysid is not None and sysid != view.expected_sysid:
             raise FleetError(f"UAV_A {view.uav}: HEARTBEAT from system {sysid}, but sil.vehicles "
@@ -234,8 +231,8 @@ class Fleet:
         view.status = msg.system_status
         view.last_heartbeat = now
         if view.phase is Phase.CONNECTING:
-            self._enter(view, Phase.ARMING if flavour is flavours.PX4 or view.mode == flavour.mission_mode
-                        else Phase.MODE, now)
+            self._enter(view, Phase.ARMING if flavour.arms_before_mission_mode
+                        or view.mode == flavour.mission_mode else Phase.MODE, now)
 
     # --- flight phase ----------------------------------------------------------------------
     @staticmethod
@@ -271,8 +268,7 @@ class Fleet:
                 self._enter(view, Phase.READY, now)
                 self._back_in_control(view, now)
             elif self._due(view, now):
-                streamed = now - view.phase_since >= PX4_STREAM_BEFORE_OFFBOARD_S or f is not flavours.PX4
-                if view.mode != f.mission_mode and streamed:
+                if view.mode != f.mission_mode and f.mission_mode_ready(now - view.phase_since):
                     return [set_mode(view, f.mission_mode)]
         return []
 
@@ -321,7 +317,8 @@ class Fleet:
         if view.phase is Phase.REENGAGING and not silent:
             if not view.armed:                      # landed or disarmed: fly the phase again
                 view.acks.clear()                   # (a restarted autopilot acknowledged nothing)
-                self._enter(view, Phase.MODE if view.flavour is flavours.ARDUPILOT else Phase.ARMING, now)
+                self._enter(view, Phase.ARMING if view.flavour.arms_before_mission_mode else Phase.MODE,
+                            now)
                 return self.fly(view, now)
             if self._due(view, now):
                 return [set_mode(view, view.flavour.mission_mode)]

@@ -30,11 +30,12 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc.sil import mavlink_map as mm
-from scc.sil.flavours import Flavour, ModeSpec
+from scc.flavours import Flavour
+from scc.flavours.base import ModeSpec
 from scc.sil.geodesy import Origin
 
 from .flight import Guidance
-from .params import ARDUPILOT_FS_ACTIONS, PX4_FS_ACTIONS, ParamTable
+from .params import ParamTable
 from .statustext import StatusTextLimiter
 from .telemetry import (GROUP_OF_STREAM, HEARTBEAT_S, Identity, StreamSchedule, TelemetryEncoder,
                         VehicleState, group_messages)
@@ -120,7 +121,7 @@ class Autopilot:
     def __init__(self, setup: AutopilotSetup, boot_wall_s: float, boot_now_s: float) -> None:
         self.flavour = setup.flavour
         self.sysid = setup.sysid
-        self.params = ParamTable(self.flavour.name, setup.params)
+        self.params = ParamTable(self.flavour, setup.params)
         self.mav = mm.make_mav(self.sysid, mm.AUTOPILOT_COMPONENT_ID)
         self.parser = mm.FrameParser()
         self.telemetry = TelemetryEncoder(self.mav, Identity(
@@ -153,7 +154,7 @@ class Autopilot:
             M.MAV_CMD_DO_SET_MODE: self._cmd_set_mode,
             M.MAV_CMD_NAV_TAKEOFF: self._cmd_takeoff,
             M.MAV_CMD_NAV_LAND: lambda m, n, w: self._change_mode(self.flavour.land_mode, n),
-            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda m, n, w: self._change_mode("RTL", n),
+            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda m, n, w: self._change_mode(self.flavour.rtl_mode, n),
             M.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
             M.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_set_message_interval,
             M.MAV_CMD_GET_MESSAGE_INTERVAL: self._cmd_get_message_interval,
@@ -342,19 +343,13 @@ class Autopilot:
             self._set_armed(True, now)
             return M.MAV_RESULT_ACCEPTED, None
         if self.armed and not forced and self._state.landed_state != M.MAV_LANDED_STATE_ON_GROUND:
-            text = "Disarm: not landed" if self.flavour.name == "ardupilot" else "Disarming denied: not landed"
-            return self._refused("disarm_refused", text, wall)
+            return self._refused("disarm_refused", self.flavour.disarm_refused_text, wall)
         self._set_armed(False, now)
         return M.MAV_RESULT_ACCEPTED, None
 
     def _arming_refusal(self) -> str | None:
         """Why the vehicle cannot arm now, None if it can."""
-        px4 = self.flavour.name == "px4"
-        if not self.mode_spec.allows_arming:
-            return f"Arming denied: {self.mode} mode" if px4 else "Arm: Mode not armable"
-        if px4 and self.mode == "OFFBOARD" and not self._stream_alive(self._setpoint_s):
-            return "Arming denied: no offboard signal"
-        return None
+        return self.flavour.arming_refusal(self.mode, self._stream_alive(self._setpoint_s))
 
     def _cmd_set_mode(self, msg: "_CommandParams", now: float, wall: float) -> _Result:
         name = self.flavour.name_of_command(msg.param1, msg.param2, msg.param3)
@@ -380,32 +375,28 @@ class Autopilot:
         wall = now if wall is None else wall
         if name not in self.flavour.modes:
             return self._refused("mode_refused", f"Flight mode change failed: {name}", wall)
-        if self.flavour.name == "px4" and name == "OFFBOARD" and not self._stream_alive(now):
-            return self._refused("mode_refused", "Switching to Offboard is currently not available",
-                                 wall)
+        why = self.flavour.mode_change_refusal(name, self._stream_alive(now))
+        if why is not None:
+            return self._refused("mode_refused", why, wall)
         self._enter_mode(name, now)
         return M.MAV_RESULT_ACCEPTED, None
 
     def _cmd_takeoff(self, msg: "_CommandParams", now: float, wall: float) -> _Result:
         """MAV_CMD_NAV_TAKEOFF: ArduCopter in GUIDED (param7 height above home), PX4 by
         switching to AUTO.TAKEOFF (param7 AMSL altitude, NaN: MIS_TAKEOFF_ALT)."""
-        x = self._state.x
-        if self.flavour.name == "ardupilot":
-            height = msg.param7 if math.isfinite(msg.param7) and msg.param7 > 0 else self.params["takeoff_alt_m"]
-            if not self.armed or self.mode != "GUIDED" or height <= 0 \
-                    or self._state.landed_state != M.MAV_LANDED_STATE_ON_GROUND:
-                self._count("takeoff_refused")
-                return M.MAV_RESULT_FAILED, None
-            self._takeoff = (float(x[0]), float(x[1]), float(height))
-            self._update_guidance(now)
-            return M.MAV_RESULT_ACCEPTED, None
-        origin_alt = self.telemetry.ident.origin.alt_m
-        height = msg.param7 - origin_alt if math.isfinite(msg.param7) else self.params["takeoff_alt_m"]
-        if height <= 0:
+        f, x = self.flavour, self._state.x
+        height = f.takeoff_height(msg.param7, self.telemetry.ident.origin.alt_m,
+                                  self.params["takeoff_alt_m"])
+        refused = f.takeoff_refusal(height, self.armed, self.mode,
+                                    self._state.landed_state == M.MAV_LANDED_STATE_ON_GROUND)
+        if refused is not None:
             self._count("takeoff_refused")
-            return M.MAV_RESULT_DENIED, None
+            return refused, None
         self._takeoff = (float(x[0]), float(x[1]), float(height))
-        return self._change_mode("TAKEOFF", now, wall)
+        if f.takeoff_switches_mode:
+            return self._change_mode(f.takeoff_mode, now, wall)
+        self._update_guidance(now)
+        return M.MAV_RESULT_ACCEPTED, None
 
     def _request(self, msg_id: int) -> Callable[["_CommandParams", float, float], _Result]:
         return lambda msg, now, wall: (M.MAV_RESULT_ACCEPTED, lambda: [self._message(msg_id, wall)])
@@ -543,12 +534,12 @@ class Autopilot:
             return self._text(M.MAV_SEVERITY_WARNING, text, reason, wall)
         setpoint = self._resolve_target(msg)
         self._state_changed()
-        if self.flavour.name == "px4":
+        if self.flavour.setpoints_are_a_stream:
             self._stream_s = now                 # offboard proof of life, in any mode
-        elif self.mode != "GUIDED":
+        why = self.flavour.setpoint_refusal(self.mode)
+        if why is not None:
             self._count("denied_mode")
-            return self._text(M.MAV_SEVERITY_WARNING,
-                              f"Setpoint ignored: mode {self.mode}, needs GUIDED", "denied_mode", wall)
+            return self._text(M.MAV_SEVERITY_WARNING, why, "denied_mode", wall)
         self.setpoint = setpoint
         self._setpoint_s = now
         self._stopped_in_guided = False
@@ -620,7 +611,7 @@ class Autopilot:
             self._setpoint_s = now
         if not armed:
             self._hold_alt = None
-            if self.flavour.name == "ardupilot":  # PX4 keeps AUTO.TAKEOFF's target until armed
+            if self.flavour.disarm_clears_targets:
                 self._takeoff = None
                 self.setpoint = None
         self.armed = armed
@@ -630,10 +621,10 @@ class Autopilot:
         if not keep_hold_alt:
             self._hold_alt = None
         if name != self.mode:
-            if self.flavour.name == "ardupilot":
+            clear_setpoint, clear_takeoff = self.flavour.clears_on_mode_change(name)
+            if clear_setpoint:
                 self.setpoint = None
-                self._takeoff = None
-            elif name != "TAKEOFF":
+            if clear_takeoff:
                 self._takeoff = None
             self._rtl_landing = False
             self._stopped_in_guided = False
@@ -651,29 +642,26 @@ class Autopilot:
         if not self.in_mission_mode:
             self._quiet_until = math.inf         # until a mode, arming or setpoint change
             return
-        timeout = self.params["failsafe_timeout_s"]
-        px4 = self.flavour.name == "px4"
-        if px4:
-            since = self._stream_s
-        else:
-            if self.setpoint is None or not self.setpoint.times_out_in_guided or self._stopped_in_guided:
-                self._quiet_until = math.inf
-                return
-            since = self._setpoint_s
+        timeout, f, sp = self.params["failsafe_timeout_s"], self.flavour, self.setpoint
+        since = f.failsafe_since(sp is not None, sp is not None and sp.times_out_in_guided,
+                                 self._stopped_in_guided, self._setpoint_s, self._stream_s)
+        if since is None:
+            self._quiet_until = math.inf
+            return
         if now - since <= timeout:
             self._quiet_until = since + timeout
             return
         at = since + timeout
-        action = int(self.params["failsafe_action"])
-        target = (PX4_FS_ACTIONS if px4 else ARDUPILOT_FS_ACTIONS).get(action, self.flavour.hold_mode)
+        target = f.failsafe_mode(int(self.params["failsafe_action"]))
         self._count("failsafe")
         text = f"Failsafe: setpoints lost for {now - since:.1f} s, {target}"
         self._outbox.extend(self._text(M.MAV_SEVERITY_CRITICAL, text, "failsafe", wall))
-        if target == "GUIDED":                   # ArduCopter's own behaviour: stop, stay GUIDED
+        if target == f.stop_in_mission_on_failsafe:   # ArduCopter's own: stop, stay GUIDED
             self._stopped_in_guided = True
             self._update_guidance(at)
             return
-        self.setpoint = None if not px4 else self.setpoint
+        if not f.failsafe_keeps_setpoint:
+            self.setpoint = None
         self._enter_mode(target, at)
         self.in_failsafe = True
         self._outbox.append(self.heartbeat())    # a mode change of its own: say so at once
@@ -683,8 +671,9 @@ class Autopilot:
         hold the take-off height."""
         self._hold_alt = self._takeoff[2]
         self._takeoff = None
-        if self.flavour.name == "px4" and self.mode == "TAKEOFF":
-            self._enter_mode("LOITER", now, keep_hold_alt=True)
+        after = self.flavour.mode_after_takeoff(self.mode)
+        if after is not None:
+            self._enter_mode(after, now, keep_hold_alt=True)
             self._outbox.append(self.heartbeat())
             return
         self._update_guidance(now)

@@ -1,9 +1,9 @@
 """The autopilot's parameter table and the MAVLink parameter protocol over it.
 
-Parameters are named as the flavour's autopilot names the same setting (ArduCopter / PX4);
-where the autopilot has no such parameter the name starts with ``SCC_``. One table
-(:data:`SPECS`) lists every parameter once, with both names, its MAVLink type, unit scale and
-range; the autopilot reads values by key (``params["failsafe_timeout_s"]``) in SI units.
+Parameters are named as the flavour's autopilot names the same setting (ArduCopter / PX4,
+``Flavour.param_names``); where the autopilot has no such parameter the name starts with
+``SCC_``. One table (:data:`SPECS`) lists every parameter once, with its MAVLink type, unit
+scale and range; the autopilot reads values by key (``params["failsafe_timeout_s"]``) in SI units.
 
 Protocol (https://mavlink.io/en/services/parameter.html): PARAM_REQUEST_LIST streams every
 PARAM_VALUE with ``param_count`` and ``param_index``; PARAM_REQUEST_READ by name
@@ -26,6 +26,9 @@ from typing import Mapping
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from scc.flavours import Flavour
+from scc.flavours import flavour as flavour_named
+
 REAL32 = mavlink2.MAV_PARAM_TYPE_REAL32
 INT8 = mavlink2.MAV_PARAM_TYPE_INT8
 INT16 = mavlink2.MAV_PARAM_TYPE_INT16
@@ -36,96 +39,71 @@ _INT_RANGE = {INT8: (-2**7, 2**7 - 1), INT16: (-2**15, 2**15 - 1), INT32: (-2**3
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter: its key in the code, its name per flavour, type, unit scale and range.
+    """One parameter: its key in the code, MAVLink type, unit scale and range.
 
-    ``scale`` converts the SI value the code uses into the parameter's unit (e.g. 100 for a
-    speed the autopilot keeps in cm/s). ``low``/``high`` bound the parameter's value (in its
-    unit). ``names`` maps flavour name to parameter name.
+    ``scale`` converts the SI value the code uses into the parameter's unit where the flavour
+    does not keep it in SI (e.g. 100 for a speed ArduCopter keeps in cm/s; the flavour's
+    ``param_si_keys`` say which it keeps in SI). ``low``/``high`` bound the parameter's value
+    (in its unit). Its name is the flavour's (``Flavour.param_names``); a flavour without a
+    name for the key has no such parameter.
     """
 
     key: str
-    names: Mapping[str, str]
     type: int
     low: float
     high: float
     scale: float = 1.0
     doc: str = ""
-    choices: Mapping[str, frozenset[int]] | None = None
-
-
-def _spec(key: str, ardupilot: str | None, px4: str | None, ptype: int, low: float, high: float,
-          scale: float = 1.0, doc: str = "",
-          choices: Mapping[str, frozenset[int]] | None = None) -> ParamSpec:
-    """One row of the table; a flavour whose autopilot has no such parameter gets None."""
-    names = {f: n for f, n in (("ardupilot", ardupilot), ("px4", px4)) if n is not None}
-    return ParamSpec(key, names, ptype, low, high, scale, doc, choices)
-
-
-#: SCC_FS_ACT (ArduPilot flavour): 0 stop in GUIDED (ArduCopter's own guided timeout),
-#: 1 BRAKE, 2 LOITER, 3 LAND.
-ARDUPILOT_FS_ACTIONS = {0: "GUIDED", 1: "BRAKE", 2: "LOITER", 3: "LAND"}
-#: COM_OBL_RC_ACT (PX4): 0 Position, 1 Altitude, 3 Return, 4 Land, 5 Hold.
-PX4_FS_ACTIONS = {0: "POSCTL", 1: "ALTCTL", 3: "RTL", 4: "LAND", 5: "LOITER"}
 
 
 #: Every parameter of the simulated autopilot (values in SI units in the code).
 SPECS: tuple[ParamSpec, ...] = (
-    _spec("sysid", "SYSID_THISMAV", "MAV_SYS_ID", INT16, 1, 254,
-          doc="own MAVLink system id (read at boot, as both autopilots do)"),
-    _spec("gcs_sysid", "SYSID_MYGCS", "SCC_GCS_SYSID", INT16, 1, 255,
-          doc="the ground station's system id"),
-    _spec("gcs_enforce", "SYSID_ENFORCE", "SCC_GCS_ENFORCE", INT8, 0, 1,
-          doc="1: accept commands only from the GCS system id; 0: from any system"),
-    _spec("failsafe_timeout_s", "GUID_TIMEOUT", "COM_OF_LOSS_T", REAL32, 0.1, 60.0,
-          doc="setpoint-loss timeout (s)"),
-    _spec("failsafe_action", "SCC_FS_ACT", "COM_OBL_RC_ACT", INT8, 0, 5,
-          doc="setpoint-loss action (values per flavour, see docs/mavlink.md)",
-          choices={"ardupilot": frozenset(ARDUPILOT_FS_ACTIONS), "px4": frozenset(PX4_FS_ACTIONS)}),
-    _spec("accel_limit_mps2", "WPNAV_ACCEL", "MPC_ACC_HOR_MAX", REAL32, 0.01, 1e5, 100.0,
-          doc="horizontal acceleration limit (ArduPilot cm/s^2, PX4 m/s^2)"),
-    _spec("speed_limit_mps", "WPNAV_SPEED", "MPC_XY_VEL_MAX", REAL32, 0.1, 1e4, 100.0,
-          doc="horizontal speed limit of position targets (ArduPilot cm/s, PX4 m/s)"),
-    _spec("climb_mps", "WPNAV_SPEED_UP", "MPC_TKO_SPEED", REAL32, 0.1, 1e4, 100.0,
-          doc="climb speed of take-off and height changes (ArduPilot cm/s, PX4 m/s)"),
-    _spec("descent_mps", "WPNAV_SPEED_DN", "MPC_Z_VEL_MAX_DN", REAL32, 0.1, 1e4, 100.0,
-          doc="descent speed (ArduPilot cm/s, PX4 m/s)"),
-    _spec("land_mps", "LAND_SPEED", "MPC_LAND_SPEED", REAL32, 0.1, 1e4, 100.0,
-          doc="final descent speed of LAND (ArduPilot cm/s, PX4 m/s)"),
-    _spec("takeoff_alt_m", "PILOT_TKOFF_ALT", "MIS_TAKEOFF_ALT", REAL32, 0.0, 1e4, 100.0,
-          doc="take-off height when the command gives none (ArduPilot cm, PX4 m)"),
-    _spec("rtl_alt_m", "RTL_ALT", "RTL_RETURN_ALT", REAL32, 0.0, 1e4, 100.0,
-          doc="minimum return height of RTL (ArduPilot cm, PX4 m)"),
-    _spec("arming_check", "ARMING_CHECK", None, INT32, 0, 2**31 - 1,
-          doc="ArduPilot's arming-check bitmask (1: all); the simulated checks always pass"),
-    _spec("sr_ext_stat_hz", "SR0_EXT_STAT", "SCC_SR_EXT_STAT", INT16, 0, 50,
-          doc="SYS_STATUS, EXTENDED_SYS_STATE, GPS_RAW_INT rate (Hz)"),
-    _spec("sr_position_hz", "SR0_POSITION", "SCC_SR_POSITION", INT16, 0, 50,
-          doc="GLOBAL_POSITION_INT, LOCAL_POSITION_NED rate (Hz)"),
-    _spec("sr_extra1_hz", "SR0_EXTRA1", "SCC_SR_EXTRA1", INT16, 0, 50,
-          doc="ATTITUDE and the ground truth (SIM_STATE / HIL_STATE_QUATERNION) rate (Hz)"),
-    _spec("sr_extra3_hz", "SR0_EXTRA3", "SCC_SR_EXTRA3", INT16, 0, 50,
-          doc="SYSTEM_TIME, HOME_POSITION rate (Hz)"),
+    ParamSpec("sysid", INT16, 1, 254,
+              doc="own MAVLink system id (read at boot, as both autopilots do)"),
+    ParamSpec("gcs_sysid", INT16, 1, 255, doc="the ground station's system id"),
+    ParamSpec("gcs_enforce", INT8, 0, 1,
+              doc="1: accept commands only from the GCS system id; 0: from any system"),
+    ParamSpec("failsafe_timeout_s", REAL32, 0.1, 60.0, doc="setpoint-loss timeout (s)"),
+    ParamSpec("failsafe_action", INT8, 0, 5,
+              doc="setpoint-loss action (the flavour's failsafe_actions, see docs/mavlink.md)"),
+    ParamSpec("accel_limit_mps2", REAL32, 0.01, 1e5, 100.0,
+              doc="horizontal acceleration limit (ArduPilot cm/s^2, PX4 m/s^2)"),
+    ParamSpec("speed_limit_mps", REAL32, 0.1, 1e4, 100.0,
+              doc="horizontal speed limit of position targets (ArduPilot cm/s, PX4 m/s)"),
+    ParamSpec("climb_mps", REAL32, 0.1, 1e4, 100.0,
+              doc="climb speed of take-off and height changes (ArduPilot cm/s, PX4 m/s)"),
+    ParamSpec("descent_mps", REAL32, 0.1, 1e4, 100.0, doc="descent speed (ArduPilot cm/s, PX4 m/s)"),
+    ParamSpec("land_mps", REAL32, 0.1, 1e4, 100.0,
+              doc="final descent speed of LAND (ArduPilot cm/s, PX4 m/s)"),
+    ParamSpec("takeoff_alt_m", REAL32, 0.0, 1e4, 100.0,
+              doc="take-off height when the command gives none (ArduPilot cm, PX4 m)"),
+    ParamSpec("rtl_alt_m", REAL32, 0.0, 1e4, 100.0,
+              doc="minimum return height of RTL (ArduPilot cm, PX4 m)"),
+    ParamSpec("arming_check", INT32, 0, 2**31 - 1,
+              doc="ArduPilot's arming-check bitmask (1: all); the simulated checks always pass"),
+    ParamSpec("sr_ext_stat_hz", INT16, 0, 50, doc="SYS_STATUS, EXTENDED_SYS_STATE, GPS_RAW_INT rate (Hz)"),
+    ParamSpec("sr_position_hz", INT16, 0, 50, doc="GLOBAL_POSITION_INT, LOCAL_POSITION_NED rate (Hz)"),
+    ParamSpec("sr_extra1_hz", INT16, 0, 50,
+              doc="ATTITUDE and the ground truth (SIM_STATE / HIL_STATE_QUATERNION) rate (Hz)"),
+    ParamSpec("sr_extra3_hz", INT16, 0, 50, doc="SYSTEM_TIME, HOME_POSITION rate (Hz)"),
 )
 _BY_KEY = {s.key: s for s in SPECS}
-
-#: PX4 parameter names need the PX4 scale: the table's scales are ArduPilot's (cm) where they
-#: differ; PX4 keeps these in SI units.
-_PX4_SI = frozenset({"accel_limit_mps2", "speed_limit_mps", "climb_mps", "descent_mps",
-                     "land_mps", "takeoff_alt_m", "rtl_alt_m"})
+#: Parameters whose value must be one of a table of the flavour (not just in range).
+_CHOICES = {"failsafe_action": lambda f: frozenset(f.failsafe_actions)}
 
 
 class ParamTable:
     """The parameter values of one autopilot, by key (SI units) and by MAVLink name.
 
     Args:
-        flavour: ``ardupilot`` or ``px4`` (names and value encoding).
-        values: the initial value of every key of :data:`SPECS`, in SI units.
+        flavour: the autopilot flavour (or its name): parameter names, units and value encoding.
+        values: the initial value of every key the flavour has a parameter for, in SI units.
     """
 
-    def __init__(self, flavour: str, values: Mapping[str, float]) -> None:
-        self.flavour = flavour
-        self._bytewise = flavour == "px4"
-        self._specs = tuple(s for s in SPECS if flavour in s.names)
+    def __init__(self, flavour: Flavour | str, values: Mapping[str, float]) -> None:
+        self.flavour = flavour_named(flavour) if isinstance(flavour, str) else flavour
+        self._bytewise = self.flavour.param_bytewise
+        self._specs = tuple(s for s in SPECS if s.key in self.flavour.param_names)
         missing = [s.key for s in self._specs if s.key not in values]
         if missing:
             raise ValueError(f"parameter values missing: {missing}")
@@ -141,11 +119,11 @@ class ParamTable:
 
     def scale(self, spec: ParamSpec) -> float:
         """Unit scale of ``spec`` in this flavour."""
-        return 1.0 if self._bytewise and spec.key in _PX4_SI else spec.scale
+        return 1.0 if spec.key in self.flavour.param_si_keys else spec.scale
 
     def name(self, spec: ParamSpec) -> str:
         """The parameter's name in this flavour."""
-        return spec.names[self.flavour]
+        return self.flavour.param_names[spec.key]
 
     def names(self) -> list[str]:
         """All parameter names, in index order."""
@@ -192,8 +170,9 @@ class ParamTable:
                 return f"{self.name(spec)}: {value:g} outside the type's range"
         if not spec.low <= value <= spec.high:
             return f"{self.name(spec)}: {value:g} outside [{spec.low:g}, {spec.high:g}]"
-        if spec.choices is not None and int(value) not in spec.choices[self.flavour]:
-            return f"{self.name(spec)}: {value:g} not one of {sorted(spec.choices[self.flavour])}"
+        choices = _CHOICES[spec.key](self.flavour) if spec.key in _CHOICES else None
+        if choices is not None and int(value) not in choices:
+            return f"{self.name(spec)}: {value:g} not one of {sorted(choices)}"
         self._si[spec.key] = value / self.scale(spec)
         return None
 

@@ -17,6 +17,7 @@ import time
 
 from pymavlink import mavutil
 
+from scc import flavours
 from scc.config import ConfigError, load_scenario
 from scc.sil.signing import KeyFileError, KeyRing
 from scc.world import World
@@ -36,7 +37,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--realtime", action="store_true", help="accepted; a standalone vehicle is real time")
     ap.add_argument("--seed", type=int, default=None, help="process-noise seed (default: scenario)")
     ap.add_argument("--sysid", type=int, default=None, help="MAVLink system id (default: from --uav)")
-    ap.add_argument("--autopilot", choices=("ardupilot", "px4"), default=None,
+    ap.add_argument("--autopilot", choices=flavours.names(), default=None,
                     help="autopilot flavour (default: sil.autopilot)")
     ap.add_argument("--set", action="append", default=[], metavar="dotted.key=value",
                     help="scenario override (repeatable)")

@@ -22,7 +22,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc.sil import mavlink_map as mm
-from scc.sil.flavours import Flavour
+from scc.flavours import Flavour
 from scc.sil.geodesy import Origin
 
 GRAVITY = 9.80665
@@ -40,15 +40,6 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
            | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_AHRS
            | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_PREARM_CHECK)
-#: AUTOPILOT_VERSION.flight_sw_version: the autopilot release whose behaviour the flavour
-#: follows (major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL).
-SW_VERSION = {"ardupilot": (4, 5, 7), "px4": (1, 15, 4)}
-
-
-def truth_msg_id(flavour: Flavour) -> int:
-    """The ground-truth message of a flavour's SITL: SIM_STATE or HIL_STATE_QUATERNION."""
-    return M.MAVLINK_MSG_ID_SIM_STATE if flavour.name == "ardupilot" else M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
-
 
 def group_messages(flavour: Flavour) -> Mapping[str, tuple[int, ...]]:
     """Message ids of each stream group (by parameter key)."""
@@ -56,7 +47,7 @@ def group_messages(flavour: Flavour) -> Mapping[str, tuple[int, ...]]:
         "sr_ext_stat_hz": (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
                            M.MAVLINK_MSG_ID_GPS_RAW_INT),
         "sr_position_hz": (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
-        "sr_extra1_hz": (M.MAVLINK_MSG_ID_ATTITUDE, truth_msg_id(flavour)),
+        "sr_extra1_hz": (M.MAVLINK_MSG_ID_ATTITUDE, flavour.truth_msg_id),
         "sr_extra3_hz": (M.MAVLINK_MSG_ID_SYSTEM_TIME, M.MAVLINK_MSG_ID_HOME_POSITION),
     }
 
@@ -181,13 +172,15 @@ class TelemetryEncoder:
         return self.mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, s.landed_state)
 
     def _autopilot_version(self, s: VehicleState, wall_s: float) -> mm.Message:
-        name = self.ident.flavour.name
-        encoding = (M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE if name == "px4"
+        """flight_sw_version: the release the flavour follows (major << 24 | minor << 16 |
+        patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL); the parameter encoding it uses."""
+        flavour = self.ident.flavour
+        encoding = (M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE if flavour.param_bytewise
                     else M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
         caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | encoding)
-        major, minor, patch = SW_VERSION[name]
+        major, minor, patch = flavour.sw_version
         version = (major << 24) | (minor << 16) | (patch << 8) | M.FIRMWARE_VERSION_TYPE_OFFICIAL
         custom = list(b"scc-sil\0")
         return self.mav.autopilot_version_encode(caps, version, 0, 0, 0, custom, custom, custom,

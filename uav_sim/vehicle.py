@@ -26,7 +26,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc import streams
 from scc.sil import mavlink_map as mm
-from scc.sil.flavours import flavour as flavour_named
+from scc.flavours import Flavour
+from scc.flavours import flavour as flavour_named
 from scc.sil.geodesy import Origin
 from scc.world import World
 
@@ -35,8 +36,6 @@ from .flight import SUBSTEP_S, FlightModel, Guidance
 from .telemetry import VehicleState
 
 M = mavlink2
-#: sil.failsafe_action -> SCC_FS_ACT (1 BRAKE, 2 LOITER) / COM_OBL_RC_ACT (5 Hold, 0 Position).
-_FS_ACTION = {"ardupilot": {"brake": 1, "hold": 2}, "px4": {"brake": 5, "hold": 0}}
 
 
 def default_sysid(uav: int) -> int:
@@ -50,8 +49,10 @@ def stream_phase(uav: int) -> float:
     return (uav * 0.6180339887498949) % 1.0
 
 
-def default_params(world: World, sysid: int, flavour: str, clocked: bool) -> dict[str, float]:
-    """The autopilot's parameter values (SI units) from the scenario.
+def default_params(world: World, sysid: int, flavour: Flavour, clocked: bool) -> dict[str, float]:
+    """The autopilot's parameter values (SI units) from the scenario and the flavour's defaults
+    (``sil.failsafe_action`` through the flavour's ``failsafe_action_of``: SCC_FS_ACT 1 BRAKE,
+    2 LOITER; COM_OBL_RC_ACT 5 Hold, 0 Position).
 
     A standalone vehicle takes commands from any ground station (MAVSDK is system 245,
     QGroundControl and MAVProxy 255); a SIL vehicle only from the control centre (system
@@ -61,14 +62,9 @@ def default_params(world: World, sysid: int, flavour: str, clocked: bool) -> dic
     return {
         "sysid": sysid, "gcs_sysid": mm.CC_SYSTEM_ID, "gcs_enforce": 1 if clocked else 0,
         "failsafe_timeout_s": sc.sil.failsafe_timeout_s,
-        "failsafe_action": _FS_ACTION[flavour][sc.sil.failsafe_action],
+        "failsafe_action": flavour.failsafe_action_of[sc.sil.failsafe_action],
         "accel_limit_mps2": sc.dynamics.accel_limit_mps2,
-        "speed_limit_mps": 10.0 if flavour == "ardupilot" else 12.0,
-        "climb_mps": 2.5 if flavour == "ardupilot" else 1.5,
-        "descent_mps": 1.5 if flavour == "ardupilot" else 1.0,
-        "land_mps": 0.5 if flavour == "ardupilot" else 0.7,
-        "takeoff_alt_m": 0.0 if flavour == "ardupilot" else 2.5,
-        "rtl_alt_m": 15.0 if flavour == "ardupilot" else 30.0,
+        **flavour.vehicle_defaults,
         "arming_check": 1, "sr_ext_stat_hz": 1, "sr_position_hz": 1, "sr_extra1_hz": 0, "sr_extra3_hz": 0,
     }
 
@@ -94,7 +90,7 @@ class SimVehicle:
         wall = time.monotonic() if boot_wall_s is None else boot_wall_s
         hp = world.hps[self.j]
         setup = AutopilotSetup(fl, self.sysid, Origin.of(sc), (float(hp[0]), float(hp[1])),
-                               default_params(world, self.sysid, fl.name, clocked),
+                               default_params(world, self.sysid, fl, clocked),
                                stream_phase=stream_phase(uav))
         self.autopilot = Autopilot(setup, boot_wall_s=wall, boot_now_s=wall)
         self.flight = FlightModel(sc.dynamics.lag_time_constant_s,
