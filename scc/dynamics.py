@@ -5,6 +5,10 @@ with the y-axis of eq. 58 written in y, MODEL_NOTES pitfall 2) is discretised by
 zero-order hold with python-control; the closed form it must equal is :func:`zoh_position_gain`
 etc. (eq. 59-61 with the factor 1/2 of MODEL_NOTES pitfall 1).
 
+The simulated vehicles' inner loops step the same model at other step lengths with
+:func:`zoh_discretisation`, the ZOH in closed form (no python-control, microseconds per step
+length), so that nothing slow runs inside a vehicle's loop.
+
 python-control imports matplotlib, which the SIL processes must not load, so it is imported only
 inside :func:`discretise` and :func:`lqr_gain`, and :meth:`Plant.build` keeps A, B and K on disk
 (:func:`plant_cache_path`, next to numba's cache, filled by ``python -m scc.warmup``): on a warm
@@ -43,6 +47,37 @@ def discretise(rho: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     ac, bc = continuous_model(rho)
     sysd = control.c2d(control.ss(ac, bc, np.eye(6), np.zeros((6, 2))), dt, method="zoh")
     return np.asarray(sysd.A), np.asarray(sysd.B)
+
+
+def zoh_discretisation(rho: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """A_j, B_j of eq. (11): the exact ZOH of eq. (56)-(58) in closed form.
+
+    Per axis (position p, velocity v, acceleration a; e = exp(-dt/rho)), integrating
+    x' = A_c x + B_c u over one step with u held:
+
+        a_{t+1} = e a_t + (1 - e) u
+        v_{t+1} = v_t + rho (1 - e) a_t + (dt - rho (1 - e)) u
+        p_{t+1} = p_t + dt v_t + (rho dt - rho^2 (1 - e)) a_t
+                  + (dt^2/2 - rho dt + rho^2 (1 - e)) u
+
+    i.e. A of eq. (62)-(64) and B of eq. (59)-(61) with the factor 1/2 of dt^2 (MODEL_NOTES
+    pitfall 1). Equals :func:`discretise` (python-control ``c2d``) to rounding (~1e-15
+    relative); ``-expm1`` keeps 1 - e accurate for dt << rho.
+    """
+    one_minus_e = -np.expm1(-dt / rho)
+    e = 1.0 - one_minus_e
+    a = np.eye(6)
+    b = np.zeros((6, 2))
+    for axis in (0, 1):
+        p, v, acc = axis, axis + 2, axis + 4
+        a[p, v] = dt
+        a[p, acc] = rho * dt - rho**2 * one_minus_e
+        a[v, acc] = rho * one_minus_e
+        a[acc, acc] = e
+        b[p, axis] = dt**2 / 2 - rho * dt + rho**2 * one_minus_e
+        b[v, axis] = dt - rho * one_minus_e
+        b[acc, axis] = one_minus_e
+    return a, b
 
 
 def printed_discretisation(rho: float, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from scc.dynamics import (Plant, command, continuous_model, discretise, lqr_gain,
-                          process_noise_cov, step_truth, zoh_position_gain)
+                          process_noise_cov, step_truth, zoh_discretisation, zoh_position_gain)
 
 RHO, DT = 0.01, 1.0
 
@@ -29,6 +29,29 @@ def test_zoh_matches_corrected_closed_form(rho, dt):
         np.testing.assert_allclose(b[idx, axis], cb, atol=1e-12)
         np.testing.assert_allclose(b[idx, 1 - axis], 0, atol=1e-15)
     assert b[0, 0] == pytest.approx(zoh_position_gain(rho, dt), abs=1e-12)
+
+
+@pytest.mark.parametrize("rho", [0.01, 0.3, 2.5])
+@pytest.mark.parametrize("dt", [1e-4, 0.0125, 0.02, 0.1, 1.0, 5.0])
+def test_closed_form_zoh_equals_python_control_c2d(rho, dt):
+    """The vehicles' closed-form ZOH against python-control's c2d (expm of the augmented
+    matrix): equal to rounding for short sub-steps and whole slots alike; no coupling of the
+    two axes."""
+    a, b = zoh_discretisation(rho, dt)
+    ca, cb = discretise(rho, dt)
+    np.testing.assert_allclose(a, ca, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b, cb, rtol=0, atol=1e-12)
+    x_axis, y_axis = [0, 2, 4], [1, 3, 5]
+    assert not a[np.ix_(x_axis, y_axis)].any() and not b[x_axis, 1].any() and not b[y_axis, 0].any()
+
+
+def test_closed_form_zoh_keeps_its_digits_for_tiny_steps():
+    """B's position entry dt^2/2 - rho dt + rho^2 (1 - e) cancels for dt << rho; with 1 - e
+    from expm1 it keeps its relative accuracy (1 - exp(..) would lose ~8 digits here)."""
+    rho, dt = 2.5, 1e-5
+    _, b = zoh_discretisation(rho, dt)
+    series = dt**3 / (6 * rho) - dt**4 / (24 * rho**2)      # Taylor series of the same entry
+    assert b[0, 0] == pytest.approx(series, rel=1e-6)
 
 
 def test_printed_eq59_is_wrong_by_the_half():

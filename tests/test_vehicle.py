@@ -2,13 +2,19 @@
 slot whatever the mode, the SIL clock for physics and failsafe, the lockstep wait."""
 from __future__ import annotations
 
+import math
+import time
+
 import numpy as np
 import pytest
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from scc import streams
 from scc.dynamics import step_truth
+from scc.flavours import flavour as flavour_named
 from scc.sil import mavlink_map as mm
+from tests.interop import free_udp_port, standalone_vehicle
 from uav_sim.flight import Guidance
 from uav_sim.vehicle import SimVehicle, default_sysid
 
@@ -162,3 +168,51 @@ def test_flight_phase_ticks_fly_on_the_sil_clock_without_noise(paper_world, cc):
     assert np.array_equal(v.x, batch_step(paper_world, np.zeros(6), (0.3, 0.0),
                                           streams.process_noise(SEED, UAV).next()))
     assert v.autopilot.mode == "GUIDED"                    # no failsafe from the clock restart
+
+
+@pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
+def test_heartbeat_never_stalls_through_arm_and_takeoff(flavour):
+    """A standalone vehicle process over loopback UDP: HEARTBEAT at 1 Hz with no gap over
+    1.5 s from its first through mode change, arming and the first airborne steps (the first
+    take-off used to discretise the model with python-control inside the vehicle's loop), and
+    the armed flag in the HEARTBEAT that follows the arm's ACK."""
+    fl = flavour_named(flavour)
+    port = free_udp_port()
+    with standalone_vehicle(flavour, port, 3):
+        gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=245,
+                                         source_component=190)
+        beats: list[tuple[float, int]] = []           # (arrival, base_mode)
+        acks: dict[int, int] = {}
+
+        def pump(seconds: float) -> None:
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                msg = gcs.recv_match(type=["HEARTBEAT", "COMMAND_ACK"], blocking=True, timeout=0.05)
+                if msg is None:
+                    continue
+                if msg.get_type() == "HEARTBEAT":
+                    beats.append((time.monotonic(), msg.base_mode))
+                else:
+                    acks[msg.command] = msg.result
+
+        def command(cmd: int, *params: float) -> None:
+            values = list(params) + [0.0] * (7 - len(params))
+            gcs.mav.command_long_send(3, 1, cmd, 0, *values)
+
+        pump(2.5)                                      # boot: the vehicle found us
+        assert beats, "no HEARTBEAT from the vehicle"
+        if not fl.arms_before_mission_mode:
+            mode = fl.command(fl.takeoff_mode)
+            command(M.MAV_CMD_DO_SET_MODE, mode.base_mode, mode.main, mode.sub)
+            pump(0.5)
+        command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        pump(0.3)
+        armed_at = len(beats)
+        command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
+                fl.takeoff_param7(5.0, 0.0) if not fl.takeoff_switches_mode else math.nan)
+        pump(6.0)
+    assert acks.get(M.MAV_CMD_COMPONENT_ARM_DISARM) == 0 and acks.get(M.MAV_CMD_NAV_TAKEOFF) == 0
+    gaps = [b[0] - a[0] for a, b in zip(beats, beats[1:])]
+    assert max(gaps) <= 1.5, f"HEARTBEAT gap of {max(gaps):.2f} s"
+    assert len(beats) >= 8
+    assert all(bm & M.MAV_MODE_FLAG_SAFETY_ARMED for _, bm in beats[armed_at:])

@@ -7,8 +7,9 @@ Horizontal axes
     integrator per axis with a first-order acceleration lag rho. A whole slot on one held
     acceleration target is one step of :func:`scc.dynamics.step_truth` with the batch engine's
     A, B and Q_w (bit-exact with ``scc sim``). Every other guidance law (velocity, position,
-    stop-and-hold, drift) is integrated in sub-steps h <= :data:`SUBSTEP_S` built with the same
-    code (``scc.dynamics.discretise(rho, h)`` and ``step_truth`` with zero noise), the inner loop
+    stop-and-hold, drift) is integrated in sub-steps h <= :data:`SUBSTEP_S` of the same model
+    (``scc.dynamics.zoh_discretisation(rho, h)``, the ZOH in closed form, and ``step_truth``
+    with zero noise; no python-control in a vehicle, nothing slow in its loop), the inner loop
     computing u from the state at the start of each sub-step, clipped to the acceleration limit.
     The inner loops are ArduPilot/PX4-style cascades: position error -> velocity command (P,
     speed-limited) -> acceleration command (P on the velocity error). With K_P = 0.5 /s and
@@ -28,7 +29,7 @@ from typing import Literal
 
 import numpy as np
 
-from scc.dynamics import discretise, step_truth
+from scc.dynamics import step_truth, zoh_discretisation
 
 HorizontalLaw = Literal["idle", "accel", "velocity", "position", "stop", "drift"]
 
@@ -102,14 +103,20 @@ class FlightModel:
             self._flying, self._hold = g, None
 
     # --- integration ------------------------------------------------------------------------
+    def prepare(self) -> None:
+        """Make flying cost no more than flying: the sub-step's A, B computed and the compiled
+        step loaded (numba), before the vehicle answers its first frame."""
+        a, b = self.discretisation(SUBSTEP_S)
+        step_truth(a, b, _NO_NOISE, np.zeros(6), np.zeros(2), _ZERO6, np.zeros(6))
+
     def discretisation(self, h: float) -> tuple[np.ndarray, np.ndarray]:
-        """A_h, B_h of eq. (11) for a step h (exact ZOH, cached per step length)."""
+        """A_h, B_h of eq. (11) for a step h (exact ZOH in closed form, cached per step length)."""
         key = round(h, 12)
         ab = self._zoh.get(key)
         if ab is None:
             if len(self._zoh) > 64:
                 self._zoh.clear()
-            ab = self._zoh[key] = discretise(self.rho, key)
+            ab = self._zoh[key] = zoh_discretisation(self.rho, key)
         return ab
 
     def step_slot(self, a: np.ndarray, b: np.ndarray, l_w: np.ndarray, u: np.ndarray,

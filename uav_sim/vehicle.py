@@ -95,6 +95,7 @@ class SimVehicle:
         self.autopilot = Autopilot(setup, boot_wall_s=wall, boot_now_s=wall)
         self.flight = FlightModel(sc.dynamics.lag_time_constant_s,
                                   self.autopilot.params["accel_limit_mps2"])
+        self.flight.prepare()                    # nothing slow on the first airborne step
         self.process = streams.process_noise(seed, uav)
         self.slot = -1
         self._slot_s = sc.dynamics.slot_s
