@@ -1,0 +1,103 @@
+"""What the autopilot's inner loops fly: the :class:`~uav_sim.flight.Guidance` that follows from
+the armed state, the mode's behaviour and the targets the autopilot holds (setpoint, take-off,
+held height, RTL progress). Pure: no MAVLink, no clock."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from scc.flavours.base import Behaviour
+
+from .flight import Guidance
+from .params import ParamTable
+from .telemetry import VehicleState
+
+FALL_MPS = 10.0                          # a vehicle disarmed in the air falls
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """An accepted SET_POSITION_TARGET_LOCAL_NED, resolved to local NED (m, m/s, m/s^2)."""
+
+    pos: tuple[float, float, float] | None
+    vel: tuple[float, float, float] | None
+    acc: tuple[float, float] | None
+    time_boot_ms: int
+
+    @property
+    def times_out_in_guided(self) -> bool:
+        """ArduCopter's guided timeout stops velocity/acceleration targets, not positions."""
+        return self.pos is None
+
+
+@dataclass
+class FlightTargets:
+    """The targets the autopilot flies towards, and the flight-clock times the setpoint-loss
+    failsafe watches.
+
+    ``setpoint_s``: the last accepted setpoint (or arming, mode change, clock rebase);
+    ``stream_s``: the last setpoint of any kind (an offboard stream's proof of life);
+    ``takeoff``: (north, east, height) of a take-off climbing; ``hold_alt``: a completed
+    take-off's height, held; ``rtl_landing``: RTL is over home and descending;
+    ``stopped_in_mission``: the failsafe stopped the vehicle in the mission mode.
+    """
+
+    setpoint: Setpoint | None = None
+    setpoint_s: float = 0.0
+    stream_s: float = -math.inf
+    last_accel_slot_ms: int | None = None
+    takeoff: tuple[float, float, float] | None = None
+    hold_alt: float | None = None
+    rtl_landing: bool = False
+    stopped_in_mission: bool = False
+
+
+def _vertical(params: ParamTable, **kw) -> dict:
+    return {"up_mps": params["climb_mps"], "down_mps": params["descent_mps"], **kw}
+
+
+def _landing(params: ParamTable) -> dict:
+    """Descend at the land speed down to the ground."""
+    land = params["land_mps"]
+    return {"up_mps": 0.0, "down_mps": land, "climb": -land}
+
+
+def compute_guidance(armed: bool, behaviour: Behaviour, t: FlightTargets, state: VehicleState,
+                     params: ParamTable) -> Guidance:
+    """The guidance of the autopilot's current situation."""
+    if not armed:
+        if state.altitude > 0:
+            return Guidance("idle", climb=-FALL_MPS, up_mps=0.0, down_mps=FALL_MPS)
+        return Guidance("idle")
+    if t.takeoff is not None and behaviour in ("mission", "takeoff"):
+        north, east, height = t.takeoff
+        return Guidance("position", (north, east), **_vertical(params, alt=height))
+    if behaviour == "drift":
+        return Guidance("drift", **_vertical(params))
+    if behaviour in ("hold", "brake", "takeoff"):
+        return Guidance("stop", **_vertical(params, alt=t.hold_alt))
+    if behaviour == "land":
+        return Guidance("stop", **_landing(params))
+    if behaviour == "rtl":
+        if t.rtl_landing:
+            return Guidance("position", (0.0, 0.0), **_landing(params))
+        alt = max(state.altitude, params["rtl_alt_m"])
+        return Guidance("position", (0.0, 0.0), **_vertical(params, alt=alt))
+    return _mission_guidance(t, params)
+
+
+def _mission_guidance(t: FlightTargets, params: ParamTable) -> Guidance:
+    """GUIDED / OFFBOARD: the setpoint (position with velocity feed-forward, velocity, or
+    acceleration), or stop and hold without one."""
+    sp = t.setpoint
+    if sp is None or t.stopped_in_mission:
+        return Guidance("stop", **_vertical(params, alt=t.hold_alt))
+    alt = None if sp.pos is None else -sp.pos[2]
+    climb = None if sp.vel is None or alt is not None else -sp.vel[2]
+    vertical = _vertical(params, alt=alt, climb=climb)
+    ff = (sp.vel[0], sp.vel[1]) if sp.vel is not None else (0.0, 0.0)
+    if sp.pos is not None:
+        return Guidance("position", (sp.pos[0], sp.pos[1]), ff, **vertical)
+    if sp.vel is not None:
+        return Guidance("velocity", ff, **vertical)
+    return Guidance("accel", sp.acc, **vertical)
