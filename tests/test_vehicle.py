@@ -216,3 +216,30 @@ def test_heartbeat_never_stalls_through_arm_and_takeoff(flavour):
     assert max(gaps) <= 1.5, f"HEARTBEAT gap of {max(gaps):.2f} s"
     assert len(beats) >= 8
     assert all(bm & M.MAV_MODE_FLAG_SAFETY_ARMED for _, bm in beats[armed_at:])
+
+
+@pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
+def test_a_vehicle_flies_every_law_without_python_control(paper_world, cc, monkeypatch, flavour):
+    """Built, the vehicle needs nothing more to fly: with python-control made unimportable
+    (as a vehicle process must never load it) it arms, takes off, flies a velocity target and
+    brakes, at sub-steps of several lengths."""
+    import sys
+    monkeypatch.setitem(sys.modules, "control", None)     # `import control` raises ImportError
+    fl = flavour_named(flavour)
+    v = SimVehicle(paper_world, UAV, SEED, flavour=flavour, clocked=False, boot_wall_s=BOOT)
+    wall = BOOT
+    if not fl.arms_before_mission_mode:
+        mode = fl.command(fl.takeoff_mode)
+        v.handle(mm.pack(cc, cc.command_long_encode(UAV, 1, M.MAV_CMD_DO_SET_MODE, 0,
+                                                    mode.base_mode, mode.main, mode.sub, 0, 0, 0, 0)), wall)
+    v.handle(mm.encode_arm(cc, UAV, True), wall)
+    v.handle(mm.pack(cc, cc.command_long_encode(UAV, 1, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0,
+                                                math.nan, math.nan, math.nan,
+                                                fl.takeoff_param7(3.0, v.autopilot.telemetry.ident.origin.alt_m))), wall)
+    for step in (0.02, 0.013, 0.05, 0.2):                   # polls at uneven intervals
+        for _ in range(20):
+            wall += step
+            v.poll(wall)
+    assert v.autopilot.armed and v.altitude_m > 2.5
+    v.flight.advance(0.137, Guidance("velocity", (1.0, 0.0)))   # a sub-step length of its own
+    assert 0.0 < v.x[2] < 1.0
