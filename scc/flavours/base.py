@@ -24,6 +24,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Literal, Mapping
 
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 Behaviour = Literal["drift", "hold", "mission", "takeoff", "land", "rtl", "brake"]
@@ -157,7 +158,6 @@ class Flavour(ABC):
     def name_of(self, custom_mode: int,
                 base_mode: int = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) -> str:
         """Mode name of a HEARTBEAT's fields, decoded by pymavlink (``Mode(n)`` if unknown)."""
-        from pymavlink import mavutil
         hb = mavlink2.MAVLink_heartbeat_message(
             mavlink2.MAV_TYPE_QUADROTOR, self.autopilot, base_mode, custom_mode, 0, 3)
         return mavutil.mode_string_v10(hb)
