@@ -1,0 +1,204 @@
+"""The CC's run record: what a run leaves in its ``--out`` folder, and what a resume reads back.
+
+``slots.jsonl`` (one line per slot), ``cc.rows`` (the slot's trace row), ``cc.ue_errors`` (the
+evaluator's per-UE errors) and the checkpoint, all written as the run goes (see
+:mod:`cc.checkpoint` for the durability rules); at the end ``metrics.json`` (the model's
+metrics, with the evaluator's truth-based errors merged in here, and the SIL's own figures
+under ``sil``) and ``traces.npz`` (the rows, with the evaluator's ``ils_err``; no truth).
+
+The trace-row layout comes from one function, :func:`trace_arrays`, and the row itself from
+CcCore.trace_row in :meth:`Recorder.record_slot`: nothing else in ``cc/`` knows the fields.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from scc import atomic
+from scc.cc_core import CcCore
+from scc.engine import alloc_traces
+from scc.sil.process import ProcessError
+
+from . import checkpoint
+from .checkpoint import CheckpointError, RecordFile, RowLayout
+from .counters import SilCounters
+
+TRUTH_FIELDS = ("x",)
+"""Trace fields the CC cannot know (the vehicles' true states)."""
+EVALUATOR_FIELDS = ("ils_err",)
+"""Trace fields the evaluator sends (every UE's realised error, from the truth)."""
+
+
+def trace_arrays(slots: int, world) -> dict[str, np.ndarray]:
+    """The run's trace arrays for ``slots`` slots (every field, zeroed): the one place the
+    CC takes the trace fields from."""
+    return alloc_traces(slots, world)
+
+
+def row_layout(world) -> RowLayout:
+    """The layout of a CC trace row (the trace fields the CC knows) for ``world``."""
+    one = trace_arrays(1, world)
+    return RowLayout.of({k: v[0] for k, v in one.items() if k not in TRUTH_FIELDS + EVALUATOR_FIELDS})
+
+
+@dataclass
+class RunState:
+    """What a checkpoint keeps besides the model and the records (see :meth:`Recorder.commit`)."""
+
+    seq: int
+    prelude_s: float
+    flight_s: float
+    link_counts: dict
+    fleet: dict
+    resumes: int
+
+
+class Recorder:
+    """The records of one CC run in ``out``: afresh, or (``resume``) cut to the checkpoint."""
+
+    def __init__(self, out: Path, world, identity: dict, resume: bool) -> None:
+        self.out, self.world, self.identity = out, world, identity
+        out.mkdir(parents=True, exist_ok=True)
+        self.layout = row_layout(world)
+        self.resumed = resume and (out / checkpoint.CHECKPOINT).exists()
+        self.ue_errors: dict[int, np.ndarray] = {}
+        self._row: dict | None = None
+        self._checkpoint: tuple[dict, dict] | None = None
+        if self.resumed:
+            self._reopen()
+        else:
+            self.records = open(out / "slots.jsonl", "wb", buffering=0)   # one line per slot
+            self.row_file = RecordFile(out / checkpoint.ROWS, self.layout.width)
+            self.error_file = RecordFile(out / checkpoint.UE_ERRORS, 1 + world.n_ue)
+
+    def _reopen(self) -> None:
+        out = self.out
+        path = out / checkpoint.CHECKPOINT
+        try:
+            arrays, meta = checkpoint.read(path)
+            checkpoint.check_matches(meta, self.identity, path)
+            self.row_file = RecordFile(out / checkpoint.ROWS, self.layout.width, keep=meta["rows"])
+            self.error_file = RecordFile(out / checkpoint.UE_ERRORS, 1 + self.world.n_ue,
+                                         keep=meta["ue_errors"])
+            self.records = open(out / "slots.jsonl", "r+b", buffering=0)
+        except (CheckpointError, OSError) as err:
+            raise ProcessError(f"--resume: {err}") from None
+        self.records.truncate(meta["jsonl_bytes"])
+        self.records.seek(0, os.SEEK_END)
+        for rec in self.error_file.read():
+            self.ue_errors[int(rec[0])] = rec[1:]
+        self._checkpoint = (arrays, meta)
+
+    # ---- as the run goes --------------------------------------------------------------------
+    def on_ue_errors(self, slot: int, errors: np.ndarray) -> None:
+        """The evaluator's errors of slot ``slot`` (kept for ``traces.npz``)."""
+        self.ue_errors[slot] = errors
+        self.error_file.append(np.concatenate([[slot], errors]))
+
+    def record_slot(self, t: int, core: CcCore, phi: np.ndarray, u: np.ndarray, mse_req: float) -> None:
+        """Slot t's line of ``slots.jsonl`` (its trace row goes to ``cc.rows`` on commit)."""
+        row = self._row = core.trace_row()
+        exp_mse = row["exp_mse"]
+        self.records.write(json.dumps({
+            "slot": t, "scheduled": [int(j) + 1 for j in np.flatnonzero(phi)],
+            "succeeded": [int(j) + 1 for j in np.flatnonzero(row["success"])],
+            "symbols": float(row["symbols"].sum()), "max_expected_mse": float(exp_mse.max()),
+            "failing_ues": [int(m) + 1 for m in np.flatnonzero(exp_mse > mse_req)],
+            "u": u.tolist()}).encode() + b"\n")
+
+    def commit(self, t: int, core: CcCore, tally: SilCounters, state: RunState, sync_log) -> None:
+        """End of slot t: its records durable (and ``sync_log()``, the tlog), then the
+        checkpoint replaced atomically."""
+        self.row_file.append(self.layout.flatten(self._row))
+        for f in (self.records, self.row_file, self.error_file):
+            os.fsync(f.fileno())
+        sync_log()
+        ty = core.tally
+        meta = {**self.identity, "slot": t, "jsonl_bytes": self.records.tell(),
+                "rows": self.row_file.count, "ue_errors": self.error_file.count,
+                "seq": state.seq, "prelude_s": state.prelude_s, "flight_s": state.flight_s,
+                "rejected": tally.rejected, "deadline_misses": tally.deadline_misses,
+                "link_counts": state.link_counts, "fleet": state.fleet, "resumes": state.resumes}
+        arrays = {"xbar": core.state.xbar, "e": core.state.e, "compute_ms": np.array(tally.compute_ms),
+                  **{f"tally_{name}": getattr(ty, name) for name in ty._fields}}
+        checkpoint.write(self.out / checkpoint.CHECKPOINT, arrays, meta)
+
+    def restore(self, core: CcCore, tally: SilCounters) -> RunState:
+        """Resume: the checkpoint's model, tally and counters into ``core`` and ``tally``; the
+        rest of its state returned (``resumes`` already counts this one)."""
+        arrays, meta = self._checkpoint
+        ty = core.tally
+        core.state.xbar[:] = arrays["xbar"]
+        core.state.e[:] = arrays["e"]
+        for name in ty._fields:
+            getattr(ty, name)[:] = arrays[f"tally_{name}"]
+        core.slot = int(meta["slot"])
+        tally.rejected = dict(meta["rejected"])
+        tally.deadline_misses = int(meta["deadline_misses"])
+        tally.compute_ms = [float(v) for v in arrays["compute_ms"]]
+        print(f"cc: resumed after slot {core.slot} ({self.row_file.count} slots on record)",
+              file=sys.stderr, flush=True)
+        return RunState(int(meta["seq"]), float(meta["prelude_s"]), float(meta["flight_s"]),
+                        dict(meta["link_counts"]), meta["fleet"], int(meta["resumes"]) + 1)
+
+    # ---- the end ------------------------------------------------------------------------------
+    def finish(self, slots: int, core: CcCore, seed: int, eval_errors: dict, sil: dict) -> dict:
+        """``metrics.json`` (with the evaluator's truth-based ``eval_errors`` and ``sil``) and
+        ``traces.npz``; the records closed. Returns the metrics."""
+        m = core.metrics(slots, seed, errors=eval_errors)
+        m["sil"] = sil
+        traces = trace_arrays(slots, self.world)
+        for i, flat in enumerate(self.row_file.read()):
+            for key, v in self.layout.unflatten(flat).items():
+                traces[key][i] = v
+        for slot, errs in self.ue_errors.items():
+            if 0 <= slot < slots:
+                traces["ils_err"][slot] = errs
+        for key in TRUTH_FIELDS:
+            traces.pop(key)                              # truth: not the CC's to know
+        np.savez_compressed(self.out / "traces.npz", **traces)
+        atomic.write_text(self.out / "metrics.json", json.dumps(m, indent=2) + "\n")
+        self.close()
+        return m
+
+    def close(self) -> None:
+        for f in (self.records, self.row_file, self.error_file):
+            f.close()
+
+
+def median_p99(values: list) -> dict:
+    """Median and 99th percentile of per-slot figures (None without any). ``reports_in_ms``:
+    when a slot's last report part was in (ms after the slot started), over the ``in_time``
+    slots where that happened before the report deadline, of ``slots``. ``u_ready_ms``: when the
+    slot's u was computed and handed to the streamer (after the slot's length: a missed
+    deadline)."""
+    a = np.array(values, dtype=float)
+    return {"median": float(np.median(a)) if a.size else None,
+            "p99": float(np.percentile(a, 99)) if a.size else None}
+
+
+def sil_section(mode: str, tally: SilCounters, resumes: int, loop_s: float, flight_s: float,
+                fleet: dict, link: dict, gcs: dict | None, vehicles: dict, rejected: dict) -> dict:
+    """The ``sil`` part of ``metrics.json``: the SIL's own figures."""
+    realtime = mode == "realtime"
+    compute = median_p99(tally.compute_ms)
+    return {"mode": mode,
+            "cc_compute_ms_median": compute["median"], "cc_compute_ms_p99": compute["p99"],
+            "reports_in_ms": ({**median_p99(tally.reports_ms), "in_time": len(tally.reports_ms),
+                               "slots": len(tally.compute_ms)} if realtime else None),
+            "u_ready_ms": ({**median_p99(tally.u_ready_ms), "max": max(tally.u_ready_ms, default=None)}
+                           if realtime else None),
+            "deadline_misses": tally.deadline_misses,
+            "resumes": resumes,
+            "slot_loop_s": loop_s,
+            "flight_phase_s": round(flight_s, 3),
+            "fleet": fleet,
+            "link": link,
+            "gcs": gcs,
+            "vehicles": {str(j): {k: v for k, v in c.items() if v} for j, c in sorted(vehicles.items())},
+            "rejected": {**tally.rejected, **rejected}}

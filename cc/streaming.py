@@ -1,0 +1,125 @@
+"""The CC's setpoint stream: every vehicle gets a setpoint at ``sil.command_rate_hz``.
+
+What a vehicle is streamed: the position target to its hovering point while in transit (the
+flight phase, or flying it again), the acceleration target u of eq. (11) of "QoS-Oriented
+Sensing-Communication-Control Co-Design for UAV-Enabled Positioning" (Wang, Liu, Liu, Han)
+during the mission. In lockstep the clock calls :meth:`SetpointStream.stream` once per
+sub-slot tick (sim time); in real time a thread of its own does (:meth:`SetpointStream.start`),
+and a vehicle's 1 Hz HEARTBEAT rides in the same datagram (one message instead of two on the
+radio: a fleet of hundreds would otherwise double the radio's messages once a second).
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from scc.sil import mavlink_map as mm
+
+from .fleet import Fleet
+from .links import FrameBuilder, VehicleLinks, together
+from .slot_round import accel_target
+
+HEARTBEAT_PERIOD_S = 1.0
+STREAM_BUNDLE = 100
+"""A round of setpoints goes out in bundles of this many vehicles, the streaming thread giving
+way in between: a whole fleet's round held the links for a slot's requests to wait on."""
+
+
+def gcs_heartbeat(mav: mm.Mav) -> bytes:
+    """The CC's HEARTBEAT: a ground station (MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID)."""
+    return mm.pack(mav, mav.heartbeat_encode(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID,
+                                             0, 0, mavlink2.MAV_STATE_ACTIVE))
+
+
+class SetpointStream:
+    """Setpoints to the fleet on ``links``; ``wall`` and ``now`` are the CC's clocks (wall time
+    for the HEARTBEATs, the mission clock for the real-time setpoints' time stamps)."""
+
+    def __init__(self, links: VehicleLinks, fleet: Fleet, command_rate_hz: float,
+                 wall: Callable[[], float], now: Callable[[], float], closed: Callable[[], bool]) -> None:
+        self.links, self.fleet, self.rate_hz = links, fleet, command_rate_hz
+        self.wall, self.now, self.closed = wall, now, closed
+        self.targets: np.ndarray | None = None      # u per UAV_A once the mission has started
+        self.beats: dict[int, float] = {}           # the last HEARTBEAT sent to each vehicle
+        self.threaded = False                       # real time: the setpoint thread runs
+        self._stop = threading.Event()
+        self._new_targets = threading.Event()
+
+    # ---- HEARTBEATs -------------------------------------------------------------------------
+    def heartbeat_due(self, j: int, wall: float) -> bool:
+        """Housekeeping: does vehicle j need a HEARTBEAT now (one the stream did not carry)?"""
+        late = HEARTBEAT_PERIOD_S + (1.5 / self.rate_hz if self.threaded else 0.0)
+        if wall - self.beats.get(j, -math.inf) >= late:
+            self.beats[j] = wall
+            return True
+        return False
+
+    # ---- one round ----------------------------------------------------------------------------
+    def stream(self, time_ms: int) -> None:
+        """One setpoint to every vehicle that needs one."""
+        wall = self.wall()
+        views = list(self.fleet.views.items())
+        for first in range(0, len(views), STREAM_BUNDLE):
+            if first:
+                time.sleep(0)               # the main thread may send between two bundles
+            with self.links.bundle():
+                for j, view in views[first:first + STREAM_BUNDLE]:
+                    build = self._setpoint(j, view, time_ms, wall)
+                    if build is not None:
+                        self.links.send(j, build)
+
+    def _setpoint(self, j: int, view, time_ms: int, wall: float) -> FrameBuilder | None:
+        """What vehicle j is streamed now (None: nothing)."""
+        if view.sysid is None:
+            return None
+        if self.fleet.streams_position(view):
+            build = self.fleet.plan.position_target(j, view.sysid, time_ms)
+        elif self.targets is not None:
+            build = accel_target(view.sysid, time_ms, float(self.targets[j - 1, 0]),
+                                 float(self.targets[j - 1, 1]))
+        else:
+            return None
+        if self.threaded and wall - self.beats.get(j, -math.inf) >= HEARTBEAT_PERIOD_S:
+            self.beats[j] = wall
+            build = together(gcs_heartbeat, build)
+        return build
+
+    # ---- new targets, and the real-time thread ------------------------------------------------
+    def set_targets(self, u: np.ndarray | None) -> None:
+        self.targets = u
+
+    def targets_ready(self) -> None:
+        """Real time: the new targets go out at once."""
+        self._new_targets.set()
+
+    def start(self) -> None:
+        self.threaded = True
+        threading.Thread(target=self._loop, daemon=True, name="setpoints").start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._new_targets.set()                          # wake the streamer to end
+
+    def _loop(self) -> None:
+        """Real time: setpoints at command_rate_hz on their own thread (no gap from the loop).
+        New targets (:meth:`targets_ready`, when a slot's u is computed) go out at once and
+        the period starts again from them: at a low rate (a large fleet's 2 Hz) u would
+        otherwise wait up to half a slot and reach the vehicle after the slot it is for."""
+        period = 1.0 / self.rate_hz
+        nxt = self.wall()
+        while not self._stop.is_set():
+            try:
+                self.stream(time_ms=int(self.now() * 1000))
+            except RuntimeError:
+                if self.closed():            # the run ended (or failed) under this thread
+                    return
+                raise
+            nxt = max(nxt + period, self.wall() - period)
+            if self._new_targets.wait(max(0.0, nxt - self.wall())):
+                self._new_targets.clear()
+                nxt = self.wall()
