@@ -26,8 +26,6 @@ from pathlib import Path
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc.cc_core import CcCore
-from scc.sil import mavlink_map as mm
-from scc.sil import protocol
 from scc.sil.geodesy import Origin
 from scc.sil.process import Context, ProcessError, freeze_heap
 from scc.sil.signing import KeyRing
@@ -36,6 +34,7 @@ from .clock import HOUSEKEEPING_PERIOD_S, TimeSource, clock_for, next_sample
 from .counters import SilCounters
 from .fleet import Fleet, FleetError, FlightPlan, Phase, message_interval, request_message, set_mode
 from .gcs import GcsOutput
+from .inbox import Inbox
 from .links import VehicleLinks, together
 from .recorder import Recorder, RunState, sil_section
 from .slot_round import SensingRequests, SlotRound
@@ -90,19 +89,14 @@ class ControlCentre:
         self.gcs = GcsOutput(gcs, self.from_gcs) if gcs else None
         self.external_autopilots = [v.uav for v in sc.sil.vehicles if v.mavlink and v.clock == "wall"]
         self.round = SlotRound(self.core, self.tally)
-        self.setpoints = SetpointStream(self.links, self.fleet, sc.sil.command_rate_hz, self.clock.wall,
-                                     self.clock.now, lambda: ctx.bus.closed)
-        self.texts = mm.StatusTextAssembler()
+        self.setpoints = SetpointStream(self.links, self.fleet, sc.sil.command_rate_hz,
+                                        self.clock.wall, self.clock.now, lambda: ctx.bus.closed)
+        self.inbox = Inbox(w, k, self.links, self.round, self.fleet, self.recorder, self.tally,
+                           self.gcs, self.clock.wall)
         self.q: queue.SimpleQueue = queue.SimpleQueue()
         for key in (k.cc_rx(), k.link_csi(), k.link_slot_done(), k.link_stats(), k.eval_errors(),
                     k.eval_summary(), k.uav_stats_all()):
             ctx.bus.subscribe_queue(key, self.q)
-        self.eval_summary: protocol.EvalSummary | None = None
-        self.csi: dict = {}
-        self.done_slots: set[int] = set()
-        self.link_counts: dict = {}
-        self.link_final = False                       # link_counts are the radio's last word
-        self.vehicle_stats: dict[int, dict] = {}
         self.start_slot = 0                           # the first slot this process runs
         self.last_beat = -HEARTBEAT_PERIOD_S
         self.last_housekeeping = -HOUSEKEEPING_PERIOD_S
@@ -155,9 +149,9 @@ class ControlCentre:
         self.end_mission()
         self.clock.tick(slots, final=True)              # counters, and the processes end
         self.clock.pump(self.sc.sil.lockstep_timeout_s, "the evaluator's summary",
-                        lambda: self.eval_summary is not None)
+                        lambda: self.inbox.eval_summary is not None)
         try:
-            self.clock.pump(5.0, "", lambda: len(self.vehicle_stats) == self.w.n_uav and self.link_final)
+            self.clock.pump(5.0, "", self.inbox.all_reported)
         except ProcessError:
             pass                                         # an external autopilot does not report
         return self.finish(slots)
@@ -166,14 +160,15 @@ class ControlCentre:
         """Slot t: channel state, plan, requests, reports, close, command, record."""
         clock = self.clock
         clock.tick(t)
-        clock.pump(self.sc.sil.lockstep_timeout_s, f"channel state of slot {t}", lambda: t in self.csi)
+        csi = self.inbox.csi
+        clock.pump(self.sc.sil.lockstep_timeout_s, f"channel state of slot {t}", lambda: t in csi)
         c0 = clock.perf()
         sysids = {j: v.sysid for j, v in self.fleet.views.items()}
-        requests = self.round.plan(t, self.csi.pop(t), clock.slot_ms(t), sysids)
+        requests = self.round.plan(t, csi.pop(t), clock.slot_ms(t), sysids)
         compute = clock.perf() - c0
         self.send_requests(requests)
         clock.collect_reports(t)
-        self.csi.pop(t, None)                            # a replay's CSI (the same)
+        csi.pop(t, None)                            # a replay's CSI (the same)
         c1 = clock.perf()
         command = self.round.close()
         self.tally.compute_ms.append((compute + clock.perf() - c1) * 1000)
@@ -191,7 +186,7 @@ class ControlCentre:
     def commit(self, t: int) -> None:
         """End of slot t: its records durable, then the checkpoint (see :mod:`cc.recorder`)."""
         now = self.clock.now()
-        state = RunState(self.links.seq, self.clock.prelude_s, self.clock.flight_s, self.link_counts,
+        state = RunState(self.links.seq, self.clock.prelude_s, self.clock.flight_s, self.inbox.link_counts,
                          {str(j): v.mission_record(now) for j, v in self.fleet.views.items()},
                          self.resumes)
         self.recorder.commit(t, self.core, self.tally, state, self.tlog.sync)
@@ -217,10 +212,10 @@ class ControlCentre:
         """metrics.json and traces.npz (by the recorder); the telemetry log closed."""
         sil = sil_section(
             self.clock.mode, self.tally, self.resumes, self.clock.loop_s, self.clock.flight_s,
-            self.fleet.summary(), self.link_counts, dict(self.gcs.counts) if self.gcs is not None else None,
-            self.vehicle_stats,
+            self.fleet.summary(), self.inbox.link_counts,
+            dict(self.gcs.counts) if self.gcs is not None else None, self.inbox.vehicle_stats,
             {**{f"frame_{k}": v for k, v in self.links.parse_errors().items() if v}, **self.round.rejected()})
-        m = self.recorder.finish(slots, self.core, self.ctx.seed, self.eval_summary.__dict__, sil)
+        m = self.recorder.finish(slots, self.core, self.ctx.seed, self.inbox.eval_summary.__dict__, sil)
         self.tlog.close()
         return m
 
@@ -231,7 +226,7 @@ class ControlCentre:
         self.start_slot = self.core.slot + 1
         self.links.seq = state.seq
         self.clock.restore(state.prelude_s, state.flight_s, self.start_slot)
-        self.link_counts, self.resumes, self.fleet_restore = state.link_counts, state.resumes, state.fleet
+        self.inbox.link_counts, self.resumes, self.fleet_restore = state.link_counts, state.resumes, state.fleet
 
     def rejoin(self) -> None:
         """Resume: the vehicles are flying the mission; take them back as ready, with their
@@ -283,7 +278,7 @@ class ControlCentre:
         return self.fleet.waiting_for()
 
     def slot_done(self, t: int) -> bool:
-        return t in self.done_slots
+        return t in self.inbox.done_slots
 
     def replay_slot(self, t: int) -> None:
         self.send_requests(self.round.last)
@@ -339,56 +334,9 @@ class ControlCentre:
         self.housekeeping()
         sample = next_sample(self.q, timeout)
         if sample is not None:
-            self.dispatch(sample)
+            self.inbox.dispatch(sample)
 
     # ---- what comes in ----------------------------------------------------------------------
-    def dispatch(self, sample) -> None:
-        """Route one received sample; a malformed one is dropped and counted, never raised."""
-        k, w = self.ctx.keys, self.w
-        key, data = sample.key, sample.payload
-        try:
-            if key == k.link_csi():
-                csi = protocol.Csi.decode(data, key, w.n_beacon)
-                self.csi[csi.slot] = csi.gain
-            elif key == k.link_slot_done():
-                done = protocol.SlotDone.decode(data, key)
-                self.done_slots.add(done.slot)
-                if not self.link_final:
-                    self.link_counts = dict(done.counts)
-            elif key == k.link_stats():                  # the radio's counters at the end
-                self.link_counts = protocol.decode_counters(data, key)
-                self.link_final = True
-            elif key == k.eval_errors():
-                errs = protocol.UeErrors.decode(data, key, w.n_ue)
-                self.recorder.on_ue_errors(errs.slot, errs.errors)
-            elif key == k.eval_summary():
-                self.eval_summary = protocol.EvalSummary.decode(data, key)
-            elif key.endswith("/stats"):
-                j = k.parse_uav_key(key)[0]
-                self.vehicle_stats[j] = protocol.decode_counters(data, key)
-            elif key == k.cc_rx():
-                for j, frames, _ in protocol.LinkBundle.decode(data, key, w.n_uav).entries:
-                    self.on_frames(j, self.links.receive(j, frames))
-            else:
-                raise ValueError(f"{key}: not a key the CC reads")
-        except ValueError as err:            # ProtocolError and bad keys
-            self.tally.count("bad_input")
-            print(f"cc: dropped {err}", file=sys.stderr, flush=True)
-
-    def on_frames(self, j: int, msgs: list) -> None:
-        """Frames from UAV_A j's link: report parts to the slot round, the rest to the fleet."""
-        for msg in msgs:
-            if self.round.accept(j, msg):
-                continue
-            if self.gcs is not None:
-                self.gcs.forward(msg)
-            self.fleet.on_message(j, msg, self.clock.wall())
-            if msg.get_type() == "STATUSTEXT":
-                st = self.texts.accept(msg)
-                if st is not None:
-                    self.tally.count("statustext")
-                    print(f"cc: UAV_A {j}: {st.text}", file=sys.stderr, flush=True)
-
     def from_gcs(self, frame: bytes, target_system: int) -> None:
         """A ground station's frame: to every vehicle with that system id (0: to all)."""
         with self.links.bundle():

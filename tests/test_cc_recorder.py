@@ -1,0 +1,88 @@
+"""The CC's run recorder (cc.recorder): records as the run goes, the checkpoint a resume cuts
+them back to, and the final metrics and traces with the evaluator's errors merged in."""
+import json
+
+import numpy as np
+import pytest
+
+from cc.counters import SilCounters
+from cc.recorder import Recorder, RunState, row_layout, sil_section
+from scc.cc_core import CcCore
+from scc.sil.process import ProcessError
+
+IDENTITY = {"scenario": "paper", "seed": 3, "realtime": False}
+
+
+def _slot(rec, core, t):
+    w = core.world
+    core.plan(t, np.ones(w.n_beacon))
+    cl = core.close(np.zeros(w.n_uav, bool), np.zeros((w.n_uav, 3)), np.zeros((w.n_uav, 4)))
+    rec.record_slot(t, core, core.last_plan.phi, cl.u, 1.0)
+
+
+def _state(resumes=0):
+    return RunState(seq=17, prelude_s=2.5, flight_s=2.5, link_counts={"sent": 4}, fleet={}, resumes=resumes)
+
+
+def test_finish_merges_the_evaluators_errors_and_keeps_the_truth_out(tmp_path, paper_world):
+    rec, core, tally = Recorder(tmp_path, paper_world, IDENTITY, resume=False), CcCore(paper_world), SilCounters()
+    errs = np.arange(paper_world.n_ue, dtype=float)
+    rec.on_ue_errors(1, errs)
+    rec.on_ue_errors(9, errs + 1)                     # past the run's slots: not in the traces
+    for t in range(3):
+        _slot(rec, core, t)
+        rec.commit(t, core, tally, _state(), lambda: None)
+    summary = {"slots": 3, "max_position_error": 7.5, "sum_err2": 12.0, "err_count": 3}
+    m = rec.finish(3, core, 3, summary, {"mode": "lockstep"})
+    assert m["max_position_error"] == 7.5 and m["rms_position_error"] == 2.0
+    assert json.loads((tmp_path / "metrics.json").read_text())["sil"] == {"mode": "lockstep"}
+    with np.load(tmp_path / "traces.npz") as tr:
+        assert "x" not in tr.files and tr["phi"].shape == (3, paper_world.n_uav)
+        np.testing.assert_array_equal(tr["ils_err"][1], errs)
+        assert not tr["ils_err"][[0, 2]].any()
+        np.testing.assert_array_equal(tr["u"][2], core.last_close.u)
+    lines = (tmp_path / "slots.jsonl").read_text().splitlines()
+    assert [json.loads(line)["slot"] for line in lines] == [0, 1, 2]
+
+
+def test_a_resume_cuts_the_records_to_the_checkpoint_and_restores_the_state(tmp_path, paper_world):
+    rec, core, tally = Recorder(tmp_path, paper_world, IDENTITY, resume=False), CcCore(paper_world), SilCounters()
+    for t in range(2):
+        _slot(rec, core, t)
+        tally.count("bad_input")
+        rec.commit(t, core, tally, _state(resumes=1), lambda: None)
+    xbar = core.state.xbar.copy()
+    _slot(rec, core, 2)                               # slot 2 on record, killed before its commit
+    again = Recorder(tmp_path, paper_world, IDENTITY, resume=True)
+    core2, tally2 = CcCore(paper_world), SilCounters()
+    state = again.restore(core2, tally2)
+    assert core2.slot == 1 and state.resumes == 2 and state.seq == 17
+    assert tally2.rejected == {"bad_input": 2}
+    np.testing.assert_array_equal(core2.state.xbar, xbar)
+    assert len((tmp_path / "slots.jsonl").read_text().splitlines()) == 2
+    assert again.row_file.count == 2
+    again.close()
+
+
+def test_a_resume_of_another_run_is_refused_in_one_line(tmp_path, paper_world):
+    rec, core = Recorder(tmp_path, paper_world, IDENTITY, resume=False), CcCore(paper_world)
+    _slot(rec, core, 0)
+    rec.commit(0, core, SilCounters(), _state(), lambda: None)
+    with pytest.raises(ProcessError, match="--resume: .*seed = 3, this run has 4"):
+        Recorder(tmp_path, paper_world, {**IDENTITY, "seed": 4}, resume=True)
+
+
+def test_the_row_layout_leaves_out_the_truth_and_the_evaluators_field(paper_world):
+    names = [k for k, _, _ in row_layout(paper_world).fields]
+    assert "x" not in names and "ils_err" not in names
+    assert {"phi", "success", "u", "exp_mse"} <= set(names)
+
+
+def test_sil_section_reports_real_time_figures_only_in_real_time():
+    tally = SilCounters(compute_ms=[1.0, 3.0], reports_ms=[20.0], u_ready_ms=[30.0, 150.0], deadline_misses=1)
+    rt = sil_section("realtime", tally, 0, 1.0, 2.0, {}, {}, None, {}, {"frame_bad_crc": 2})
+    assert rt["u_ready_ms"]["max"] == 150.0 and rt["reports_in_ms"]["in_time"] == 1
+    assert rt["reports_in_ms"]["slots"] == 2 and rt["cc_compute_ms_median"] == 2.0
+    assert rt["rejected"] == {"frame_bad_crc": 2} and rt["deadline_misses"] == 1
+    ls = sil_section("lockstep", tally, 0, 1.0, 2.0, {}, {}, None, {}, {})
+    assert ls["u_ready_ms"] is None and ls["reports_in_ms"] is None
