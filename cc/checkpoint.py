@@ -10,10 +10,13 @@ checkpoint atomically (write to a temporary file, ``fsync``, ``rename``, ``fsync
 ``cc.checkpoint.npz``  the model state (x_bar and E of every UAV_A, eq. 13-14), the tally, the
                        counters, the clocks and the lengths of the three files above
 
-A resumed CC truncates the three files to the lengths the checkpoint gives (a slot written
-after the checkpoint is written again, identically: the other processes answer a repeated
-slot with the same channel, the same reports and the same deliveries), restores the state
-and goes on with the next slot.
+A resumed CC truncates ``slots.jsonl`` and ``cc.rows`` to the lengths the checkpoint gives (a
+slot written after the checkpoint is written again, identically: the other processes answer a
+repeated slot with the same channel, the same reports and the same deliveries), restores the
+state and goes on with the next slot. ``cc.ue_errors`` keeps every whole record, also those
+after the checkpoint: each names its slot and a repeated slot has the same errors, and the
+evaluator sends errors again only when a slot repeats, so errors that came between the
+checkpoint and the end of the CC would otherwise be lost if the CC died before its next tick.
 """
 from __future__ import annotations
 
@@ -47,8 +50,9 @@ def fsync_dir(path: Path) -> None:
 class RecordFile:
     """An append-only file of fixed-size float64 records (``width`` values each)."""
 
-    def __init__(self, path: Path, width: int, keep: int | None = None) -> None:
-        """Open `path` afresh, or (``keep`` = n) keep its first n records and append after."""
+    def __init__(self, path: Path, width: int, keep: int | None = None, whole: bool = False) -> None:
+        """Open `path` afresh, or (``keep`` = n) keep its first n records and append after;
+        with ``whole``, keep every whole record there is (at least n)."""
         self.path, self.width = path, width
         if keep is None:
             self._f = open(path, "wb", buffering=0)
@@ -58,6 +62,8 @@ class RecordFile:
             if size < keep * width * 8:
                 raise CheckpointError(f"{path.name}: {size // (width * 8)} records, the checkpoint "
                                       f"says {keep}")
+            if whole:
+                keep = size // (width * 8)
             self._f = open(path, "r+b", buffering=0)
             self._f.truncate(keep * width * 8)
             self._f.seek(0, os.SEEK_END)

@@ -11,8 +11,8 @@ for UAV-Enabled Positioning" (Wang, Liu, Liu, Han) either
   whose u is ready after the slot's end is a named deadline miss.
 
 This module is the only place in ``cc/`` that reads the wall clock (through an injectable
-:class:`TimeSource`), except the telemetry log's timestamps (:mod:`cc.tlog`), which are wall
-time by the tlog format. The CC's mission is written once against :class:`SilClock`; what
+:class:`TimeSource`), except the telemetry log (:mod:`cc.tlog`): its timestamps are wall
+time (microseconds since the epoch, as the tlog format has them) and its flush timer too. The CC's mission is written once against :class:`SilClock`; what
 differs between the modes is in the two drivers, which drive the CC through the few steps of
 :class:`Paced`.
 
@@ -26,7 +26,8 @@ Lockstep round trips per slot (what the lockstep rate is made of; see
 :attr:`LockstepClock.ticks_per_slot`): tick (t, 0) and waiting for slot t's channel state; the
 allocation and the sensing requests, waiting for the radio's end of the slot; then
 ``subs - 1`` sub-ticks (t, 1..subs-1), each a tick through the radio to every process and one
-round of setpoints, sent without waiting for an answer.
+round of setpoints, sent without waiting for an answer. Besides the bus, every slot ends with
+its records made durable and the checkpoint replaced (:meth:`cc.recorder.Recorder.commit`).
 """
 from __future__ import annotations
 
@@ -117,7 +118,8 @@ class SilClock(ABC):
         self.prelude_s = 0.0          # lockstep: sim time of the flight phase
         self.flight_s = 0.0           # how long the flight phase took (sim or wall)
         self.start_slot = 0
-        self.loop_s = 0.0
+        self.loop_s = 0.0             # wall time of the slot loop (metrics.json sil.slot_loop_s)
+        self._loop_t0 = self.start_wall
 
     def attach(self, node: Paced) -> None:
         self.node = node

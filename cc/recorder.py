@@ -84,7 +84,7 @@ class Recorder:
             checkpoint.check_matches(meta, self.identity, path)
             self.row_file = RecordFile(out / checkpoint.ROWS, self.layout.width, keep=meta["rows"])
             self.error_file = RecordFile(out / checkpoint.UE_ERRORS, 1 + self.world.n_ue,
-                                         keep=meta["ue_errors"])
+                                         keep=meta["ue_errors"], whole=True)
             self.records = open(out / "slots.jsonl", "r+b", buffering=0)
         except (CheckpointError, OSError) as err:
             raise ProcessError(f"--resume: {err}") from None

@@ -64,6 +64,24 @@ def test_a_resume_cuts_the_records_to_the_checkpoint_and_restores_the_state(tmp_
     again.close()
 
 
+def test_a_resume_keeps_the_evaluators_errors_that_came_after_the_checkpoint(tmp_path, paper_world):
+    """The evaluator sends a slot's errors again only when a slot repeats: errors received after
+    the last checkpoint (the CC killed before its next tick) must survive the resume."""
+    rec, core = Recorder(tmp_path, paper_world, IDENTITY, resume=False), CcCore(paper_world)
+    errs = np.linspace(1.0, 2.0, paper_world.n_ue)
+    _slot(rec, core, 0)
+    rec.on_ue_errors(0, errs)
+    rec.commit(0, core, SilCounters(), _state(), lambda: None)
+    rec.on_ue_errors(1, errs * 2)                     # after the checkpoint
+    with open(tmp_path / "cc.ue_errors", "ab") as f:
+        f.write(b"\0" * 12)                           # and a record cut short by the kill
+    again = Recorder(tmp_path, paper_world, IDENTITY, resume=True)
+    assert sorted(again.ue_errors) == [0, 1]
+    np.testing.assert_array_equal(again.ue_errors[1], errs * 2)
+    assert again.error_file.count == 2
+    again.close()
+
+
 def test_a_resume_of_another_run_is_refused_in_one_line(tmp_path, paper_world):
     rec, core = Recorder(tmp_path, paper_world, IDENTITY, resume=False), CcCore(paper_world)
     _slot(rec, core, 0)
