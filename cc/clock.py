@@ -12,9 +12,9 @@ for UAV-Enabled Positioning" (Wang, Liu, Liu, Han) either
 
 This module is the only place in ``cc/`` that reads the wall clock (through an injectable
 :class:`TimeSource`), except the telemetry log (:mod:`cc.tlog`): its timestamps are wall
-time (microseconds since the epoch, as the tlog format has them) and its flush timer too. The CC's mission is written once against :class:`SilClock`; what
-differs between the modes is in the two drivers, which drive the CC through the few steps of
-:class:`Paced`.
+time (microseconds since the epoch, as the tlog format has them) and its flush timer too.
+The CC's mission is written once against :class:`SilClock`; what differs between the modes is
+in the two drivers, which drive the CC through the few steps of :class:`Paced`.
 
 Sim time, as every node computes it: tick (slot t, sub-tick s) is
 :func:`slot_time_s` = ``(t + s / subs) * dt`` into the mission

@@ -226,7 +226,8 @@ class ControlCentre:
         self.start_slot = self.core.slot + 1
         self.links.seq = state.seq
         self.clock.restore(state.prelude_s, state.flight_s, self.start_slot)
-        self.inbox.link_counts, self.resumes, self.fleet_restore = state.link_counts, state.resumes, state.fleet
+        self.inbox.link_counts, self.resumes = state.link_counts, state.resumes
+        self.fleet_restore = state.fleet
 
     def rejoin(self) -> None:
         """Resume: the vehicles are flying the mission; take them back as ready, with their

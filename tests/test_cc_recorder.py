@@ -25,7 +25,8 @@ def _state(resumes=0):
 
 
 def test_finish_merges_the_evaluators_errors_and_keeps_the_truth_out(tmp_path, paper_world):
-    rec, core, tally = Recorder(tmp_path, paper_world, IDENTITY, resume=False), CcCore(paper_world), SilCounters()
+    rec = Recorder(tmp_path, paper_world, IDENTITY, resume=False)
+    core, tally = CcCore(paper_world), SilCounters()
     errs = np.arange(paper_world.n_ue, dtype=float)
     rec.on_ue_errors(1, errs)
     rec.on_ue_errors(9, errs + 1)                     # past the run's slots: not in the traces
@@ -46,7 +47,8 @@ def test_finish_merges_the_evaluators_errors_and_keeps_the_truth_out(tmp_path, p
 
 
 def test_a_resume_cuts_the_records_to_the_checkpoint_and_restores_the_state(tmp_path, paper_world):
-    rec, core, tally = Recorder(tmp_path, paper_world, IDENTITY, resume=False), CcCore(paper_world), SilCounters()
+    rec = Recorder(tmp_path, paper_world, IDENTITY, resume=False)
+    core, tally = CcCore(paper_world), SilCounters()
     for t in range(2):
         _slot(rec, core, t)
         tally.count("bad_input")
