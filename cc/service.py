@@ -55,10 +55,8 @@ MISSION_THINNED = (mavlink2.MAVLINK_MSG_ID_SYS_STATUS, mavlink2.MAVLINK_MSG_ID_E
 FLEET_STEP_S = 0.2
 """Housekeeping steps the flight phase and the mission watch of every vehicle this often."""
 
-GROUND_TRUTH_MSG = {"ardupilot": mavlink2.MAVLINK_MSG_ID_SIM_STATE,
-                    "px4": mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION}
-"""What ArduPilot SITL and PX4 SITL send as their ground truth."""
 GROUND_TRUTH_INTERVAL_S = 0.1
+"""How often the CC asks an external SITL for its ground truth (the flavour's truth_msg_id)."""
 
 END_MISSION_WAIT_S = 5.0
 
@@ -250,7 +248,7 @@ class ControlCentre:
                                                         self.position_interval_s()))
             for j in self.external_autopilots:  # their SITL's ground truth, for the bridge's tap
                 view = self.fleet.views[j]
-                msg_id = GROUND_TRUTH_MSG[view.flavour.name]
+                msg_id = view.flavour.truth_msg_id
                 self.links.send(j, message_interval(view, msg_id, GROUND_TRUTH_INTERVAL_S))
 
     def position_interval_s(self) -> float:
