@@ -6,24 +6,23 @@ the run's :class:`~scc.tally.Tally`; the service only moves messages. Per slot:
     plan = core.plan(t, gains)                 # predict, schedule, allocate, E{MSE}  (cc_plan)
     ... publish plan.theta, collect the reports ...
     close = core.close(success, ranges, kin)   # estimate, command, advance, count   (cc_close)
-    row = core.trace_row()                      # the slot's trace arrays (copies)
+    row = core.trace_row()                      # the slot's row of the run record (copies)
 
 and at the end ``core.metrics(slots, seed, errors)``. The batch engine builds the same object
-(:meth:`CcCore.for_run`) and runs its records through the same compiled functions in its loop,
-so both count with :func:`scc.tally.count_plan`.
+and runs its records through the same compiled functions in its loop, so both count with
+:func:`scc.tally.count_plan` and write a slot's row with :func:`scc.trace.record_slot`.
 """
 from __future__ import annotations
 
-from types import ModuleType
-
 import numpy as np
 
-from . import schemes
+from . import schemes, trace
 from .config import Scenario, with_scheme
 from .metrics import Metrics
-from .records import CcModel, CcState, Close, Plan, SchemeParams
+from .records import CcModel, CcState, Close, Plan
+from .schemes.params import SchemeParams, parameters
 from .slot import cc_close, cc_plan
-from .tally import Tally, count_plan, slot_symbols, totals
+from .tally import Tally, count_plan, totals
 from .world import World
 
 
@@ -39,19 +38,21 @@ class CcCore:
         sc = sc if scheme is None else with_scheme(sc, scheme)
         self.world = world
         self.scenario: Scenario = sc
-        self.scheme: ModuleType = schemes.get(sc.scheme.name)
-        self.params: SchemeParams = schemes.parameters(sc, world)
-        self.model: CcModel = CcModel.build(world, self.scheme.CONTROLLED)
+        self.spec: schemes.SchemeSpec = schemes.spec(sc.scheme.name)
+        self.params: SchemeParams = parameters(sc, world)
+        self.model: CcModel = CcModel.build(world, self.spec.controlled)
         self.state = CcState.initial(world.n_uav)
         self.tally = Tally.zeros(world.n_uav, world.n_ue)
-        self.last_plan = Plan.alloc(world, schemes.lookahead(sc.scheme.name))
+        self.last_plan = Plan.alloc(world, self.spec.lookahead)
         self.last_close = Close.alloc(world.n_uav)
+        self._row = trace.allocate(1, world)
+        self._row_record = trace.record(self._row)
         self.slot = -1
         self._planned = False
 
     @property
     def name(self) -> str:
-        return self.scheme.NAME
+        return self.spec.name
 
     def plan(self, slot: int, gains: np.ndarray) -> Plan:
         """Slot `slot`'s decisions from the channel gains |h_i,t|^2 (one per UAV_B).
@@ -84,20 +85,13 @@ class CcCore:
         self._planned = False
         return cl
 
-    def symbols(self) -> np.ndarray:
-        """Symbols per UAV_A in the last planned slot (the trace's `symbols`)."""
-        th = self.last_plan.theta
-        return np.array([slot_symbols(th, j) for j in range(self.world.n_uav)])
-
     def trace_row(self) -> dict[str, np.ndarray]:
-        """The last slot's trace arrays (copies), keyed as scc.engine.TRACE_FIELDS (no truth)."""
-        pl, cl = self.last_plan, self.last_close
-        return {"phi": pl.phi.copy(), "success": cl.success.copy(),
-                "blocked": self.world.blocked_mask(self.slot, 1)[0], "symbols": self.symbols(),
-                "kappa": pl.kappa.copy(), "gamma": pl.gamma.copy(), "u": cl.u.copy(),
-                "qc_diag": np.diagonal(pl.qc, axis1=1, axis2=2).copy(),
-                "qo_diag": np.diagonal(pl.qo, axis1=1, axis2=2).copy(),
-                "exp_mse": pl.exp_mse.copy()}
+        """The last slot's row of the run record (copies): the fields of
+        :data:`scc.trace.CC_ROW`, in table order (no truth), written by
+        :func:`scc.trace.record_slot` as the batch engine writes its rows."""
+        blocked = self.world.blocked_mask(self.slot, 1)
+        trace.record_slot(0, self.last_plan, self.last_close, blocked, self._row_record)
+        return {k: self._row[k][0].copy() for k in trace.CC_ROW}
 
     def metrics(self, slots: int, seed: int, errors: dict | None = None) -> dict:
         """The run's metrics (the JSON of `scc sim`); `errors` as in :func:`scc.tally.totals`."""

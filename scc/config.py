@@ -15,6 +15,8 @@ from typing import Any, Literal, Union, get_args, get_origin
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from .schemes import registry
+
 class ConfigError(ValueError):
     """A scenario file or override is invalid; the message names the field and the problem."""
 
@@ -162,8 +164,8 @@ class Control(_Strict):
 class Scheme(_Strict):
     """Scheduling scheme and its parameters (eq. 50-52, Sec. V).
 
-    `name` is one of the registered schemes (scc.schemes); `options` are the chosen scheme's own
-    parameters (each scheme module declares them with their defaults).
+    `name` is one of the registered schemes (scc.schemes.registry); `options` are the chosen
+    scheme's own parameters (its registry entry declares them with their defaults).
     """
 
     name: str = "proposed"
@@ -175,15 +177,12 @@ class Scheme(_Strict):
     @field_validator("name")
     @classmethod
     def _registered(cls, v: str) -> str:
-        from .schemes import names
-        if v not in names():
-            raise ValueError(f"unknown scheme {v!r}; registered: {', '.join(names())}")
+        registry.spec(v)                    # a ValueError naming the registered schemes
         return v
 
     @model_validator(mode="after")
     def _known_options(self) -> "Scheme":
-        from .schemes import get
-        known = get(self.name).OPTIONS
+        known = registry.spec(self.name).options
         for key in self.options:
             if key not in known:
                 raise ValueError(f"options.{key}: not an option of scheme {self.name!r}"

@@ -15,19 +15,16 @@ from typing import Callable
 import numba
 import numpy as np
 
-from . import streams
+from . import streams, trace
 from .cc_core import CcCore
 from .config import Scenario
 from .dynamics import step_truth
 from .metrics import Metrics
-from .records import Draws, Traces, Truth, UeModel
+from .records import Draws, Truth, UeModel
 from .slot import cc_close, cc_plan, link_delivery, ue_errors, vehicle_sense
-from .tally import count_errors, count_plan, slot_symbols
+from .trace import record_errors, record_slot, record_state
+from .tally import count_errors, count_plan
 from .world import World
-
-TRACE_FIELDS = ("phi", "success", "blocked", "symbols", "kappa", "gamma", "x", "u",
-                "qc_diag", "qo_diag", "exp_mse", "ils_err")
-
 
 @dataclass
 class RunStreams:
@@ -79,20 +76,9 @@ class Result:
     world: World | None = field(default=None, repr=False)
 
 
-def alloc_traces(n: int, w: World) -> dict[str, np.ndarray]:
-    na, m, nb = w.n_uav, w.n_ue, w.n_beacon
-    return {
-        "phi": np.zeros((n, na), np.bool_), "success": np.zeros((n, na), np.bool_),
-        "blocked": np.zeros((n, na), np.bool_), "symbols": np.zeros((n, na)),
-        "kappa": np.zeros((n, na)), "gamma": np.zeros((n, nb)), "x": np.zeros((n, na, 6)),
-        "u": np.zeros((n, na, 2)), "qc_diag": np.zeros((n, na, 2)), "qo_diag": np.zeros((n, na, 2)),
-        "exp_mse": np.zeros((n, m)), "ils_err": np.zeros((n, m)),
-    }
-
-
-def _trace_record(on: bool, tr: dict[str, np.ndarray]) -> Traces:
-    return Traces(on, *(tr[k] for k in Traces._fields[1:]))
-
+# Compatibility for cc/service.py until it reads the run record from scc.trace (the CC must not
+# import the batch engine); remove with that import.
+alloc_traces = trace.allocate
 
 _INLINE = dict(cache=True, inline="always", error_model="numpy")
 
@@ -112,27 +98,6 @@ def _sense(s, truth, tu, sz, blocked, pl, x, cl, delivered):
             if success[j]:
                 vehicle_sense(x[j], hps[j], tri_beacons[j], truth.sigma_d, truth.sigma_v,
                               truth.sigma_a, sz[j, s], ranges[j], kin[j])
-
-
-@numba.njit(**_INLINE)
-def _record(s, pl, cl, x, tr):
-    """Row s of the traces."""
-    for j in range(pl.phi.shape[0]):
-        tr.phi[s, j] = pl.phi[j]
-        tr.success[s, j] = cl.success[j]
-        tr.symbols[s, j] = slot_symbols(pl.theta, j)
-        tr.kappa[s, j] = pl.kappa[j]
-        for c in range(6):
-            tr.x[s, j, c] = x[j, c]
-        tr.u[s, j, 0] = cl.u[j, 0]
-        tr.u[s, j, 1] = cl.u[j, 1]
-        for c in range(2):
-            tr.qc_diag[s, j, c] = pl.qc[j, c, c]
-            tr.qo_diag[s, j, c] = pl.qo[j, c, c]
-    for i in range(pl.gamma.shape[0]):
-        tr.gamma[s, i] = pl.gamma[i]
-    for m in range(pl.exp_mse.shape[0]):
-        tr.exp_mse[s, m] = pl.exp_mse[m]
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -162,7 +127,8 @@ def run_chunk(t0, n, sp, cc, truth, ue, draws, blocked, x, st, pl, cl, tally, tr
         cc_close(cc, st, cl)
         count_plan(tally, pl, cl.success, cc.mse_req)
         if tr.on:
-            _record(s, pl, cl, x, tr)
+            record_slot(s, pl, cl, blocked, tr)
+            record_state(s, x, tr)
         for j in range(n_a):
             step_truth(a, b, l_w, x[j], u[j], wz[j, s], x_new)
             for c in range(6):
@@ -173,8 +139,7 @@ def run_chunk(t0, n, sp, cc, truth, ue, draws, blocked, x, st, pl, cl, tally, tr
         ue_errors(ue, x, z_ue, err)
         count_errors(tally, err)
         if tr.on:
-            for m in range(m_ue):
-                tr.ils_err[s, m] = err[m]
+            record_errors(s, err, tr)
 
 
 def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
@@ -187,24 +152,23 @@ def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
     seed = sc.seed if seed is None else int(seed)
     w = world or World.build(sc)
     core = CcCore(w, scheme, scenario=sc)
-    truth = Truth.build(w, core.scheme.CONTROLLED)
+    truth = Truth.build(w, core.spec.controlled)
     ue = UeModel.build(w)
     rs = RunStreams.for_world(w, seed)
     x = np.zeros((w.n_uav, 6))
     all_traces: list[dict[str, np.ndarray]] = []
     bufs = rs.buffers(max(1, min(chunk, n_total)))
-    dummy = _trace_record(False, alloc_traces(1, w))
+    dummy = trace.record(trace.allocate(1, w), on=False)
     done = 0
     while done < n_total:
         n = min(chunk, n_total - done)
         draws = Draws(*rs.fill(bufs, n))
         blocked = w.blocked_mask(done, n)
-        tr = alloc_traces(n, w) if traces else None
+        tr = trace.allocate(n, w) if traces else None
         run_chunk(done, n, core.params, core.model, truth, ue, draws, blocked, x, core.state,
                   core.last_plan, core.last_close, core.tally,
-                  _trace_record(True, tr) if traces else dummy)
+                  trace.record(tr) if traces else dummy)
         if traces:
-            tr["blocked"] = blocked
             all_traces.append(tr)
         done += n
         if progress is not None:
@@ -212,5 +176,5 @@ def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
     metrics = Metrics(core.metrics(n_total, seed))
     merged = None
     if traces:
-        merged = {k: np.concatenate([t[k] for t in all_traces]) for k in TRACE_FIELDS}
+        merged = {k: np.concatenate([t[k] for t in all_traces]) for k in trace.ALL}
     return Result(metrics, merged, w)

@@ -3,23 +3,24 @@ them as structs, so a kernel takes a handful of records instead of dozens of arr
 
 * :class:`CcModel`       what the CC uses every slot: the plant as the CC models it, the
                          sensing and positioning constants of every UAV_A and UE, the radio;
-* :class:`SchemeParams`  the scheme's code in the registry and its parameters;
 * :class:`CcState`       the CC's prediction of every UAV_A (x_bar of eq. 13, error covariance E);
 * :class:`Plan`          the CC's decisions of one slot (schedule, blocklengths, E{MSE});
 * :class:`Close`         the end of the slot at the CC (reports, estimates, commands);
-* :class:`Truth`, :class:`UeModel`, :class:`Draws`, :class:`Traces`  what the batch engine adds
-                         (the true dynamics, the UEs' fixes, its random buffers, its traces).
+* :class:`Truth`, :class:`UeModel`, :class:`Draws`  what the batch engine adds (the true
+                         dynamics, the UEs' fixes, its random buffers).
+
+The scheme's parameters are :class:`scc.schemes.params.SchemeParams`, the traces
+:class:`scc.trace.Traces`.
 
 Indices are 0-based (the paper's are 1-based). Every builder takes the :class:`~scc.world.World`.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from .world import World
+from .world import World
 
 
 class RadioModel(NamedTuple):
@@ -58,7 +59,7 @@ class CcModel(NamedTuple):
     ml_iter: int
 
     @classmethod
-    def build(cls, w: "World", controlled: bool) -> "CcModel":
+    def build(cls, w: World, controlled: bool) -> "CcModel":
         sc, p = w.scenario, w.plant
         return cls(p.a, p.a_cl if controlled else p.a, p.q_w, p.k, p.accel_limit, controlled,
                    w.f_cl, w.r_eta, w.served_h, w.served_sigma2, w.served_count, w.triples,
@@ -67,21 +68,6 @@ class CcModel(NamedTuple):
                               bool(sc.radio.integer_blocklength)),
                    w.serving, w.ue_h, w.ue_s, w.ue_base, float(sc.positioning.mse_req_m2),
                    float(sc.sensing.ml_tolerance_m), int(sc.sensing.ml_max_iterations))
-
-
-class SchemeParams(NamedTuple):
-    """The scheme (its code in :mod:`scc.schemes`) and the parameters every scheme may read;
-    `values` holds the scheme's own options in the order of its ``OPTIONS``, `table` what the
-    scheme derives from the world before the run (its ``table``; empty by default)."""
-
-    code: int
-    lam2: float                 # lambda^2 of eq. (50)
-    interval: int               # periodic scheme's interval, slots
-    p_req: float                # P_req^(c) of eq. (52)
-    q_inv: float                # Q^-1(1 - P_req^(1/3)): the equal per-link target of eq. (52)
-    lookahead: int              # slots of open-loop look-ahead the scheme needs (Plan.ahead)
-    values: np.ndarray          # (n_options,) float64, the scheme's options
-    table: np.ndarray           # 2-D float64, the scheme's derived constants
 
 
 class CcState(NamedTuple):
@@ -115,7 +101,7 @@ class Plan(NamedTuple):
     scratch: np.ndarray         # (8, 6) scratch (the look-ahead's E and moment)
 
     @classmethod
-    def alloc(cls, w: "World", lookahead: int = 0) -> "Plan":
+    def alloc(cls, w: World, lookahead: int = 0) -> "Plan":
         na, m = w.n_uav, w.n_ue
         return cls(np.zeros(na, np.bool_), np.zeros((na, 3)), np.zeros((na, 3)),
                    np.zeros((na, 3), np.bool_), np.zeros(na), np.zeros((na, 2, 2)),
@@ -153,7 +139,7 @@ class Truth(NamedTuple):
     forced_loss: float          # extra loss on every sensing link (faults)
 
     @classmethod
-    def build(cls, w: "World", controlled: bool) -> "Truth":
+    def build(cls, w: World, controlled: bool) -> "Truth":
         sc, p, s = w.scenario, w.plant, w.scenario.sensing
         return cls(p.a, p.b if controlled else np.zeros_like(p.b), p.q_w_chol, w.hps,
                    np.ascontiguousarray(w.beacons[w.triples]), float(np.sqrt(s.range_variance_m2)),
@@ -178,7 +164,7 @@ class UeModel(NamedTuple):
     going: np.ndarray           # (M,) bool scratch
 
     @classmethod
-    def build(cls, w: "World") -> "UeModel":
+    def build(cls, w: World) -> "UeModel":
         sc = w.scenario
         pos = sc.positioning
         m, n_s = w.serving.shape
@@ -196,20 +182,3 @@ class Draws(NamedTuple):
     fading: np.ndarray          # (N_B, n, 1)
     transmission: np.ndarray    # (N_A, n, 3)
     ue: np.ndarray              # (M, n, N_A^U)
-
-
-class Traces(NamedTuple):
-    """Per-slot traces of the batch engine (`on` False: nothing is written)."""
-
-    on: bool
-    phi: np.ndarray
-    success: np.ndarray
-    symbols: np.ndarray
-    kappa: np.ndarray
-    gamma: np.ndarray
-    x: np.ndarray
-    u: np.ndarray
-    qc_diag: np.ndarray
-    qo_diag: np.ndarray
-    exp_mse: np.ndarray
-    ils_err: np.ndarray

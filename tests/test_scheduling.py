@@ -41,7 +41,7 @@ def test_registry_and_config_validation(paper):
     from tests.conftest import CONFIGS
     assert set(schemes.names()) >= {"proposed", "continuous", "periodic", "none"}
     assert [schemes.code(n) for n in schemes.names()] == list(range(len(schemes.names())))
-    assert not schemes.get("none").CONTROLLED and schemes.get("proposed").CONTROLLED
+    assert not schemes.spec("none").controlled and schemes.spec("proposed").controlled
     with pytest.raises(ConfigError, match="scheme.name.*unknown scheme 'bogus'"):
         load_scenario(CONFIGS / "paper.yaml", ["scheme.name=bogus"])
     with pytest.raises(ConfigError, match="options.foo: not an option of scheme 'proposed'"):

@@ -23,6 +23,7 @@ from typing import Mapping
 
 import numpy as np
 
+from .. import trace
 from ..config import load_scenario, scenario_from_dict, scenario_to_dict
 from .signals import sigterm_as_interrupt
 
@@ -34,9 +35,7 @@ SWEEP_SCHEMES = ("proposed", "periodic", "continuous")
 SWEEP_LAMBDA = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)          # Fig. 12b-14b: scaling factor lambda
 SWEEP_P_REQ = (0.70, 0.75, 0.80, 0.85, 0.90, 0.95)      # Fig. 12b-14b: success rate P_req^(c)
 
-# Per-slot trace fields kept for the time-series figures (Fig. 5-7, 9-11).
-SERIES_FIELDS = ("phi", "success", "blocked", "symbols", "qc_diag", "qo_diag", "exp_mse",
-                 "ils_err")
+SERIES_FIELDS = trace.SERIES        # per-slot fields kept for the time-series figures (Fig. 5-11)
 
 
 @dataclass(frozen=True)

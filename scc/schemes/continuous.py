@@ -6,10 +6,6 @@ import numba
 
 from .allocation import allocate_scheduled, schedule_all
 
-NAME = "continuous"
-CONTROLLED = True
-OPTIONS: dict[str, float] = {}
-
 
 @numba.njit(cache=True, error_model="numpy")
 def plan(t, sp, cc, st, pl):

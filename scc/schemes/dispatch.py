@@ -1,16 +1,16 @@
 """The compiled dispatch from a scheme code to the registered scheme's ``plan``.
 
-:func:`plan_scheme` passes the code of :class:`~scc.records.SchemeParams` down a chain of small
-inlined functions built from the registry (one link per scheme: "code 0: call this planner,
-else pass code - 1 on"), so every planner is a direct call and the slot kernels are compiled
-(and cached) once for all registered schemes. The planners themselves are not inlined: each is
+:func:`plan_scheme` passes the code of :class:`~scc.schemes.params.SchemeParams` down a chain
+of small inlined functions built from the registry (one link per scheme: "code 0: call this
+planner, else pass code - 1 on"), so every planner is a direct call and the slot kernels are
+compiled (and cached) once for all registered schemes. The planners themselves are not inlined: each is
 compiled on its own, which keeps cc_plan small enough for numba to prune its reference counts.
 """
 from __future__ import annotations
 
 import numba
 
-from . import SCHEMES
+from . import get, names
 
 _INLINE = dict(inline="always", error_model="numpy")
 
@@ -34,7 +34,7 @@ def _chain(planners: tuple):
     return link
 
 
-_DISPATCH = _chain(tuple(m.plan for m in SCHEMES))
+_DISPATCH = _chain(tuple(get(name).plan for name in names()))
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")

@@ -32,13 +32,12 @@ import numpy as np
 from ..blocklength import blocklength, per_link_target, q_inverse, q_inverse_compiled
 from ..scheduling import look_ahead
 from .allocation import allocate_scheduled
+from .registry import spec
 
-NAME = "optimized"
-CONTROLLED = True
-LOOKAHEAD = 3
-OPTIONS: dict[str, float] = {"defer_cost_ratio": 1.5, "early_cost_ratio": 0.8,
-                             "max_success_rate": 0.999}
-DEFER_COST_RATIO, EARLY_COST_RATIO, MAX_SUCCESS_RATE = range(3)
+_OPTIONS = tuple(spec("optimized").options)        # sp.values holds them in this order
+DEFER_COST_RATIO = _OPTIONS.index("defer_cost_ratio")
+EARLY_COST_RATIO = _OPTIONS.index("early_cost_ratio")
+MAX_SUCCESS_RATE = _OPTIONS.index("max_success_rate")
 
 
 def mean_link_symbols(q_inv: float, mean_snr: float, data_bits: float, cap: float) -> float:

@@ -1,0 +1,199 @@
+"""The project's import graph (every import statement, at module level, in a function or under
+TYPE_CHECKING, read with the ast module): no circle, no process package importing another or
+the batch engine, the reproduction or the CLI, no shared module importing a process package,
+and the models below the code that uses them."""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = "scc"
+PROCESSES = ("cc", "uav_sim", "link_emulator", "ue_sim")
+TOP_ONLY = ("scc.engine", "scc.reproduce", "scc.cli")    # what no process package may import
+
+# Known circle, to be removed by the integrator with the compose graph taking the secrets as an
+# argument (issue 15, item 5); the test still fails on any other circle.
+KNOWN_CYCLES = [{"scc.sil.graph", "scc.sil.secrets"}]
+# cc/service.py imports scc.engine.alloc_traces; its one line becomes
+# ``from scc.trace import allocate as alloc_traces``; remove this entry with that change.
+KNOWN_IMPORTS = {("cc.service", "scc.engine")}
+
+# Layers of scc's model code, bottom first: a module imports only from its own layer or below
+# (within a layer, the graph has no circle). The SIL plumbing (scc.sil), the reproduction and
+# the CLI are above all of them.
+LAYERS = (
+    ("scc", "scc.atomic", "scc.geometry", "scc.channel", "scc.blocklength", "scc.streams",
+     "scc.metrics", "scc.dynamics", "scc.sensing", "scc.stability", "scc.positioning",
+     "scc.scheduling", "scc.schemes", "scc.schemes.registry"),
+    ("scc.config",),
+    ("scc.world",),
+    ("scc.records", "scc.tally", "scc.trace"),
+    ("scc.schemes.allocation", "scc.schemes.proposed", "scc.schemes.continuous",
+     "scc.schemes.periodic", "scc.schemes.none", "scc.schemes.optimized",
+     "scc.schemes.dispatch", "scc.schemes.params"),
+    ("scc.slot",),
+    ("scc.cc_core",),
+    ("scc.engine",),
+)
+
+
+def modules(root: Path = ROOT) -> dict[str, Path]:
+    """Every module of the five packages, by dotted name (a package by its own name)."""
+    out = {}
+    for pkg in (SHARED, *PROCESSES):
+        for path in (root / pkg).rglob("*.py"):
+            parts = list(path.relative_to(root).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts.pop()
+            out[".".join(parts)] = path
+    return out
+
+
+def _known(name: str, mods: dict[str, Path]) -> str | None:
+    """The project module `name` is, or is inside (``scc.config.Scenario`` -> ``scc.config``)."""
+    while name and name not in mods:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+def imports_of(module: str, path: Path, mods: dict[str, Path]) -> set[str]:
+    """The project modules `module` imports anywhere in its source."""
+    package = module.split(".") if path.name == "__init__.py" else module.split(".")[:-1]
+    deps: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            deps.update(filter(None, (_known(a.name, mods) for a in node.names)))
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = package[:len(package) - node.level + 1]
+                base = ".".join(up + ([base] if base else []))
+            for alias in node.names:
+                full = f"{base}.{alias.name}"
+                dep = full if full in mods else _known(base, mods)
+                if dep:
+                    deps.add(dep)
+    deps.discard(module)
+    return deps
+
+
+def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
+    mods = modules(root)
+    return {m: imports_of(m, p, mods) for m, p in mods.items()}
+
+
+def cycles(graph: dict[str, set[str]]) -> list[set[str]]:
+    """The strongly connected components of more than one module (Tarjan, iterative)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[set[str]] = []
+    for start in sorted(graph):
+        if start in index:
+            continue
+        work = [(start, iter(sorted(graph[start])))]
+        index[start] = low[start] = len(index)
+        stack.append(start)
+        on_stack.add(start)
+        while work:
+            v, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = len(index)
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(graph.get(child, ())))))
+                elif child in on_stack:
+                    low[v] = min(low[v], index[child])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                comp = set()
+                while True:
+                    w = stack.pop()
+                    on_stack.discard(w)
+                    comp.add(w)
+                    if w == v:
+                        break
+                if len(comp) > 1:
+                    found.append(comp)
+    return found
+
+
+def _top(module: str) -> str:
+    return module.split(".")[0]
+
+
+def _inside(module: str, prefix: str) -> bool:
+    return module == prefix or module.startswith(prefix + ".")
+
+
+@pytest.fixture(scope="module")
+def graph() -> dict[str, set[str]]:
+    return import_graph()
+
+
+def test_the_graph_reader_sees_every_kind_of_import(tmp_path):
+    """Relative, absolute, from-package, function-level and TYPE_CHECKING imports all count,
+    and a circle through a function-level import is found."""
+    (tmp_path / "scc" / "sub").mkdir(parents=True)
+    for pkg in PROCESSES:
+        (tmp_path / pkg).mkdir()
+        (tmp_path / pkg / "__init__.py").write_text("")
+    (tmp_path / "scc" / "__init__.py").write_text("")
+    (tmp_path / "scc" / "sub" / "__init__.py").write_text("from .leaf import f\n")
+    (tmp_path / "scc" / "sub" / "leaf.py").write_text(
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from ..b import B\n")
+    (tmp_path / "scc" / "a.py").write_text("from . import sub\nimport scc.b\n")
+    (tmp_path / "scc" / "b.py").write_text("def g():\n    from .a import x\n")
+    (tmp_path / "cc" / "m.py").write_text("from scc.sub.leaf import f\nimport uav_sim\n")
+    g = import_graph(tmp_path)
+    assert g["scc.a"] == {"scc.sub", "scc.b"}
+    assert g["scc.sub"] == {"scc.sub.leaf"}
+    assert g["scc.sub.leaf"] == {"scc.b"}
+    assert g["scc.b"] == {"scc.a"}
+    assert g["cc.m"] == {"scc.sub.leaf", "uav_sim"}
+    assert cycles(g) == [{"scc.a", "scc.b", "scc.sub", "scc.sub.leaf"}]
+
+
+def test_no_import_circle(graph):
+    found = cycles(graph)
+    unknown = [sorted(c) for c in found if c not in KNOWN_CYCLES]
+    assert not unknown, f"import circles: {unknown}"
+
+
+def test_process_packages_import_only_the_shared_package(graph):
+    bad = sorted((m, d) for m, deps in graph.items() if _top(m) in PROCESSES for d in deps
+                 if _top(d) in PROCESSES and _top(d) != _top(m))
+    assert not bad, f"a process package imports another: {bad}"
+
+
+def test_process_packages_never_import_the_engine_reproduction_or_cli(graph):
+    bad = sorted((m, d) for m, deps in graph.items() if _top(m) in PROCESSES for d in deps
+                 if any(_inside(d, t) for t in TOP_ONLY) and (m, d) not in KNOWN_IMPORTS)
+    assert not bad, f"a process package imports the batch engine, reproduction or CLI: {bad}"
+
+
+def test_the_shared_package_never_imports_a_process_package(graph):
+    bad = sorted((m, d) for m, deps in graph.items() if _top(m) == SHARED for d in deps
+                 if _top(d) in PROCESSES)
+    assert not bad, f"scc imports a process package: {bad}"
+
+
+def test_models_never_import_upward(graph):
+    layer = {m: i for i, names in enumerate(LAYERS) for m in names}
+    layered = [m for m in graph if m in layer]
+    missing = sorted(m for m in graph if _top(m) == SHARED and m not in layer
+                     and not any(_inside(m, p) for p in ("scc.sil", "scc.reproduce", "scc.cli",
+                                                         "scc.warmup")))
+    assert not missing, f"scc modules without a layer (add them to LAYERS): {missing}"
+    upward = sorted((m, d) for m in layered for d in graph[m]
+                    if _top(d) == SHARED and layer.get(d, len(LAYERS)) > layer[m])
+    assert not upward, f"imports running upward: {upward}"
