@@ -197,3 +197,17 @@ def test_models_never_import_upward(graph):
     upward = sorted((m, d) for m in layered for d in graph[m]
                     if _top(d) == SHARED and layer.get(d, len(LAYERS)) > layer[m])
     assert not upward, f"imports running upward: {upward}"
+
+
+def test_the_config_reads_the_scheme_registry_without_loading_the_kernels():
+    """Validating a scenario (its scheme name and options) loads neither numba nor a scheme."""
+    import subprocess
+    import sys
+    code = ("import sys; from scc.config import load_scenario; "
+            "sc = load_scenario('configs/paper.yaml', ['scheme.name=optimized', "
+            "'scheme.options={defer_cost_ratio: 2.0}']); "
+            "print(sc.scheme.options, sorted(m for m in sys.modules "
+            "if m == 'numba' or m.startswith(('scc.schemes.', 'scc.records', 'scc.world'))))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "{'defer_cost_ratio': 2.0} ['scc.schemes.registry']"

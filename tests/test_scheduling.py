@@ -46,3 +46,22 @@ def test_registry_and_config_validation(paper):
         load_scenario(CONFIGS / "paper.yaml", ["scheme.name=bogus"])
     with pytest.raises(ConfigError, match="options.foo: not an option of scheme 'proposed'"):
         load_scenario(CONFIGS / "paper.yaml", ["scheme.options={foo: 1}"])
+
+
+def test_a_scheme_s_options_reach_its_kernel_in_registry_order(paper_world):
+    """sp.values holds the scheme's options in its registry entry's order, which is the order
+    the scheme's kernel reads them in (optimized: defer, early, max success rate)."""
+    from scc.config import scenario_from_dict, with_scheme
+    from scc.schemes import optimized
+    data = with_scheme(paper_world.scenario, "optimized").model_dump(mode="json")
+    data["scheme"]["options"] = {"max_success_rate": 0.99, "defer_cost_ratio": 2.0}
+    core = CcCore(paper_world, scenario=scenario_from_dict(data))
+    values = core.params.values
+    assert values[optimized.DEFER_COST_RATIO] == 2.0
+    default = schemes.spec("optimized").options["early_cost_ratio"]
+    assert values[optimized.EARLY_COST_RATIO] == default == 0.8
+    assert values[optimized.MAX_SUCCESS_RATE] == 0.99
+    assert core.params.lookahead == 3 and core.last_plan.ahead.shape == (paper_world.n_uav, 4)
+    assert all(callable(schemes.get(n).plan) for n in schemes.names())
+    with pytest.raises(ValueError, match="unknown scheme 'bogus'; registered: proposed"):
+        schemes.get("bogus")
