@@ -104,3 +104,4 @@ class CcCore:
         scratch.plan(0, np.ones(self.world.n_beacon))
         scratch.close(np.zeros(self.world.n_uav, np.bool_), np.zeros((self.world.n_uav, 3)),
                       np.zeros((self.world.n_uav, 4)))
+        scratch.trace_row()
