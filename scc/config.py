@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .schemes import registry
 
+
 class ConfigError(ValueError):
     """A scenario file or override is invalid; the message names the field and the problem."""
 

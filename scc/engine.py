@@ -22,9 +22,10 @@ from .dynamics import step_truth
 from .metrics import Metrics
 from .records import Draws, Truth, UeModel
 from .slot import cc_close, cc_plan, link_delivery, ue_errors, vehicle_sense
-from .trace import record_errors, record_slot, record_state
 from .tally import count_errors, count_plan
+from .trace import record_errors, record_slot, record_state
 from .world import World
+
 
 @dataclass
 class RunStreams:
