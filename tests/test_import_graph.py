@@ -21,9 +21,8 @@ KNOWN_CYCLES = [{"scc.sil.graph", "scc.sil.secrets"}]
 # ``from scc.trace import allocate as alloc_traces``; remove this entry with that change.
 KNOWN_IMPORTS = {("cc.service", "scc.engine")}
 
-# Layers of scc's model code, bottom first: a module imports only from its own layer or below
-# (within a layer, the graph has no circle). The SIL plumbing (scc.sil), the reproduction and
-# the CLI are above all of them.
+# Layers of scc's model code (the modules of scc/ and scc/schemes/), bottom first: a module
+# imports only from its own layer or below (within a layer, the graph has no circle).
 LAYERS = (
     ("scc", "scc.atomic", "scc.geometry", "scc.channel", "scc.blocklength", "scc.streams",
      "scc.metrics", "scc.dynamics", "scc.sensing", "scc.stability", "scc.positioning",
@@ -38,6 +37,9 @@ LAYERS = (
     ("scc.cc_core",),
     ("scc.engine",),
 )
+# scc's own modules above every layer (with scc's sub-packages other than scc.schemes: the SIL
+# plumbing, the reproduction): a model module never imports them.
+ABOVE_THE_MODELS = ("scc.cli", "scc.warmup")
 
 
 def modules(root: Path = ROOT) -> dict[str, Path]:
@@ -190,9 +192,9 @@ def test_the_shared_package_never_imports_a_process_package(graph):
 def test_models_never_import_upward(graph):
     layer = {m: i for i, names in enumerate(LAYERS) for m in names}
     layered = [m for m in graph if m in layer]
-    missing = sorted(m for m in graph if _top(m) == SHARED and m not in layer
-                     and not any(_inside(m, p) for p in ("scc.sil", "scc.reproduce", "scc.cli",
-                                                         "scc.warmup")))
+    folders = (ROOT / SHARED, ROOT / SHARED / "schemes")
+    missing = sorted(m for m, path in modules().items() if path.parent in folders
+                     and m not in layer and m not in ABOVE_THE_MODELS)
     assert not missing, f"scc modules without a layer (add them to LAYERS): {missing}"
     upward = sorted((m, d) for m in layered for d in graph[m]
                     if _top(d) == SHARED and layer.get(d, len(LAYERS)) > layer[m])
