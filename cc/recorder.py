@@ -6,8 +6,8 @@ evaluator's per-UE errors) and the checkpoint, all written as the run goes (see
 metrics, with the evaluator's truth-based errors merged in here, and the SIL's own figures
 under ``sil``) and ``traces.npz`` (the rows, with the evaluator's ``ils_err``; no truth).
 
-The trace-row layout comes from one function, :func:`trace_arrays`, and the row itself from
-CcCore.trace_row in :meth:`Recorder.record_slot`: nothing else in ``cc/`` knows the fields.
+The trace fields come from the run record's one table (:mod:`scc.trace`), the row itself from
+CcCore.trace_row in :meth:`Recorder.record_slot`: nothing in ``cc/`` spells the fields.
 """
 from __future__ import annotations
 
@@ -21,29 +21,16 @@ import numpy as np
 
 from scc import atomic
 from scc.cc_core import CcCore
-from scc.engine import alloc_traces
+from scc import trace
 from scc.sil.process import ProcessError
 
 from . import checkpoint
 from .checkpoint import CheckpointError, RecordFile, RowLayout
 from .counters import SilCounters
 
-TRUTH_FIELDS = ("x",)
-"""Trace fields the CC cannot know (the vehicles' true states)."""
-EVALUATOR_FIELDS = ("ils_err",)
-"""Trace fields the evaluator sends (every UE's realised error, from the truth)."""
-
-
-def trace_arrays(slots: int, world) -> dict[str, np.ndarray]:
-    """The run's trace arrays for ``slots`` slots (every field, zeroed): the one place the
-    CC takes the trace fields from."""
-    return alloc_traces(slots, world)
-
-
 def row_layout(world) -> RowLayout:
-    """The layout of a CC trace row (the trace fields the CC knows) for ``world``."""
-    one = trace_arrays(1, world)
-    return RowLayout.of({k: v[0] for k, v in one.items() if k not in TRUTH_FIELDS + EVALUATOR_FIELDS})
+    """The layout of a CC trace row (:data:`scc.trace.CC_ROW`) for ``world``."""
+    return RowLayout(trace.row_layout(world))
 
 
 @dataclass
@@ -100,16 +87,11 @@ class Recorder:
         self.ue_errors[slot] = errors
         self.error_file.append(np.concatenate([[slot], errors]))
 
-    def record_slot(self, t: int, core: CcCore, phi: np.ndarray, u: np.ndarray, mse_req: float) -> None:
+    def record_slot(self, t: int, core: CcCore, mse_req: float) -> None:
         """Slot t's line of ``slots.jsonl`` (its trace row goes to ``cc.rows`` on commit)."""
         row = self._row = core.trace_row()
-        exp_mse = row["exp_mse"]
-        self.records.write(json.dumps({
-            "slot": t, "scheduled": [int(j) + 1 for j in np.flatnonzero(phi)],
-            "succeeded": [int(j) + 1 for j in np.flatnonzero(row["success"])],
-            "symbols": float(row["symbols"].sum()), "max_expected_mse": float(exp_mse.max()),
-            "failing_ues": [int(m) + 1 for m in np.flatnonzero(exp_mse > mse_req)],
-            "u": u.tolist()}).encode() + b"\n")
+        line = trace.slot_summary(t, row, mse_req)
+        self.records.write(json.dumps(line).encode() + b"\n")
 
     def commit(self, t: int, core: CcCore, tally: SilCounters, state: RunState, sync_log) -> None:
         """End of slot t: its records durable (and ``sync_log()``, the tlog), then the
@@ -152,15 +134,13 @@ class Recorder:
         ``traces.npz``; the records closed. Returns the metrics."""
         m = core.metrics(slots, seed, errors=eval_errors)
         m["sil"] = sil
-        traces = trace_arrays(slots, self.world)
+        traces = trace.allocate(slots, self.world, trace.RUN_RECORD)   # truth: not the CC's
         for i, flat in enumerate(self.row_file.read()):
             for key, v in self.layout.unflatten(flat).items():
                 traces[key][i] = v
         for slot, errs in self.ue_errors.items():
             if 0 <= slot < slots:
                 traces["ils_err"][slot] = errs
-        for key in TRUTH_FIELDS:
-            traces.pop(key)                              # truth: not the CC's to know
         np.savez_compressed(self.out / "traces.npz", **traces)
         atomic.write_text(self.out / "metrics.json", json.dumps(m, indent=2) + "\n")
         self.close()

@@ -172,7 +172,7 @@ class ControlCentre:
         self.tally.compute_ms.append((compute + clock.perf() - c1) * 1000)
         self.setpoints.set_targets(command.u)
         clock.after_close(t)
-        self.recorder.record_slot(t, self.core, self.round.phi, command.u, self.sc.positioning.mse_req_m2)
+        self.recorder.record_slot(t, self.core, self.sc.positioning.mse_req_m2)
 
     def send_requests(self, req: SensingRequests) -> None:
         """Slot t's allocation to the radio and a sensing request to every scheduled payload."""

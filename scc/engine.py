@@ -77,10 +77,6 @@ class Result:
     world: World | None = field(default=None, repr=False)
 
 
-# Compatibility for cc/service.py until it reads the run record from scc.trace (the CC must not
-# import the batch engine); remove with that import.
-alloc_traces = trace.allocate
-
 _INLINE = dict(cache=True, inline="always", error_model="numpy")
 
 

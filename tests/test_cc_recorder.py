@@ -17,7 +17,7 @@ def _slot(rec, core, t):
     w = core.world
     core.plan(t, np.ones(w.n_beacon))
     cl = core.close(np.zeros(w.n_uav, bool), np.zeros((w.n_uav, 3)), np.zeros((w.n_uav, 4)))
-    rec.record_slot(t, core, core.last_plan.phi, cl.u, 1.0)
+    rec.record_slot(t, core, 1.0)
 
 
 def _state(resumes=0):

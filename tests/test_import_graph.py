@@ -14,12 +14,6 @@ SHARED = "scc"
 PROCESSES = ("cc", "uav_sim", "link_emulator", "ue_sim")
 TOP_ONLY = ("scc.engine", "scc.reproduce", "scc.cli")    # what no process package may import
 
-# Known circle, to be removed by the integrator with the compose graph taking the secrets as an
-# argument (issue 15, item 5); the test still fails on any other circle.
-KNOWN_CYCLES = [{"scc.sil.graph", "scc.sil.secrets"}]
-# cc/service.py imports scc.engine.alloc_traces; its one line becomes
-# ``from scc.trace import allocate as alloc_traces``; remove this entry with that change.
-KNOWN_IMPORTS = {("cc.service", "scc.engine")}
 
 # Layers of scc's model code (the modules of scc/ and scc/schemes/), bottom first: a module
 # imports only from its own layer or below (within a layer, the graph has no circle).
@@ -167,8 +161,7 @@ def test_the_graph_reader_sees_every_kind_of_import(tmp_path):
 
 def test_no_import_circle(graph):
     found = cycles(graph)
-    unknown = [sorted(c) for c in found if c not in KNOWN_CYCLES]
-    assert not unknown, f"import circles: {unknown}"
+    assert not found, f"import circles: {[sorted(c) for c in found]}"
 
 
 def test_process_packages_import_only_the_shared_package(graph):
@@ -179,7 +172,7 @@ def test_process_packages_import_only_the_shared_package(graph):
 
 def test_process_packages_never_import_the_engine_reproduction_or_cli(graph):
     bad = sorted((m, d) for m, deps in graph.items() if _top(m) in PROCESSES for d in deps
-                 if any(_inside(d, t) for t in TOP_ONLY) and (m, d) not in KNOWN_IMPORTS)
+                 if any(_inside(d, t) for t in TOP_ONLY))
     assert not bad, f"a process package imports the batch engine, reproduction or CLI: {bad}"
 
 
