@@ -1,8 +1,13 @@
 """The CC's durable records and its checkpoint: what ``python -m cc --resume`` needs to continue
 a live run from its last complete slot with no record lost.
 
-At the end of every slot the CC makes what it wrote durable (``fsync``) and then replaces its
-checkpoint atomically (write to a temporary file, ``fsync``, ``rename``, ``fsync`` the folder):
+At the end of every slot the CC writes its records and then replaces its checkpoint (a
+temporary file renamed in place, :func:`write`): a crash of the CC (a kill, an exception) loses
+nothing, the page cache outliving the process. Every ``SYNC_PERIOD_S`` of wall time (see
+:mod:`cc.service`) and at the last slot it makes the records durable first (``fsync``) and
+replaces the checkpoint durably (``fsync``, ``rename``, ``fsync`` the folder): a crash of the
+machine loses at most the slots since then (the run is then started again, or resumed if the
+files on disk agree with the checkpoint):
 
 ``slots.jsonl``        one JSON line per slot (the run's record; the checkpoint keeps its length)
 ``cc.rows``            the slot's trace row (``traces.npz`` at the end), fixed-size records
@@ -27,6 +32,7 @@ import numpy as np
 from scc import atomic
 
 CHECKPOINT = "cc.checkpoint.npz"
+PREVIOUS = "cc.checkpoint.prev.npz"
 ROWS = "cc.rows"
 UE_ERRORS = "cc.ue_errors"
 FORMAT = 1
@@ -111,11 +117,37 @@ class RowLayout:
         return out
 
 
-def write(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
-    """Replace the checkpoint at `path` atomically with `arrays` and the JSON `meta`."""
+def write(path: Path, arrays: dict[str, np.ndarray], meta: dict, durable: bool = True) -> None:
+    """Replace the checkpoint at `path` with `arrays` and the JSON `meta`.
+
+    Durable: atomically (temporary file, fsync, rename over `path`, fsync of the folder).
+    Else (every slot between durable ones) without fsync and without renaming over a file:
+    on ext4 a rename over an existing file forces the new file's data to disk (``auto_da_alloc``,
+    about 1-2 ms, most of a lockstep slot's CPU in the CC). The new file is written beside,
+    `path` becomes :data:`PREVIOUS` and the new file `path`: a crash of the CC at any instant
+    leaves `path` or, between the two renames, :data:`PREVIOUS` whole (:func:`find`)."""
     meta_bytes = np.frombuffer(json.dumps({**meta, "format": FORMAT}).encode(), np.uint8)
-    atomic.replace_file(path, lambda f: np.savez(f, meta=meta_bytes, **arrays))
-    fsync_dir(path.parent)
+    if durable:
+        atomic.replace_file(path, lambda f: np.savez(f, meta=meta_bytes, **arrays))
+        fsync_dir(path.parent)
+        return
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, meta=meta_bytes, **arrays)
+    previous = path.with_name(PREVIOUS)
+    previous.unlink(missing_ok=True)
+    if path.exists():
+        os.rename(path, previous)
+    os.rename(tmp, path)
+
+
+def find(out: Path) -> Path | None:
+    """The checkpoint in run folder `out`: :data:`CHECKPOINT`, or :data:`PREVIOUS` if the CC
+    died between the two renames of :func:`write` (None: no checkpoint)."""
+    for name in (CHECKPOINT, PREVIOUS):
+        if (out / name).exists():
+            return out / name
+    return None
 
 
 def read(path: Path) -> tuple[dict[str, np.ndarray], dict]:

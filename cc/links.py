@@ -87,6 +87,21 @@ class VehicleLinks:
                 if entries:
                     self._bus.put(self._key, protocol.LinkBundle(tuple(entries)).encode())
 
+    @contextmanager
+    def collect(self) -> Iterator[list[tuple[int, bytes, bytes | None]]]:
+        """Like :meth:`bundle`, but the datagrams sent in the block are handed to the caller
+        (the entries of a lockstep :class:`~scc.sil.protocol.SlotSteps`), not published.
+        Sequence numbers, signing and the log are as if they had been sent."""
+        with self._lock:
+            if self._pending is not None:
+                raise RuntimeError("VehicleLinks.collect inside an open bundle")
+            entries: list[tuple[int, bytes, bytes | None]] = []
+            self._pending = entries
+            try:
+                yield entries
+            finally:
+                self._pending = None
+
     def _out(self, j: int, frames: bytes, attachment: bytes | None) -> None:
         """One datagram for vehicle j: into the open bundle, or a bundle of its own."""
         with self.bundle():

@@ -78,6 +78,11 @@ END_MISSION_WAIT_S = 5.0
 SLOT_RETRY_S = 3.0
 """Lockstep: the radio part of a slot is played again after this long without its end."""
 
+SYNC_PERIOD_S = 1.0
+"""The records and the checkpoint are written every slot but fsynced at most this often (wall
+time) and at the end: a crash of the CC loses nothing (the page cache outlives the process), a
+crash of the machine at most the last SYNC_PERIOD_S of slots (docs/reliability.md)."""
+
 EXIT_VEHICLE_LOST = 3
 """Exit code of the CC (and of ``scc sil``) when a vehicle was lost, unless allowed."""
 
@@ -105,7 +110,7 @@ class ControlCentre:
         self.core = CcCore(w)
         k = ctx.keys
         out.mkdir(parents=True, exist_ok=True)
-        self.resumed = resume and (out / checkpoint.CHECKPOINT).exists()
+        self.resumed = resume and checkpoint.find(out) is not None
         self.tlog = TlogWriter(out / "cc.tlog", append=self.resumed)
         self.links = VehicleLinks(ctx.bus, k, range(1, w.n_uav + 1), self.tlog, ring)
         self.fleet = Fleet(w.n_uav, FlightPlan(Origin.of(sc), w.hps, sc.geometry.altitude_m,
@@ -115,6 +120,7 @@ class ControlCentre:
         self.gcs = GcsOutput(gcs, self.from_gcs) if gcs else None
         self.external_autopilots = [v.uav for v in sc.sil.vehicles if v.mavlink and v.clock == "wall"]
         self.subs = protocol.subticks(sc.sil.command_rate_hz, sc.dynamics.slot_s)
+        self.step_bundles = not any(v.mavlink for v in sc.sil.vehicles)   # lockstep: SlotSteps
         self.texts = mm.StatusTextAssembler()
         self.assembler = mm.SensingAssembler(
             {j + 1: [int(b) + 1 for b in w.triples[j]] for j in range(w.n_uav)})
@@ -147,6 +153,7 @@ class ControlCentre:
         self.mission_over = False
         self.prelude_s = self.flight_s = 0.0
         self.resumes = 0
+        self.last_sync = -SYNC_PERIOD_S               # wall time of the last fsync of the records
         self.fleet_restore: dict = {}
         self.open_records()
         self._stop = threading.Event()
@@ -445,10 +452,7 @@ class ControlCentre:
         compute += time.perf_counter() - c1
         self.tally.compute_ms.append(compute * 1000)
         self.targets, self.mission_t = u, t
-        if not self.realtime:
-            self.stream(time_ms=slot_ms)
-            self.poll_heartbeats()
-        else:
+        if self.realtime:
             self.new_targets.set()                       # the streamer sends them now
         row = self.core.trace_row()
         exp_mse = row["exp_mse"]
@@ -505,13 +509,30 @@ class ControlCentre:
                     self.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
 
     def substeps(self, t: int) -> None:
-        """Lockstep: the rest of slot t in sim time, one tick and one setpoint per sub-slot, so
-        that setpoints stream at command_rate_hz in sim time as a real autopilot needs."""
+        """Lockstep: the rest of slot t in sim time: u at the slot's close with the HEARTBEAT
+        requests, then one tick and one setpoint per sub-slot, so that setpoints stream at
+        command_rate_hz in sim time as a real autopilot needs. With every vehicle on the radio
+        (no bridged endpoint) all of it goes to the radio as one protocol.SlotSteps."""
         dt = self.sc.dynamics.slot_s
+        ms = [int(round((t + sub / self.subs) * dt * 1000)) for sub in range(self.subs)]
+        if not self.step_bundles:
+            self.stream(time_ms=ms[0])
+            self.poll_heartbeats()
+            for sub in range(1, self.subs):
+                self.tick(t, sub)
+                self.sim_s = self.prelude_s + (t + sub / self.subs) * dt
+                self.stream(time_ms=ms[sub])
+            return
+        with self.links.collect() as entries:
+            self.stream(time_ms=ms[0])
+            self.poll_heartbeats()
+        steps = [(0, tuple(entries))]
         for sub in range(1, self.subs):
-            self.tick(t, sub)
             self.sim_s = self.prelude_s + (t + sub / self.subs) * dt
-            self.stream(time_ms=int(round((t + sub / self.subs) * dt * 1000)))
+            with self.links.collect() as entries:
+                self.stream(time_ms=ms[sub])
+            steps.append((sub, tuple(entries)))
+        self.ctx.bus.put(self.ctx.keys.clock(), protocol.SlotSteps(t, tuple(steps)).encode())
 
     def wait_until(self, t_next: float) -> None:
         """Real time: handle messages and housekeeping until the next slot starts."""
@@ -562,7 +583,7 @@ class ControlCentre:
                         self.tally.deadline_misses += 1  # u of slot t left after the slot ended
                         print(f"cc: slot {t} missed its deadline: u ready {ready * 1000:.0f} ms "
                               f"after its start", file=sys.stderr, flush=True)
-                self.commit(t, row)
+                self.commit(t, row, durable=t == slots - 1)
         finally:
             self._stop.set()
             self.new_targets.set()                          # wake the streamer to end
@@ -630,6 +651,7 @@ class ControlCentre:
         traces.pop("x")                                  # truth: not the CC's to know
         np.savez_compressed(self.out / "traces.npz", **traces)
         atomic.write_text(self.out / "metrics.json", json.dumps(m, indent=2) + "\n")
+        self.sync_records()
         self.tlog.close()
         for f in (self.records, self.row_file, self.error_file):
             f.close()
@@ -645,7 +667,7 @@ class ControlCentre:
             self.row_file = RecordFile(out / checkpoint.ROWS, self.layout.width)
             self.error_file = RecordFile(out / checkpoint.UE_ERRORS, 1 + w.n_ue)
             return
-        path = out / checkpoint.CHECKPOINT
+        path = checkpoint.find(out)
         try:
             arrays, meta = checkpoint.read(path)
             checkpoint.check_matches(meta, self.run_identity(), path)
@@ -664,12 +686,18 @@ class ControlCentre:
         return {"scenario": sc.name, "scheme": sc.scheme.name, "seed": self.ctx.seed,
                 "n_uav": self.w.n_uav, "n_ue": self.w.n_ue, "realtime": self.realtime}
 
-    def commit(self, t: int, row: dict) -> None:
-        """End of slot t: its records durable, then the checkpoint replaced atomically."""
+    def commit(self, t: int, row: dict, durable: bool = False) -> None:
+        """End of slot t: its records written, then the checkpoint replaced atomically (what a
+        killed CC resumes from: the page cache outlives the process). Durable against a machine
+        crash (fsync) every SYNC_PERIOD_S of wall time and when ``durable`` (the last slot)."""
         self.row_file.append(self.layout.flatten(row))
-        for f in (self.records, self.row_file, self.error_file):
-            os.fsync(f.fileno())
-        self.tlog.sync()
+        wall = time.monotonic()
+        durable = durable or wall - self.last_sync >= SYNC_PERIOD_S
+        if durable:
+            self.last_sync = wall
+            self.sync_records()
+        else:
+            self.tlog.flush()
         core, ty, now = self.core, self.core.tally, self.now()
         fleet = {str(j): v.mission_record(now) for j, v in self.fleet.views.items()}
         meta = {**self.run_identity(), "slot": t, "jsonl_bytes": self.records.tell(),
@@ -679,7 +707,13 @@ class ControlCentre:
                 "link_counts": self.link_counts, "fleet": fleet, "resumes": self.resumes}
         arrays = {"xbar": core.state.xbar, "e": core.state.e, "compute_ms": np.array(self.tally.compute_ms),
                   **{f"tally_{name}": getattr(ty, name) for name in ty._fields}}
-        checkpoint.write(self.out / checkpoint.CHECKPOINT, arrays, meta)
+        checkpoint.write(self.out / checkpoint.CHECKPOINT, arrays, meta, durable=durable)
+
+    def sync_records(self) -> None:
+        """slots.jsonl, the rows, the UE errors and the tlog on disk (fsync)."""
+        for f in (self.records, self.row_file, self.error_file):
+            os.fsync(f.fileno())
+        self.tlog.sync()
 
     def restore(self, arrays: dict, meta: dict) -> None:
         """Take the checkpoint's state: the model, the tally, the counters and the clocks."""

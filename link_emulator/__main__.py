@@ -8,6 +8,12 @@ of a bundle on ``cc/rx``: each part through the loss model of
 together. What is bound for the CC is bundled while more waits in the radio's queue, and sent
 before anything else the CC hears from the radio (channel state, slot done, counters), so the
 CC never hears of a slot's end before its reports.
+
+Lockstep: the CC sends the rest of a slot (its sub-ticks and their setpoints) as one
+:class:`~scc.sil.protocol.SlotSteps` on ``clock``; the radio judges every datagram in it on its
+own link and hands each vehicle its share (sub-ticks and datagrams, in order) as one
+:class:`~scc.sil.protocol.VehicleSteps` on ``uav/j/rx``. Only slot ticks and the final tick go
+on ``clock/air``.
 """
 from __future__ import annotations
 
@@ -80,6 +86,33 @@ def serve(args):
         if model.report_done():
             to_the_cc(k.link_slot_done(), protocol.SlotDone(model.slot, dict(model.counts)).encode())
 
+    def crossed(j: int, attachment: bytes | None, where: str) -> bool:
+        """One CC -> vehicle j datagram through its command link: delivered, or dropped (a lost
+        sensing request, known by its attachment, counts its report's parts as dropped)."""
+        if model.command(j - 1):
+            return True
+        if attachment is not None:
+            model.request_lost(j - 1, protocol.decode_slot_attachment(attachment, where))
+            done_if_complete()
+        return False
+
+    def forward_steps(steps: protocol.SlotSteps) -> None:
+        """Lockstep: the rest of a slot, each vehicle's share (its sub-ticks and the datagrams
+        that crossed its link, in order) in one message: every datagram judged on its own link,
+        in the order the CC sent them, as when they came tick by tick."""
+        share: dict[int, list] = {j: [] for j in range(1, w.n_uav + 1)}
+        for sub, entries in steps.steps:
+            if sub:
+                for items in share.values():
+                    items.append(sub)
+            for j, frames, att in entries:
+                if crossed(j, att, k.clock()):
+                    share[j].append(frames)
+        for j, items in share.items():
+            if items:
+                bus.put(k.uav_rx(j), protocol.VehicleSteps(steps.slot, tuple(items)).encode(),
+                        attachment=protocol.STEPS_ATTACHMENT)
+
     prefix_uav = f"{k.prefix}/uav/"
     while True:
         if q.empty():
@@ -87,7 +120,10 @@ def serve(args):
         key, data, attachment = get(q, ctx.scenario.sil.lockstep_timeout_s * 10, "the control centre", bus)
         try:
             if key == k.clock():
-                tick = protocol.Tick.decode(data, key)
+                tick = protocol.decode_clock(data, key, w.n_uav)
+                if isinstance(tick, protocol.SlotSteps):
+                    forward_steps(tick)
+                    continue
                 bus.put(k.clock_air(), data)             # after every command sent before it
                 if tick.final:
                     to_the_cc(k.link_stats(), protocol.encode_counters(model.counts))
@@ -103,11 +139,8 @@ def serve(args):
                 model.control(protocol.json_object(data, key))
             elif key == k.cc_tx():
                 for j, frames, att in protocol.LinkBundle.decode(data, key, w.n_uav).entries:
-                    if model.command(j - 1):
+                    if crossed(j, att, key):
                         deliver(j, frames, to_vehicle=True)
-                    elif att is not None:               # a sensing request lost on the way
-                        model.request_lost(j - 1, protocol.decode_slot_attachment(att, key))
-                        done_if_complete()
             elif key.startswith(prefix_uav):
                 j, kind = k.parse_uav_key(key)
                 if j > w.n_uav:

@@ -7,7 +7,9 @@ links' key ``uav/j/sense`` (one part per link) with the slot in the attachment. 
 MAVLink link is the vehicle's Zenoh keys ``uav/j/tx`` / ``uav/j/rx`` by default or, with
 ``--mavlink URL``, a real MAVLink connection (e.g. ``udpout:127.0.0.1:14560``) that the bridge
 (``python -m link_emulator.bridge``) carries into the SIL, as an external autopilot's would be;
-the clock still comes from the SIL, as in PX4's SITL lockstep.
+the clock still comes from the SIL, as in PX4's SITL lockstep. In lockstep, a Zenoh-linked
+vehicle gets the sub-ticks of a slot with its setpoints in one message on ``uav/j/rx``
+(:class:`scc.sil.protocol.VehicleSteps`), the slot ticks on ``clock/air``.
 
 Without ``--connect`` the vehicle runs standalone (see :mod:`uav_sim.standalone`).
 """
@@ -108,24 +110,42 @@ def serve(args):
             bus.subscribe_queue(k.uav_rx(j), q)
     rx_of = {k.uav_rx(j): j for j in ids}
     udp_of = {f"udp/{j}": j for j in ids}
-    clock = {"sim_s": 0.0}                         # lockstep: the time of the last tick
     slot_s = ctx.scenario.dynamics.slot_s
     subs = protocol.subticks(ctx.scenario.sil.command_rate_hz, slot_s)
     freeze_heap()
     print(f"uav_sim {ids} ready", file=sys.stderr, flush=True)
 
-    def do_tick(tick: protocol.Tick) -> bool:
-        clock["sim_s"] = protocol.tick_time_s(tick, slot_s, subs)
-        for j, v in vehicles.items():
-            if (tick.sub == 0 or tick.final) and tick.slot >= 0:   # slot < 0: the flight phase
-                moved = tick.slot > v.slot
-                links[j].send(v.tick(tick.slot, clock["sim_s"]))
-                if moved:
-                    bus.put(k.truth(j), protocol.Truth(v.slot, v.x).encode())
-                    payloads[j].measure(v.slot, v.x)
-                payloads[j].publish_report(bus, k)
+    def tick_vehicle(j: int, tick: protocol.Tick) -> list[bytes]:
+        """Vehicle j at a tick: a slot tick sends its frames, truth and report itself; a
+        sub-tick returns its frames (the autopilot's timers ran) for the caller to send."""
+        v, sim_s = vehicles[j], protocol.tick_time_s(tick, slot_s, subs)
+        if (tick.sub == 0 or tick.final) and tick.slot >= 0:   # slot < 0: the flight phase
+            moved = tick.slot > v.slot
+            links[j].send(v.tick(tick.slot, sim_s))
+            if moved:
+                bus.put(k.truth(j), protocol.Truth(v.slot, v.x).encode())
+                payloads[j].measure(v.slot, v.x)
+            payloads[j].publish_report(bus, k)
+            return []
+        return v.tick(tick.slot, sim_s)
+
+    def play_steps(j: int, data: bytes, where: str) -> None:
+        """Lockstep: vehicle j's share of the rest of a slot (see protocol.VehicleSteps), in
+        order; what it sends in reply goes out as one datagram."""
+        steps = protocol.VehicleSteps.decode(data, where)
+        out: list[bytes] = []
+        for item in steps.items:
+            if isinstance(item, int):
+                out += tick_vehicle(j, protocol.Tick(steps.slot, item))
             else:
-                links[j].send(v.tick(tick.slot, clock["sim_s"]))   # the autopilot's timers run
+                out += vehicles[j].handle(item, time.monotonic())
+                payloads[j].answer(bus, k, item)
+        payloads[j].publish_report(bus, k)
+        links[j].send(out)
+
+    def do_tick(tick: protocol.Tick) -> bool:
+        for j in vehicles:
+            links[j].send(tick_vehicle(j, tick))
         if tick.final:
             for j, v in vehicles.items():
                 counters = {**v.autopilot.counters, **payloads[j].counts}
@@ -153,7 +173,7 @@ def serve(args):
                 links[j].send(v.poll(wall))
             next_poll = wall + POLL_S
         try:
-            key, data, _ = q.get(timeout=max(0.001, next_poll - time.monotonic()))
+            key, data, attachment = q.get(timeout=max(0.001, next_poll - time.monotonic()))
         except queue.Empty:
             if time.monotonic() - idle_since > ctx.scenario.sil.lockstep_timeout_s * 10:
                 raise timed_out(ctx.scenario.sil.lockstep_timeout_s * 10, "a clock tick", bus) from None
@@ -170,6 +190,12 @@ def serve(args):
             links[j].send(vehicles[j].handle(data, time.monotonic()))
             continue
         j = rx_of[key]                           # from the radio: autopilot (Zenoh link) and payload
+        if attachment == protocol.STEPS_ATTACHMENT and args.mavlink is None:
+            try:
+                play_steps(j, data, key)
+            except protocol.ProtocolError as err:
+                print(f"uav_sim: dropped {err}", file=sys.stderr, flush=True)
+            continue
         if args.mavlink is None:
             links[j].send(vehicles[j].handle(data, time.monotonic()))
         payloads[j].answer(bus, k, data)
