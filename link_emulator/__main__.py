@@ -20,6 +20,7 @@ from __future__ import annotations
 import queue
 import sys
 import threading
+from collections.abc import Callable
 
 from scc.sil import protocol
 from scc.sil.keys import Keys
@@ -49,6 +50,23 @@ class CcBundle:
         if self.entries:
             entries, self.entries, self.size = self.entries, [], 0
             self.bus.put(self.key, protocol.LinkBundle(tuple(entries)).encode())
+
+
+def vehicle_shares(steps: protocol.SlotSteps, n_uav: int,
+                   crossed: Callable[[int, bytes | None], bool]) -> dict[int, protocol.VehicleSteps]:
+    """Each vehicle's share of a slot's steps: its sub-ticks and, in order, the datagrams that
+    crossed its link. ``crossed(j, attachment)`` judges one datagram for vehicle j; it is called
+    once per datagram in the order the CC sent them (the order of the link's random draws when
+    they came tick by tick)."""
+    share: dict[int, list[int | bytes]] = {j: [] for j in range(1, n_uav + 1)}
+    for sub, entries in steps.steps:
+        if sub:
+            for items in share.values():
+                items.append(sub)
+        for j, frames, att in entries:
+            if crossed(j, att):
+                share[j].append(frames)
+    return {j: protocol.VehicleSteps(steps.slot, tuple(items)) for j, items in share.items() if items}
 
 
 def serve(args):
@@ -97,21 +115,9 @@ def serve(args):
         return False
 
     def forward_steps(steps: protocol.SlotSteps) -> None:
-        """Lockstep: the rest of a slot, each vehicle's share (its sub-ticks and the datagrams
-        that crossed its link, in order) in one message: every datagram judged on its own link,
-        in the order the CC sent them, as when they came tick by tick."""
-        share: dict[int, list] = {j: [] for j in range(1, w.n_uav + 1)}
-        for sub, entries in steps.steps:
-            if sub:
-                for items in share.values():
-                    items.append(sub)
-            for j, frames, att in entries:
-                if crossed(j, att, k.clock()):
-                    share[j].append(frames)
-        for j, items in share.items():
-            if items:
-                bus.put(k.uav_rx(j), protocol.VehicleSteps(steps.slot, tuple(items)).encode(),
-                        attachment=protocol.STEPS_ATTACHMENT)
+        """Lockstep: the rest of a slot, each vehicle's share in one message."""
+        for j, share in vehicle_shares(steps, w.n_uav, lambda j, att: crossed(j, att, k.clock())).items():
+            bus.put(k.uav_rx(j), share.encode(), attachment=protocol.STEPS_ATTACHMENT)
 
     prefix_uav = f"{k.prefix}/uav/"
     while True:

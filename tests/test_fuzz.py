@@ -34,7 +34,9 @@ def _valid_payloads() -> list[bytes]:
             protocol.Truth(3, np.arange(6.0)).encode(), protocol.UeErrors(3, np.ones(15)).encode(),
             protocol.EvalSummary(3, 1.5, 2.0, 45).encode(), protocol.encode_counters({"a": 1}),
             protocol.ReportParts(((0, b"\xfd" * 30), (2, b"\xfd" * 12))).encode(),
-            protocol.LinkBundle(((3, b"\xfd" * 20, b"\x01" * 8), (1, b"\xfd" * 9, None))).encode()]
+            protocol.LinkBundle(((3, b"\xfd" * 20, b"\x01" * 8), (1, b"\xfd" * 9, None))).encode(),
+            protocol.SlotSteps(3, ((0, ((1, b"\xfd" * 9, None),)), (1, ()), (2, ((3, b"\xfd" * 4, None),)))).encode(),
+            protocol.VehicleSteps(3, (b"\xfd" * 9, 1, 2, b"\xfd" * 3)).encode()]
 
 
 DECODERS = [
@@ -49,6 +51,8 @@ DECODERS = [
     lambda d: protocol.decode_slot_attachment(d, "k"),
     lambda d: protocol.ReportParts.decode(d, "k"),
     lambda d: protocol.LinkBundle.decode(d, "k", 8),
+    lambda d: protocol.decode_clock(d, "k", 8),
+    lambda d: protocol.VehicleSteps.decode(d, "k"),
     lambda d: protocol.json_object(d, "k"),
 ]
 

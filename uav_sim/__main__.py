@@ -131,16 +131,16 @@ def serve(args):
 
     def play_steps(j: int, data: bytes, where: str) -> None:
         """Lockstep: vehicle j's share of the rest of a slot (see protocol.VehicleSteps), in
-        order; what it sends in reply goes out as one datagram."""
+        order; what it sends in reply goes out as one datagram. Its datagrams are the
+        autopilot's (setpoints, requests to component 1): the payload, which answers only
+        sensing requests, is not given them to parse."""
         steps = protocol.VehicleSteps.decode(data, where)
-        out: list[bytes] = []
+        v, out = vehicles[j], []
         for item in steps.items:
             if isinstance(item, int):
                 out += tick_vehicle(j, protocol.Tick(steps.slot, item))
             else:
-                out += vehicles[j].handle(item, time.monotonic())
-                payloads[j].answer(bus, k, item)
-        payloads[j].publish_report(bus, k)
+                out += v.handle(item, time.monotonic())
         links[j].send(out)
 
     def do_tick(tick: protocol.Tick) -> bool:

@@ -206,7 +206,8 @@ class VehicleSteps:
     """Lockstep, radio -> vehicle j: its share of a :class:`SlotSteps` in order, each item a
     sub-tick of slot ``slot`` (an int: tick ``(slot, item)``) or a datagram that crossed the
     vehicle's link (bytes). The vehicle plays them in order, as it would the separate ticks
-    and datagrams."""
+    and datagrams. The datagrams are for the autopilot (the CC never puts a sensing request
+    in a :class:`SlotSteps`)."""
 
     slot: int
     items: tuple[int | bytes, ...]
