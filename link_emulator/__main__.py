@@ -103,6 +103,8 @@ def serve(args):
     def done_if_complete() -> None:
         if model.report_done():
             to_the_cc(k.link_slot_done(), protocol.SlotDone(model.slot, dict(model.counts)).encode())
+            if not args.realtime:        # lockstep: the next slot's channel before its tick
+                to_the_cc(k.link_csi(), protocol.Csi(model.slot + 1, model.next_gain()).encode())
 
     def crossed(j: int, attachment: bytes | None, where: str) -> bool:
         """One CC -> vehicle j datagram through its command link: delivered, or dropped (a lost

@@ -49,6 +49,7 @@ class LinkModel:
         self.data_bits = float(sc.radio.data_bits)
         self.slot = -1
         self.gain = np.zeros(world.n_beacon)
+        self._next_gain: np.ndarray | None = None      # the next slot's channel, drawn early
         self.uniforms = np.zeros((world.n_uav, 3))
         self.expected: dict[tuple[int, int], float] = {}   # (uav 0-based, k) -> theta
         self.allocated = False
@@ -67,12 +68,22 @@ class LinkModel:
             raise ValueError(f"link emulator: slot {t} after {self.slot}")
         else:
             self.slot = t
-            self.gain = np.array([s.next()[0] for s in self.fading])
+            self.gain = self.next_gain() if self._next_gain is None else self._next_gain
+            self._next_gain = None
             self.uniforms = np.array([s.next() for s in self.transmission])
         self.expected, self.handled = {}, set()
         self.allocated = False
         self.done_reported = False
         return [float(g) for g in self.gain]
+
+    def next_gain(self) -> np.ndarray:
+        """The channel of slot ``slot + 1``, drawn now (lockstep: its CSI goes to the CC as
+        soon as the slot is done) and kept for :meth:`start_slot`: the same draws in the same
+        order as at the slot's start; the current slot's channel is untouched (a repeat of it
+        still has its own)."""
+        if self._next_gain is None:
+            self._next_gain = np.array([s.next()[0] for s in self.fading])
+        return self._next_gain
 
     def allocate(self, t: int, links: list) -> None:
         if t != self.slot:
