@@ -113,3 +113,17 @@ def test_a_checkpoint_swapped_in_without_fsync_survives_a_crash_between_its_rena
     assert found == tmp_path / checkpoint.PREVIOUS and checkpoint.read(found)[1]["slot"] == 2
     found.unlink()
     assert checkpoint.find(tmp_path) is None
+
+
+def test_the_next_slots_channel_drawn_early_is_the_one_its_tick_would_draw():
+    w = World.build(load_scenario(CONFIGS / "paper.yaml"))
+    early, on_tick = LinkModel(w, 3), LinkModel(w, 3)
+    g0 = early.start_slot(0)
+    assert on_tick.start_slot(0) == g0
+    ahead = early.next_gain().copy()
+    assert early.start_slot(0) == g0                     # a repeated slot keeps its own channel
+    assert early.counts["slot_repeated"] == 1
+    g1 = early.start_slot(1)
+    assert g1 == ahead.tolist() == on_tick.start_slot(1)
+    assert g1 != g0
+    assert early.start_slot(2) == on_tick.start_slot(2)  # and the draws go on in step
