@@ -17,6 +17,7 @@ import numpy as np
 
 from scc import engine
 from scc.config import load_scenario
+from scc.sil import protocol
 from scc.sil.keys import Keys
 from scc.sil.launch import free_port, operator_endpoint, run_sil
 from scc.sil.transport import Bus
@@ -96,7 +97,7 @@ def operator(router: str, secrets: str, plan: list[tuple[int, dict]]) -> threadi
         with Bus.connect(operator_endpoint(secrets, router), timeout_s=120) as bus:
             clock = bus.subscribe_queue(K.clock())
             for slot, command in plan:
-                while json.loads(clock.get(timeout=300).payload)["slot"] < slot:
+                while protocol.decode_clock(clock.get(timeout=300).payload, "clock", 65535).slot < slot:
                     pass
                 bus.put_json(K.link_control(), command)
     t = threading.Thread(target=run, daemon=True)

@@ -102,7 +102,7 @@ def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
         "over": mm.encode_accel_target(cc, 2, 0, 1e6, 0.0),
     }
     try:
-        while json.loads(clock.get(timeout=120)[1])["slot"] < 3:
+        while protocol.decode_clock(clock.get(timeout=120)[1], "clock", 65535).slot < 3:
             pass
         for frame in injected.values():
             bus.put(keys.uav_rx(2), frame)
@@ -140,7 +140,7 @@ def test_run_time_fault_blocks_a_uav(tmp_path):
     keys = Keys()
     clock = bus.subscribe_queue(keys.clock())
     try:
-        while json.loads(clock.get(timeout=120)[1])["slot"] < 2:
+        while protocol.decode_clock(clock.get(timeout=120)[1], "clock", 65535).slot < 2:
             pass
         bus.put_json(keys.link_control(), {"block": {"uav": 2, "slots": 1000}})
         bus.put_json(keys.link_control(), {"block": {"uav": 99}})          # bad: counted, ignored
