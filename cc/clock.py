@@ -22,12 +22,14 @@ Sim time, as every node computes it: tick (slot t, sub-tick s) is
 (:func:`scc.sil.protocol.subticks`). The CC's mission clock adds the flight phase before it
 (``prelude_s``, sim time in lockstep).
 
-Lockstep round trips per slot (what the lockstep rate is made of; see
-:attr:`LockstepClock.ticks_per_slot`): tick (t, 0) and waiting for slot t's channel state; the
-allocation and the sensing requests, waiting for the radio's end of the slot; then
-``subs - 1`` sub-ticks (t, 1..subs-1), each a tick through the radio to every process and one
-round of setpoints, sent without waiting for an answer. Besides the bus, every slot ends with
-its records made durable and the checkpoint replaced (:meth:`cc.recorder.Recorder.commit`).
+Lockstep messages per slot (what the lockstep rate is made of): tick (t, 0), whose channel
+state the radio has already sent after the previous slot's end; the allocation and the sensing
+requests, waiting for the radio's end of the slot (the one round trip a slot waits for); then
+one :class:`~scc.sil.protocol.SlotSteps` with u, the HEARTBEAT polls and the ``subs - 1``
+sub-ticks (t, 1..subs-1) each with its round of setpoints, which the radio hands each vehicle
+as one message (with a bridged endpoint: a tick and a setpoint round per sub-tick instead).
+Every slot ends with its records written and the checkpoint replaced
+(:meth:`cc.recorder.Recorder.commit`; fsynced once a second of wall time).
 """
 from __future__ import annotations
 
@@ -38,7 +40,7 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import ClassVar, Protocol
+from typing import ClassVar, ContextManager, Protocol
 
 import numpy as np
 
@@ -97,6 +99,8 @@ class Paced(Protocol):
     def slot_done(self, t: int) -> bool: ...
     def replay_slot(self, t: int) -> None: ...
     def close_reports(self) -> None: ...
+    def collect(self) -> ContextManager[list]:
+        """The datagrams sent in the block, handed back instead of published."""
 
 
 class SilClock(ABC):
@@ -210,10 +214,15 @@ class LockstepClock(SilClock):
     mode, realtime = "lockstep", False
     fleet_on_wall_clock, streams_positions = False, False
 
-    def __init__(self, *args, lockstep_timeout_s: float = math.inf, **kwargs) -> None:
+    def __init__(self, *args, lockstep_timeout_s: float = math.inf, step_bundles: bool = True,
+                 **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.sim_s = 0.0              # sim time of the last tick
         self.lockstep_timeout_s = lockstep_timeout_s
+        self.step_bundles = step_bundles
+        """Send the rest of a slot (u, the HEARTBEAT polls, the sub-ticks and their setpoints) as
+        one :class:`~scc.sil.protocol.SlotSteps` (False with a bridged endpoint, whose frames take
+        another path than the ticks: then a tick and a setpoint round per sub-slot)."""
 
     @property
     def ticks_per_slot(self) -> int:
@@ -272,16 +281,33 @@ class LockstepClock(SilClock):
             self.node.replay_slot(t)
 
     def after_close(self, t: int) -> None:
+        """Slot t's u at the slot's time with the HEARTBEAT polls (step 0 of its SlotSteps)."""
+        if not self.step_bundles:
+            self._close_round(t)
+
+    def _close_round(self, t: int) -> None:
         self.node.stream(time_ms=self.slot_ms(t))
         self.node.poll_heartbeats()
 
     def end_slot(self, t: int) -> str | None:
         """Sub-ticks 1 .. subs-1 of slot t in sim time, one setpoint round each, so that
-        setpoints stream at command_rate_hz in sim time as a real autopilot needs."""
+        setpoints stream at command_rate_hz in sim time as a real autopilot needs: with step
+        bundles, step 0 (u and the polls) and every sub-tick with its round in one message."""
+        if not self.step_bundles:
+            for sub in range(1, self.subs):
+                self.tick(t, sub)
+                self.sim_s = self.prelude_s + slot_time_s(t, sub, self.subs, self.slot_s)
+                self.node.stream(time_ms=self.slot_ms(t, sub))
+            return None
+        with self.node.collect() as entries:
+            self._close_round(t)
+        steps = [(0, tuple(entries))]
         for sub in range(1, self.subs):
-            self.tick(t, sub)
             self.sim_s = self.prelude_s + slot_time_s(t, sub, self.subs, self.slot_s)
-            self.node.stream(time_ms=self.slot_ms(t, sub))
+            with self.node.collect() as entries:
+                self.node.stream(time_ms=self.slot_ms(t, sub))
+            steps.append((sub, tuple(entries)))
+        self.bus.put(self.clock_key, protocol.SlotSteps(t, tuple(steps)).encode())
         return None
 
 
@@ -360,11 +386,13 @@ class RealtimeClock(SilClock):
 
 def clock_for(realtime: bool, sil, slot_s: float, bus: Bus, clock_key: str, tally: SilCounters,
               source: TimeSource = TimeSource()) -> SilClock:
-    """The driver of a run (``sil``: the scenario's SIL settings)."""
+    """The driver of a run (``sil``: the scenario's SIL settings; lockstep bundles a slot's
+    steps unless a vehicle is a bridged MAVLink endpoint)."""
     args = (slot_s, protocol.subticks(sil.command_rate_hz, slot_s), bus, clock_key, tally, source)
     if realtime:
         return RealtimeClock(*args, report_deadline_fraction=sil.report_deadline_fraction)
-    return LockstepClock(*args, lockstep_timeout_s=sil.lockstep_timeout_s)
+    return LockstepClock(*args, lockstep_timeout_s=sil.lockstep_timeout_s,
+                         step_bundles=not any(v.mavlink for v in sil.vehicles))
 
 
 def next_sample(q: queue.SimpleQueue, timeout: float):

@@ -15,6 +15,7 @@ import json
 import os
 import sys
 from dataclasses import dataclass
+from typing import Protocol
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,19 @@ from .counters import SilCounters
 def row_layout(world) -> RowLayout:
     """The layout of a CC trace row (:data:`scc.trace.CC_ROW`) for ``world``."""
     return RowLayout(trace.row_layout(world))
+
+
+SYNC_PERIOD_S = 1.0
+"""The records and the checkpoint are written every slot but fsynced at most this often (wall
+time) and at the end: a crash of the CC loses nothing (the page cache outlives the process), a
+crash of the machine at most the last SYNC_PERIOD_S of slots (docs/reliability.md)."""
+
+
+class LogFile(Protocol):
+    """The telemetry log as the recorder makes it durable (:class:`cc.tlog.TlogWriter`)."""
+
+    def flush(self) -> None: ...
+    def sync(self) -> None: ...
 
 
 @dataclass
@@ -52,10 +66,11 @@ class Recorder:
         self.out, self.world, self.identity = out, world, identity
         out.mkdir(parents=True, exist_ok=True)
         self.layout = row_layout(world)
-        self.resumed = resume and (out / checkpoint.CHECKPOINT).exists()
+        self.resumed = resume and checkpoint.find(out) is not None
         self.ue_errors: dict[int, np.ndarray] = {}
         self._row: dict | None = None
         self._checkpoint: tuple[dict, dict] | None = None
+        self._synced_at = -SYNC_PERIOD_S           # wall time of the last fsync of the records
         if self.resumed:
             self._reopen()
         else:
@@ -65,7 +80,7 @@ class Recorder:
 
     def _reopen(self) -> None:
         out = self.out
-        path = out / checkpoint.CHECKPOINT
+        path = checkpoint.find(out)
         try:
             arrays, meta = checkpoint.read(path)
             checkpoint.check_matches(meta, self.identity, path)
@@ -93,13 +108,19 @@ class Recorder:
         line = trace.slot_summary(t, row, mse_req)
         self.records.write(json.dumps(line).encode() + b"\n")
 
-    def commit(self, t: int, core: CcCore, tally: SilCounters, state: RunState, sync_log) -> None:
-        """End of slot t: its records durable (and ``sync_log()``, the tlog), then the
-        checkpoint replaced atomically."""
+    def commit(self, t: int, core: CcCore, tally: SilCounters, state: RunState, log: LogFile,
+               wall: float, final: bool = False) -> None:
+        """End of slot t: its records written, then the checkpoint replaced atomically: what a
+        killed CC resumes from (the page cache outlives the process). Durable against a crash
+        of the machine (fsync, the telemetry ``log`` too) every :data:`SYNC_PERIOD_S` of
+        ``wall`` time and at the ``final`` slot."""
         self.row_file.append(self.layout.flatten(self._row))
-        for f in (self.records, self.row_file, self.error_file):
-            os.fsync(f.fileno())
-        sync_log()
+        durable = final or wall - self._synced_at >= SYNC_PERIOD_S
+        if durable:
+            self._synced_at = wall
+            self.sync(log)
+        else:
+            log.flush()
         ty = core.tally
         meta = {**self.identity, "slot": t, "jsonl_bytes": self.records.tell(),
                 "rows": self.row_file.count, "ue_errors": self.error_file.count,
@@ -108,7 +129,13 @@ class Recorder:
                 "link_counts": state.link_counts, "fleet": state.fleet, "resumes": state.resumes}
         arrays = {"xbar": core.state.xbar, "e": core.state.e, "compute_ms": np.array(tally.compute_ms),
                   **{f"tally_{name}": getattr(ty, name) for name in ty._fields}}
-        checkpoint.write(self.out / checkpoint.CHECKPOINT, arrays, meta)
+        checkpoint.write(self.out / checkpoint.CHECKPOINT, arrays, meta, durable=durable)
+
+    def sync(self, log: LogFile) -> None:
+        """slots.jsonl, the rows, the UE errors and the telemetry log on disk (fsync)."""
+        for f in (self.records, self.row_file, self.error_file):
+            os.fsync(f.fileno())
+        log.sync()
 
     def restore(self, core: CcCore, tally: SilCounters) -> RunState:
         """Resume: the checkpoint's model, tally and counters into ``core`` and ``tally``; the

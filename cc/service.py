@@ -137,7 +137,7 @@ class ControlCentre:
                 self.clock.begin_slot(t)
                 self.run_slot(t)
                 self.clock.end_slot(t)
-                self.commit(t)
+                self.commit(t, final=t == slots - 1)
         finally:
             self.setpoints.stop()
         self.clock.end_mission()
@@ -181,13 +181,13 @@ class ControlCentre:
             for uav, build in req.requests:
                 self.links.send(uav, build, attachment=req.attachment)
 
-    def commit(self, t: int) -> None:
-        """End of slot t: its records durable, then the checkpoint (see :mod:`cc.recorder`)."""
+    def commit(self, t: int, final: bool = False) -> None:
+        """End of slot t: its records, then the checkpoint (see :mod:`cc.recorder`)."""
         now = self.clock.now()
         state = RunState(self.links.seq, self.clock.prelude_s, self.clock.flight_s, self.inbox.link_counts,
                          {str(j): v.mission_record(now) for j, v in self.fleet.views.items()},
                          self.resumes)
-        self.recorder.commit(t, self.core, self.tally, state, self.tlog.sync)
+        self.recorder.commit(t, self.core, self.tally, state, self.tlog, self.clock.wall(), final)
 
     def end_mission(self) -> None:
         """Leave every vehicle hovering in its flavour's hold mode (LOITER / AUTO.LOITER), as a
@@ -213,6 +213,7 @@ class ControlCentre:
             self.fleet.summary(), self.inbox.link_counts,
             dict(self.gcs.counts) if self.gcs is not None else None, self.inbox.vehicle_stats,
             {**{f"frame_{k}": v for k, v in self.links.parse_errors().items() if v}, **self.round.rejected()})
+        self.recorder.sync(self.tlog)
         m = self.recorder.finish(slots, self.core, self.ctx.seed, self.inbox.eval_summary.__dict__, sil)
         self.tlog.close()
         return m
@@ -287,6 +288,10 @@ class ControlCentre:
 
     def stream(self, time_ms: int) -> None:
         self.setpoints.stream(time_ms)
+
+    def collect(self):
+        """The datagrams sent to the vehicles in the block, handed back (a lockstep step)."""
+        return self.links.collect()
 
     def start_streamer(self) -> None:
         self.setpoints.start()

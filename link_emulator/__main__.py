@@ -8,12 +8,19 @@ of a bundle on ``cc/rx``: each part through the loss model of
 together. What is bound for the CC is bundled while more waits in the radio's queue, and sent
 before anything else the CC hears from the radio (channel state, slot done, counters), so the
 CC never hears of a slot's end before its reports.
+
+Lockstep: the CC sends the rest of a slot (its sub-ticks and their setpoints) as one
+:class:`~scc.sil.protocol.SlotSteps` on ``clock``; the radio judges every datagram in it on its
+own link and hands each vehicle its share (sub-ticks and datagrams, in order) as one
+:class:`~scc.sil.protocol.VehicleSteps` on ``uav/j/rx``. Only slot ticks and the final tick go
+on ``clock/air``.
 """
 from __future__ import annotations
 
 import queue
 import sys
 import threading
+from collections.abc import Callable
 
 from scc.sil import protocol
 from scc.sil.keys import Keys
@@ -43,6 +50,23 @@ class CcBundle:
         if self.entries:
             entries, self.entries, self.size = self.entries, [], 0
             self.bus.put(self.key, protocol.LinkBundle(tuple(entries)).encode())
+
+
+def vehicle_shares(steps: protocol.SlotSteps, n_uav: int,
+                   crossed: Callable[[int, bytes | None], bool]) -> dict[int, protocol.VehicleSteps]:
+    """Each vehicle's share of a slot's steps: its sub-ticks and, in order, the datagrams that
+    crossed its link. ``crossed(j, attachment)`` judges one datagram for vehicle j; it is called
+    once per datagram in the order the CC sent them (the order of the link's random draws when
+    they came tick by tick)."""
+    share: dict[int, list[int | bytes]] = {j: [] for j in range(1, n_uav + 1)}
+    for sub, entries in steps.steps:
+        if sub:
+            for items in share.values():
+                items.append(sub)
+        for j, frames, att in entries:
+            if crossed(j, att):
+                share[j].append(frames)
+    return {j: protocol.VehicleSteps(steps.slot, tuple(items)) for j, items in share.items() if items}
 
 
 def serve(args):
@@ -79,6 +103,23 @@ def serve(args):
     def done_if_complete() -> None:
         if model.report_done():
             to_the_cc(k.link_slot_done(), protocol.SlotDone(model.slot, dict(model.counts)).encode())
+            if not args.realtime:        # lockstep: the next slot's channel before its tick
+                to_the_cc(k.link_csi(), protocol.Csi(model.slot + 1, model.next_gain()).encode())
+
+    def crossed(j: int, attachment: bytes | None, where: str) -> bool:
+        """One CC -> vehicle j datagram through its command link: delivered, or dropped (a lost
+        sensing request, known by its attachment, counts its report's parts as dropped)."""
+        if model.command(j - 1):
+            return True
+        if attachment is not None:
+            model.request_lost(j - 1, protocol.decode_slot_attachment(attachment, where))
+            done_if_complete()
+        return False
+
+    def forward_steps(steps: protocol.SlotSteps) -> None:
+        """Lockstep: the rest of a slot, each vehicle's share in one message."""
+        for j, share in vehicle_shares(steps, w.n_uav, lambda j, att: crossed(j, att, k.clock())).items():
+            bus.put(k.uav_rx(j), share.encode(), attachment=protocol.STEPS_ATTACHMENT)
 
     prefix_uav = f"{k.prefix}/uav/"
     while True:
@@ -87,7 +128,10 @@ def serve(args):
         key, data, attachment = get(q, ctx.scenario.sil.lockstep_timeout_s * 10, "the control centre", bus)
         try:
             if key == k.clock():
-                tick = protocol.Tick.decode(data, key)
+                tick = protocol.decode_clock(data, key, w.n_uav)
+                if isinstance(tick, protocol.SlotSteps):
+                    forward_steps(tick)
+                    continue
                 bus.put(k.clock_air(), data)             # after every command sent before it
                 if tick.final:
                     to_the_cc(k.link_stats(), protocol.encode_counters(model.counts))
@@ -103,11 +147,8 @@ def serve(args):
                 model.control(protocol.json_object(data, key))
             elif key == k.cc_tx():
                 for j, frames, att in protocol.LinkBundle.decode(data, key, w.n_uav).entries:
-                    if model.command(j - 1):
+                    if crossed(j, att, key):
                         deliver(j, frames, to_vehicle=True)
-                    elif att is not None:               # a sensing request lost on the way
-                        model.request_lost(j - 1, protocol.decode_slot_attachment(att, key))
-                        done_if_complete()
             elif key.startswith(prefix_uav):
                 j, kind = k.parse_uav_key(key)
                 if j > w.n_uav:

@@ -1,4 +1,6 @@
 """The CC's clock drivers (cc.clock) on a fake time source, a recording bus and a recording CC."""
+import contextlib
+
 import pytest
 
 from cc.clock import (HOUSEKEEPING_PERIOD_S, SLOT_RETRY_S, LockstepClock, RealtimeClock, TimeSource,
@@ -31,8 +33,10 @@ class Bus:
         return True
 
     def ticks(self):
-        return [(t.slot, t.sub, t.final) for t in
-                (protocol.Tick.decode(p, k) for k, p in self.puts if k == "run/clock")]
+        return [(t.slot, t.sub, t.final) for t in self.clock_messages() if isinstance(t, protocol.Tick)]
+
+    def clock_messages(self):
+        return [protocol.decode_clock(p, k, 8) for k, p in self.puts if k == "run/clock"]
 
 
 class Node:
@@ -43,6 +47,7 @@ class Node:
                  step: float | None = None) -> None:
         self.time, self.ready_after, self.done_after, self.step = time, ready_after, done_after, step
         self.calls, self.streamed, self.timeouts = [], [], []
+        self.collecting = None
 
     def handle(self, timeout):
         self.timeouts.append(timeout)
@@ -59,6 +64,22 @@ class Node:
 
     def stream(self, time_ms):
         self.streamed.append(time_ms)
+        if self.collecting is not None:     # one datagram per stream round, named by its time
+            self.collecting.append((1, str(time_ms).encode(), None))
+
+    def poll_heartbeats(self):
+        self.calls.append("poll_heartbeats")
+        if self.collecting is not None:
+            self.collecting.append((2, b"poll", None))
+
+    @contextlib.contextmanager
+    def collect(self):
+        assert self.collecting is None, "collect inside collect"
+        self.collecting = []
+        try:
+            yield self.collecting
+        finally:
+            self.collecting = None
 
     def __getattr__(self, name):       # step_fleet, refresh_views, start_streamer, ...
         return lambda *a: self.calls.append(name)
@@ -79,10 +100,7 @@ def test_sim_time_is_slot_plus_sub_ticks():
     assert prelude_time_s(30, 10, 0.1) == pytest.approx(0.3)
 
 
-def test_lockstep_ticks_the_flight_phase_then_each_slot_sub_tick_by_sub_tick():
-    time = FakeTime()
-    clock, bus, _ = _clock(LockstepClock, time)
-    node = Node(time, ready_after=2)
+def _fly_to_slot_3(clock, bus, node):
     clock.attach(node)
     clock.fly(budget_s=60.0)
     assert bus.ticks() == [(-1, n, False) for n in range(8)]        # two steps of 4 ticks
@@ -95,12 +113,37 @@ def test_lockstep_ticks_the_flight_phase_then_each_slot_sub_tick_by_sub_tick():
     assert clock.now() == pytest.approx(0.2 + 0.3) and node.calls[-1] == "step_fleet"
     clock.tick(3)
     clock.after_close(3)
+
+
+def test_lockstep_ticks_the_flight_phase_then_each_slot_sub_tick_by_sub_tick():
+    """With a bridged endpoint (no step bundles): a tick and a setpoint round per sub-tick."""
+    time = FakeTime()
+    clock, bus, _ = _clock(LockstepClock, time, step_bundles=False)
+    node = Node(time, ready_after=2)
+    _fly_to_slot_3(clock, bus, node)
+    assert node.calls[-1] == "poll_heartbeats"          # u and the polls at the slot's close
     assert clock.end_slot(3) is None
     assert bus.ticks() == [(3, 0, False), (3, 1, False), (3, 2, False), (3, 3, False)]
     assert node.streamed == [300, 325, 350, 375]
-    assert node.calls[-1] == "poll_heartbeats"
     assert clock.now() == pytest.approx(0.2 + 0.375)
     assert clock.ticks_per_slot == 4
+
+
+def test_lockstep_sends_the_rest_of_a_slot_as_one_slot_steps_message():
+    """Step 0: u at the slot's time and the HEARTBEAT polls; steps 1..3: one setpoint round each
+    at (t + s/4) dt; nothing else on the clock after tick (3, 0)."""
+    time = FakeTime()
+    clock, bus, _ = _clock(LockstepClock, time)
+    node = Node(time, ready_after=2)
+    _fly_to_slot_3(clock, bus, node)
+    assert node.streamed == [] and "poll_heartbeats" not in node.calls   # held for the steps
+    assert clock.end_slot(3) is None
+    first, steps = bus.clock_messages()
+    assert (first.slot, first.sub) == (3, 0)
+    assert isinstance(steps, protocol.SlotSteps) and steps.slot == 3
+    assert [(sub, [f for _, f, _ in entries]) for sub, entries in steps.steps] == [
+        (0, [b"300", b"poll"]), (1, [b"325"]), (2, [b"350"]), (3, [b"375"])]
+    assert clock.now() == pytest.approx(0.2 + 0.375)
 
 
 def test_lockstep_flight_phase_budget_is_sim_time_and_names_who_is_waited_for():

@@ -20,6 +20,19 @@ def _slot(rec, core, t):
     rec.record_slot(t, core, 1.0)
 
 
+class Log:
+    """The telemetry log as the recorder sees it: what it was asked to do, in order."""
+
+    def __init__(self) -> None:
+        self.calls = []
+
+    def flush(self) -> None:
+        self.calls.append("flush")
+
+    def sync(self) -> None:
+        self.calls.append("sync")
+
+
 def _state(resumes=0):
     return RunState(seq=17, prelude_s=2.5, flight_s=2.5, link_counts={"sent": 4}, fleet={}, resumes=resumes)
 
@@ -32,7 +45,7 @@ def test_finish_merges_the_evaluators_errors_and_keeps_the_truth_out(tmp_path, p
     rec.on_ue_errors(9, errs + 1)                     # past the run's slots: not in the traces
     for t in range(3):
         _slot(rec, core, t)
-        rec.commit(t, core, tally, _state(), lambda: None)
+        rec.commit(t, core, tally, _state(), Log(), wall=float(t))
     summary = {"slots": 3, "max_position_error": 7.5, "sum_err2": 12.0, "err_count": 3}
     m = rec.finish(3, core, 3, summary, {"mode": "lockstep"})
     assert m["max_position_error"] == 7.5 and m["rms_position_error"] == 2.0
@@ -52,7 +65,7 @@ def test_a_resume_cuts_the_records_to_the_checkpoint_and_restores_the_state(tmp_
     for t in range(2):
         _slot(rec, core, t)
         tally.count("bad_input")
-        rec.commit(t, core, tally, _state(resumes=1), lambda: None)
+        rec.commit(t, core, tally, _state(resumes=1), Log(), wall=float(t))
     xbar = core.state.xbar.copy()
     _slot(rec, core, 2)                               # slot 2 on record, killed before its commit
     again = Recorder(tmp_path, paper_world, IDENTITY, resume=True)
@@ -73,7 +86,7 @@ def test_a_resume_keeps_the_evaluators_errors_that_came_after_the_checkpoint(tmp
     errs = np.linspace(1.0, 2.0, paper_world.n_ue)
     _slot(rec, core, 0)
     rec.on_ue_errors(0, errs)
-    rec.commit(0, core, SilCounters(), _state(), lambda: None)
+    rec.commit(0, core, SilCounters(), _state(), Log(), wall=0.0)
     rec.on_ue_errors(1, errs * 2)                     # after the checkpoint
     with open(tmp_path / "cc.ue_errors", "ab") as f:
         f.write(b"\0" * 12)                           # and a record cut short by the kill
@@ -87,7 +100,7 @@ def test_a_resume_keeps_the_evaluators_errors_that_came_after_the_checkpoint(tmp
 def test_a_resume_of_another_run_is_refused_in_one_line(tmp_path, paper_world):
     rec, core = Recorder(tmp_path, paper_world, IDENTITY, resume=False), CcCore(paper_world)
     _slot(rec, core, 0)
-    rec.commit(0, core, SilCounters(), _state(), lambda: None)
+    rec.commit(0, core, SilCounters(), _state(), Log(), wall=0.0)
     with pytest.raises(ProcessError, match="--resume: .*seed = 3, this run has 4"):
         Recorder(tmp_path, paper_world, {**IDENTITY, "seed": 4}, resume=True)
 
@@ -106,3 +119,30 @@ def test_sil_section_reports_real_time_figures_only_in_real_time():
     assert rt["rejected"] == {"frame_bad_crc": 2} and rt["deadline_misses"] == 1
     ls = sil_section("lockstep", tally, 0, 1.0, 2.0, {}, {}, None, {}, {})
     assert ls["u_ready_ms"] is None and ls["reports_in_ms"] is None
+
+
+def test_records_are_fsynced_once_a_second_of_wall_time_and_at_the_last_slot(tmp_path, paper_world,
+                                                                             monkeypatch):
+    """Slots at wall 0, 0.4, 0.8, 1.1, 1.5, 1.9 (the last final): fsync at 0 (the first), 1.1
+    (a second after it) and 1.9 (final); in between the log is only flushed and the checkpoint
+    written without fsync. A killed CC still resumes from the last checkpoint written."""
+    import os
+
+    from cc import checkpoint, recorder
+    synced, flags = [], []
+    monkeypatch.setattr(os, "fsync", lambda fd: synced.append(fd))
+    real_write = checkpoint.write
+    monkeypatch.setattr(recorder.checkpoint, "write",
+                        lambda *a, durable=True: (flags.append(durable), real_write(*a, durable=durable)))
+    rec = Recorder(tmp_path, paper_world, IDENTITY, resume=False)
+    core, tally, log = CcCore(paper_world), SilCounters(), Log()
+    walls = [0.0, 0.4, 0.8, 1.1, 1.5, 1.9]
+    for t, wall in enumerate(walls):
+        _slot(rec, core, t)
+        rec.commit(t, core, tally, _state(), log, wall=wall, final=t == len(walls) - 1)
+    assert log.calls == ["sync", "flush", "flush", "sync", "flush", "sync"]
+    assert flags == [True, False, False, True, False, True]
+    assert len(synced) >= 3 * 3                          # three record files at each sync
+    again = Recorder(tmp_path, paper_world, IDENTITY, resume=True)
+    assert again.restore(CcCore(paper_world), SilCounters()).seq == 17
+    assert again.row_file.count == len(walls)
