@@ -6,7 +6,7 @@ from pathlib import Path
 
 from scc.sil.process import ProcessError, freeze_heap, parser, run_main, setup
 
-from scc.sil.signing import KeyFileError, KeyRing
+from scc.mavlink.signing import KeyFileError, KeyRing
 
 from .gcs import GcsError
 from .service import EXIT_VEHICLE_LOST, ControlCentre

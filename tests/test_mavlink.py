@@ -1,4 +1,5 @@
-"""MAVLink layer: real pymavlink frames through the codecs, the autopilot and the assembler."""
+"""The MAVLink stack (scc.mavlink): real pymavlink frames through the senders, the receiver and
+the assembler."""
 
 from __future__ import annotations
 
@@ -10,7 +11,10 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from scc.sil import mavlink_map as mm
+from scc.mavlink import commands, heartbeat, ids, ranging, setpoints, statustext
+from scc.mavlink.node import Node, make_mav
+from scc.mavlink.ranging import SensingAssembler, SensingReport
+from scc.mavlink.receive import PARSE_ERRORS, Receiver
 
 UAV = 3
 TRIPLE = (2, 5, 7)
@@ -23,19 +27,29 @@ def f32(value: float) -> float:
     return float(np.float32(value))
 
 
-def parse(blob: bytes) -> list[mm.Message]:
+def receiver() -> Receiver:
+    return Receiver(make_mav(ids.CC_SYSTEM_ID, 0))
+
+
+def parse(blob: bytes) -> list[ids.Message]:
     """All good messages of ``blob``; fails the test if any frame is bad."""
-    parser = mm.FrameParser()
-    messages = parser.feed(blob)
-    assert parser.counters == {"bad_crc": 0, "unknown_id": 0, "bad_frame": 0}
+    rx = receiver()
+    messages = rx.feed(blob)
+    assert rx.counters == {name: 0 for name in PARSE_ERRORS}
     return messages
 
 
-def parse_one(blob: bytes) -> mm.Message:
+def parse_one(blob: bytes) -> ids.Message:
     """The single message of ``blob``."""
     messages = parse(blob)
     assert len(messages) == 1
     return messages[0]
+
+
+def sent(node: Node, send, *args, **kwargs) -> bytes:
+    """What ``send(node.mav, ...)`` sent, as one datagram."""
+    send(node.mav, *args, **kwargs)
+    return node.take_bytes()
 
 
 def craft_v2_frame(msgid: int, payload: bytes, crc_extra: int, sysid: int = 255) -> bytes:
@@ -48,39 +62,39 @@ def craft_v2_frame(msgid: int, payload: bytes, crc_extra: int, sysid: int = 255)
 
 
 @pytest.fixture
-def cc() -> mm.Mav:
-    return mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)
+def cc() -> Node:
+    return Node(ids.CC_SYSTEM_ID, ids.CC_COMPONENT_ID)
 
 
 @pytest.fixture
-def payload() -> mm.Mav:
-    return mm.make_mav(UAV, mm.SENSING_COMPONENT_ID)
+def payload() -> Node:
+    return Node(UAV, ids.SENSING_COMPONENT_ID)
 
 
 RANGES = (1523.4567, 2210.25, 987.125)
 
 
-def report_blobs(payload: mm.Mav, slot_ms: int = SLOT_MS, ranges=RANGES) -> list[bytes]:
+def report_blobs(payload: Node, slot_ms: int = SLOT_MS, ranges=RANGES) -> list[bytes]:
     velocity, acceleration = (0.31, -1.7), (0.05, -0.02)
-    return mm.encode_sensing_report(payload, slot_ms, TRIPLE, ranges, velocity, acceleration, H_V)
+    return ranging.report_parts(payload.mav, slot_ms, TRIPLE, ranges, velocity, acceleration, H_V)
 
 
 # --- framing -----------------------------------------------------------------------------------
 
 
 def test_make_mav_packs_mavlink2_and_advances_seq(cc):
-    first = mm.encode_arm(cc, 1, True)
-    second = mm.encode_arm(cc, 1, True)
+    first = sent(cc, commands.send_arm, 1, True)
+    second = sent(cc, commands.send_arm, 1, True)
     assert first[0] == 0xFD and second[0] == 0xFD
-    assert cc.robust_parsing is True
+    assert cc.mav.robust_parsing is True
     assert [m.get_seq() for m in parse(first + second)] == [0, 1]
 
 
 def test_make_mav_rejects_bad_ids():
     with pytest.raises(ValueError, match="system_id"):
-        mm.make_mav(0, 1)
+        make_mav(0, 1)
     with pytest.raises(ValueError, match="component_id"):
-        mm.make_mav(1, 256)
+        make_mav(1, 256)
 
 
 def test_hand_crafted_frame_matches_pymavlink(cc):
@@ -94,13 +108,13 @@ def test_hand_crafted_frame_matches_pymavlink(cc):
 
 
 def test_accel_target_round_trip(cc):
-    msg = parse_one(mm.encode_accel_target(cc, UAV, SLOT_MS, 1.2345678, -0.987654321))
-    target = mm.decode_accel_target(msg)
+    msg = parse_one(sent(cc, setpoints.send_accel_target, UAV, SLOT_MS, 1.2345678, -0.987654321))
+    target = setpoints.decode_accel_target(msg)
     assert msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
     assert (target.source_system, target.target_system, target.slot_ms) == (255, UAV, SLOT_MS)
     assert target.coordinate_frame == mavlink2.MAV_FRAME_LOCAL_NED
-    assert target.type_mask == mm.ACCEL_ONLY_TYPE_MASK == 0x0C3F
-    assert mm.is_accel_only(target.type_mask)
+    assert target.type_mask == ids.ACCEL_ONLY_TYPE_MASK == 0x0C3F
+    assert setpoints.is_accel_only(target.type_mask)
     assert (target.ax, target.ay) == (f32(1.2345678), f32(-0.987654321))
     assert msg.afz == 0.0
 
@@ -128,7 +142,7 @@ def test_sensing_report_layout_and_values(payload):
 
 
 def test_sensing_parts_decode(payload):
-    parts = [mm.decode_sensing_part(m) for blob in report_blobs(payload) for m in parse(blob)]
+    parts = [ranging.decode_sensing_part(m) for blob in report_blobs(payload) for m in parse(blob)]
     assert [(p.kind, p.beacon_id) for p in parts] == [
         ("range", 2), ("velocity", None), ("acceleration", None), ("range", 5), ("range", 7)
     ]
@@ -136,29 +150,28 @@ def test_sensing_parts_decode(payload):
 
 
 def test_sensing_report_must_come_from_payload_component():
-    autopilot_mav = mm.make_mav(UAV, mm.AUTOPILOT_COMPONENT_ID)
     with pytest.raises(ValueError, match="ranging payload component 158"):
-        report_blobs(autopilot_mav)
+        report_blobs(Node(UAV, ids.AUTOPILOT_COMPONENT_ID))
 
 
 def test_sensing_report_shape_checked(payload):
     with pytest.raises(ValueError, match="3 beacons"):
-        mm.encode_sensing_report(payload, 0, (1, 2), (1.0, 2.0), (0, 0), (0, 0), H_V)
+        ranging.report_parts(payload.mav, 0, (1, 2), (1.0, 2.0), (0, 0), (0, 0), H_V)
     with pytest.raises(ValueError, match="distinct"):
-        mm.encode_sensing_report(payload, 0, (1, 1, 2), (1.0, 2.0, 3.0), (0, 0), (0, 0), H_V)
+        ranging.report_parts(payload.mav, 0, (1, 1, 2), (1.0, 2.0, 3.0), (0, 0), (0, 0), H_V)
 
 
 def test_local_position_round_trip():
-    autopilot_mav = mm.make_mav(UAV, mm.AUTOPILOT_COMPONENT_ID)
-    msg = parse_one(mm.encode_local_position(autopilot_mav, SLOT_MS, (2.5, -0.1), H_V))
+    autopilot = Node(UAV, ids.AUTOPILOT_COMPONENT_ID)
+    msg = parse_one(sent(autopilot, ranging.send_local_position, SLOT_MS, (2.5, -0.1), H_V))
     assert msg.time_boot_ms == SLOT_MS and math.isnan(msg.x) and math.isnan(msg.y)
     assert (msg.z, msg.vx, msg.vy, msg.vz) == (f32(-H_V), 2.5, f32(-0.1), 0.0)
-    assert mm.decode_sensing_part(msg) is None  # telemetry, not a sensing part
+    assert ranging.decode_sensing_part(msg) is None  # telemetry, not a sensing part
 
 
 def test_heartbeat_round_trip():
-    mav = mm.make_mav(UAV, mm.AUTOPILOT_COMPONENT_ID)
-    msg = parse_one(mm.encode_heartbeat(mav, 129, mm.MODE_OFFBOARD, mavlink2.MAV_STATE_ACTIVE))
+    autopilot = Node(UAV, ids.AUTOPILOT_COMPONENT_ID)
+    msg = parse_one(sent(autopilot, heartbeat.send_heartbeat, 129, ids.MODE_OFFBOARD, mavlink2.MAV_STATE_ACTIVE))
     assert msg.type == mavlink2.MAV_TYPE_QUADROTOR
     assert msg.autopilot == mavlink2.MAV_AUTOPILOT_GENERIC
     assert (msg.base_mode, msg.custom_mode) == (129, 4)
@@ -166,50 +179,52 @@ def test_heartbeat_round_trip():
 
 
 def test_command_ack_round_trip():
-    mav = mm.make_mav(UAV, mm.AUTOPILOT_COMPONENT_ID)
-    msg = parse_one(mm.encode_command_ack(mav, 400, mavlink2.MAV_RESULT_DENIED, 255, 190))
+    autopilot = Node(UAV, ids.AUTOPILOT_COMPONENT_ID)
+    msg = parse_one(sent(autopilot, commands.send_command_ack, 400, mavlink2.MAV_RESULT_DENIED, 255, 190))
     assert (msg.command, msg.result, msg.target_system, msg.target_component) == (400, 2, 255, 190)
 
 
 def test_statustext_short_and_chunked():
-    mav = mm.make_mav(UAV, mm.AUTOPILOT_COMPONENT_ID)
-    joiner = mm.StatusTextAssembler()
-    short = parse_one(mm.encode_statustext(mav, mavlink2.MAV_SEVERITY_WARNING, "hello"))
+    autopilot = Node(UAV, ids.AUTOPILOT_COMPONENT_ID)
+    joiner = statustext.StatusTextAssembler()
+    short = parse_one(sent(autopilot, statustext.send_statustext, mavlink2.MAV_SEVERITY_WARNING, "hello"))
     assert (short.severity, short.text, short.id) == (4, "hello", 0)
-    assert joiner.accept(short) == mm.StatusText(UAV, 4, "hello")
+    assert joiner.accept(short) == statustext.StatusText(UAV, 4, "hello")
     for text in ("x" * 50, "y" * 51, "z" * 100, "w" * 137):
-        chunks = parse(mm.encode_statustext(mav, mavlink2.MAV_SEVERITY_INFO, text))
+        chunks = parse(sent(autopilot, statustext.send_statustext, mavlink2.MAV_SEVERITY_INFO, text))
         results = [joiner.accept(c) for c in chunks]
         assert results[:-1] == [None] * (len(chunks) - 1)
-        assert results[-1] == mm.StatusText(UAV, mavlink2.MAV_SEVERITY_INFO, text)
+        assert results[-1] == statustext.StatusText(UAV, mavlink2.MAV_SEVERITY_INFO, text)
     with pytest.raises(ValueError, match="ASCII"):
-        mm.encode_statustext(mav, 4, "m/s\u00b2")
+        statustext.send_statustext(autopilot.mav, 4, "m/s\u00b2")
+    assert autopilot.take() == []                       # refused before anything is sent
 
 
 def test_command_encoders_round_trip(cc):
     arm, disarm, mode, sensing, request = (
-        parse_one(mm.encode_arm(cc, UAV, True)),
-        parse_one(mm.encode_arm(cc, UAV, False)),
-        parse_one(mm.encode_set_mode(cc, UAV, mm.MODE_OFFBOARD)),
-        parse_one(mm.encode_request_sensing(cc, UAV, SLOT_MS)),
-        parse_one(mm.encode_request_message(cc, UAV, mm.HEARTBEAT_MSG_ID)),
+        parse_one(sent(cc, commands.send_arm, UAV, True)),
+        parse_one(sent(cc, commands.send_arm, UAV, False)),
+        parse_one(sent(cc, commands.send_set_mode, UAV, ids.MODE_OFFBOARD)),
+        parse_one(sent(cc, commands.send_request_sensing, UAV, SLOT_MS)),
+        parse_one(sent(cc, commands.send_request_message, UAV, ids.HEARTBEAT_MSG_ID)),
     )
     assert arm.command == disarm.command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM
     assert (arm.param1, disarm.param1) == (1.0, 0.0)
     assert (mode.command, mode.param1, mode.param2) == (mavlink2.MAV_CMD_DO_SET_MODE, 1.0, 4.0)
     assert sensing.command == mavlink2.MAV_CMD_REQUEST_MESSAGE
     assert (sensing.param1, sensing.param2) == (251.0, SLOT_MS)
-    assert mm.decode_sensing_request(sensing) == SLOT_MS
+    assert commands.decode_sensing_request(sensing) == SLOT_MS
     assert (request.command, request.param1) == (mavlink2.MAV_CMD_REQUEST_MESSAGE, 0.0)
-    assert mm.decode_sensing_request(request) is None
+    assert commands.decode_sensing_request(request) is None
     for msg in (arm, mode, sensing, request):
         assert (msg.target_system, msg.target_component) == (UAV, 1)
 
 
 def test_sensing_request_slot_must_fit_float32(cc):
-    mm.encode_request_sensing(cc, UAV, 2**24)
+    commands.send_request_sensing(cc.mav, UAV, 2**24)
     with pytest.raises(ValueError, match="slot_ms"):
-        mm.encode_request_sensing(cc, UAV, 2**24 + 1)
+        commands.send_request_sensing(cc.mav, UAV, 2**24 + 1)
+    assert len(cc.take()) == 1
 
 
 # --- range precision ---------------------------------------------------------------------------
@@ -234,34 +249,34 @@ def test_distance_sensor_cannot_hold_km_ranges():
 
 
 def test_stream_mode_joins_split_frames(cc):
-    parser = mm.FrameParser(datagram=False)
-    frame = mm.encode_arm(cc, UAV, True)
+    parser = Receiver(make_mav(ids.CC_SYSTEM_ID, 0), datagram=False)
+    frame = sent(cc, commands.send_arm, UAV, True)
     assert parser.feed(frame[:7]) == []
     assert [m.get_type() for m in parser.feed(frame[7:])] == ["COMMAND_LONG"]
     assert parser.counters["bad_frame"] == 0
 
 
 def test_truncated_datagram_does_not_swallow_the_next(cc):
-    parser = mm.FrameParser()
+    parser = receiver()
     assert parser.feed(b"\xfd\xff\x00") == []
     assert parser.counters["bad_frame"] == 1
-    assert [m.get_type() for m in parser.feed(mm.encode_arm(cc, UAV, True))] == ["COMMAND_LONG"]
+    assert [m.get_type() for m in parser.feed(sent(cc, commands.send_arm, UAV, True))] == ["COMMAND_LONG"]
 
 
 # --- sensing assembler ----------------------------------------------------------------------------
 
 
-def cc_messages(blob: bytes) -> list[mm.Message]:
-    return mm.FrameParser().feed(blob)
+def cc_messages(blob: bytes) -> list[ids.Message]:
+    return receiver().feed(blob)
 
 
-def feed(assembler: mm.SensingAssembler, blob: bytes) -> list[mm.SensingReport]:
+def feed(assembler: SensingAssembler, blob: bytes) -> list[SensingReport]:
     reports = [assembler.accept(m) for m in cc_messages(blob)]
     return [r for r in reports if r is not None]
 
 
-def expected_report(slot_ms: int = SLOT_MS) -> mm.SensingReport:
-    return mm.SensingReport(
+def expected_report(slot_ms: int = SLOT_MS) -> SensingReport:
+    return SensingReport(
         UAV,
         slot_ms,
         {2: f32(1523.4567), 5: f32(2210.25), 7: f32(987.125)},
@@ -272,7 +287,7 @@ def expected_report(slot_ms: int = SLOT_MS) -> mm.SensingReport:
 
 @pytest.mark.parametrize("order", list(itertools.permutations(range(3))))
 def test_report_assembled_in_any_order(payload, order):
-    assembler = mm.SensingAssembler({UAV: TRIPLE, 4: (1, 2, 3)})
+    assembler = SensingAssembler({UAV: TRIPLE, 4: (1, 2, 3)})
     assembler.set_slot(SLOT_MS)
     blobs = report_blobs(payload)
     reports = [r for k in order for r in feed(assembler, blobs[k])]
@@ -281,7 +296,7 @@ def test_report_assembled_in_any_order(payload, order):
 
 
 def test_duplicate_part_rejected(payload):
-    assembler = mm.SensingAssembler({UAV: TRIPLE})
+    assembler = SensingAssembler({UAV: TRIPLE})
     blobs = report_blobs(payload)
     feed(assembler, blobs[1])
     feed(assembler, blobs[1])
@@ -292,7 +307,7 @@ def test_duplicate_part_rejected(payload):
 
 
 def test_late_part_rejected(payload):
-    assembler = mm.SensingAssembler({UAV: TRIPLE})
+    assembler = SensingAssembler({UAV: TRIPLE})
     blobs = report_blobs(payload, slot_ms=SLOT_MS)
     feed(assembler, blobs[0])
     assembler.set_slot(SLOT_MS + 1000)
@@ -305,7 +320,7 @@ def test_late_part_rejected(payload):
 def test_parts_after_the_deadline_are_late_and_counted_per_beacon_link(payload):
     """Real time: once the CC closed the slot at its report deadline, the rest of that slot's
     report is late (missed work), not a report completed after it was used."""
-    assembler = mm.SensingAssembler({UAV: TRIPLE})
+    assembler = SensingAssembler({UAV: TRIPLE})
     assembler.set_slot(SLOT_MS)
     blobs = report_blobs(payload, slot_ms=SLOT_MS)
     feed(assembler, blobs[1])                             # in time
@@ -319,29 +334,29 @@ def test_parts_after_the_deadline_are_late_and_counted_per_beacon_link(payload):
 
 
 def test_nan_range_rejected(payload):
-    assembler = mm.SensingAssembler({UAV: TRIPLE})
+    assembler = SensingAssembler({UAV: TRIPLE})
     blobs = report_blobs(payload, ranges=(1523.0, math.nan, 900.0))
     assert [r for b in blobs for r in feed(assembler, b)] == []
     assert assembler.rejected["non_finite"] == 1
 
 
 def test_beacon_not_in_triple_rejected(payload):
-    assembler = mm.SensingAssembler({UAV: (2, 5, 8)})
+    assembler = SensingAssembler({UAV: (2, 5, 8)})
     assert [r for b in report_blobs(payload) for r in feed(assembler, b)] == []
     assert assembler.rejected["beacon_not_in_triple"] == 1
 
 
 def test_unknown_uav_rejected(payload):
-    assembler = mm.SensingAssembler({UAV + 1: TRIPLE})
+    assembler = SensingAssembler({UAV + 1: TRIPLE})
     for blob in report_blobs(payload):
         feed(assembler, blob)
     assert assembler.rejected["unknown_uav"] == 5
 
 
 def test_telemetry_is_not_a_sensing_part(payload):
-    assembler = mm.SensingAssembler({UAV: TRIPLE})
-    autopilot_mav = mm.make_mav(UAV, mm.AUTOPILOT_COMPONENT_ID)
+    assembler = SensingAssembler({UAV: TRIPLE})
+    autopilot = Node(UAV, ids.AUTOPILOT_COMPONENT_ID)
     blobs = report_blobs(payload)
-    feed(assembler, mm.encode_local_position(autopilot_mav, SLOT_MS, (9.0, 9.0), H_V))
+    feed(assembler, sent(autopilot, ranging.send_local_position, SLOT_MS, (9.0, 9.0), H_V))
     assert [r for b in blobs for r in feed(assembler, b)] == [expected_report()]
     assert sum(assembler.rejected.values()) == 0

@@ -1,5 +1,5 @@
-"""A vehicle's own MAVLink connection (``--mavlink URL``): pymavlink's UDP or TCP endpoints,
-read so that the autopilot always gets whole frames.
+"""MAVLink over UDP and TCP: pymavlink's own connections (``mavutil.mavudp``, ``mavtcp``,
+``mavtcpin``), read so that a node always gets whole frames (a vehicle's ``--mavlink URL``).
 
 A UDP datagram holds whole frames and is handed over as it came (the autopilot counts any
 garbage in it); a TCP byte stream is cut into frames by pymavlink first, since one read may end
