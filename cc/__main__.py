@@ -4,9 +4,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from scc.sil.process import ProcessError, freeze_heap, parser, run_main, setup
-
 from scc.mavlink.signing import KeyFileError, KeyRing
+from scc.sil.process import ProcessError, freeze_heap, parser, run_main, setup
 
 from .gcs import GcsError
 from .service import EXIT_VEHICLE_LOST, ControlCentre

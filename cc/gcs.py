@@ -23,8 +23,10 @@ from collections.abc import Callable
 
 from pymavlink import mavutil
 
-from scc.sil import mavlink_map as mm
-from scc.sil.mavzenoh import classify
+from scc.mavlink.heartbeat import send_gcs_heartbeat
+from scc.mavlink.ids import CC_COMPONENT_ID, CC_SYSTEM_ID, SENSING_COMPONENT_ID, Message
+from scc.mavlink.node import Node, make_mav
+from scc.mavlink.receive import Receiver
 
 _SCHEMES = ("udpout:", "udpin:", "tcp:", "tcpin:", "udpbcast:")
 
@@ -40,28 +42,30 @@ class GcsOutput:
         if not url.startswith(_SCHEMES):
             raise GcsError(f"--gcs {url!r}: expected one of {', '.join(_SCHEMES)}HOST:PORT")
         try:
-            self.conn = mavutil.mavlink_connection(url, source_system=mm.CC_SYSTEM_ID,
-                                                   source_component=mm.CC_COMPONENT_ID)
+            self.conn = mavutil.mavlink_connection(url, source_system=CC_SYSTEM_ID,
+                                                   source_component=CC_COMPONENT_ID)
         except (OSError, ValueError) as err:
             raise GcsError(f"--gcs {url}: cannot open: {err}") from None
         self.url, self.route = url, route
-        self.mav = mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)
+        self.node = Node(CC_SYSTEM_ID, CC_COMPONENT_ID)   # MAVLink 2, whatever mavutil's dialect
+        # what the GCS sends, parsed on the reader thread with a MAVLink object of its own (a byte
+        # stream over TCP: partial frames wait for the next read)
+        self.receiver = Receiver(make_mav(CC_SYSTEM_ID, CC_COMPONENT_ID), datagram=False)
         self.counts: Counter = Counter()
         self._lock = threading.Lock()
         threading.Thread(target=self._read, daemon=True, name="gcs-in").start()
 
-    def forward(self, msg: mm.Message) -> None:
+    def forward(self, msg: Message) -> None:
         """Forward one frame a vehicle sent (not the payload's report parts)."""
-        if msg.get_srcComponent() == mm.SENSING_COMPONENT_ID:
+        if msg.get_srcComponent() == SENSING_COMPONENT_ID:
             return
         self._write(msg.get_msgbuf())
         self.counts["to_gcs"] += 1
 
     def heartbeat(self) -> None:
-        """The CC's own HEARTBEAT, as a ground station's."""
-        self._write(mm.pack(self.mav, self.mav.heartbeat_encode(
-            mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-            mavutil.mavlink.MAV_STATE_ACTIVE)))
+        """The CC's own HEARTBEAT, as a ground station's (its own sequence counter)."""
+        send_gcs_heartbeat(self.node.mav)
+        self._write(self.node.take_bytes())
 
     def _write(self, data: bytes) -> None:
         with self._lock:
@@ -79,16 +83,14 @@ class GcsOutput:
                 data = self.conn.recv()
             except OSError:
                 continue
-            if not data:
-                continue
-            try:
-                msgs = self.conn.mav.parse_buffer(bytes(data)) or []
-            except Exception:  # noqa: BLE001 - whatever a GCS sends never stops the CC
-                self.counts["from_gcs_bad"] += 1
-                continue
-            for msg in msgs:
-                if classify(msg) is not None:
-                    self.counts["from_gcs_bad"] += 1
-                    continue
-                self.counts["from_gcs"] += 1
-                self.route(bytes(msg.get_msgbuf()), int(getattr(msg, "target_system", 0)))
+            if data:
+                self._route(bytes(data))
+
+    def _route(self, data: bytes) -> None:
+        """Route the good frames of ``data`` (whatever a GCS sends never stops the CC)."""
+        for msg in self.receiver.feed(data):
+            self.counts["from_gcs"] += 1
+            self.route(bytes(msg.get_msgbuf()), int(getattr(msg, "target_system", 0)))
+        bad = sum(self.receiver.counters.values())
+        if bad:
+            self.counts["from_gcs_bad"] = bad

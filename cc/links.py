@@ -5,11 +5,15 @@ Vehicles are told apart by their link (the UAV_A index j of an entry of the
 several ArduPilot SITLs all default to system id 1. What the CC sends to many vehicles at once
 (a round of setpoints, a slot's sensing requests) goes out as one bundle (:meth:`VehicleLinks.
 bundle`); the radio still carries each vehicle's datagram over that vehicle's own link.
-With a key ring every link is signed with its vehicle's key (:mod:`scc.sil.signing`). The CC
+With a key ring every link is signed with its vehicle's key (:mod:`scc.mavlink.signing`). The CC
 is one MAVLink component (system 255, component 190), so all its links share one
 sequence counter: every frame it sends, to whichever vehicle, takes the next number, and the
 telemetry log it keeps of all links (``cc.tlog``) shows an unbroken sequence for it (a vehicle
 sees only its share of the numbers, so it cannot measure the CC's loss from them).
+
+Frames are sent with pymavlink: a builder gets the link's ``MAVLink`` object and calls
+``mav.<message>_send(...)`` (or a sender of :mod:`scc.mavlink`), which packs into the link's
+outbox; :meth:`VehicleLinks.send` then sends what the builder packed as one datagram.
 """
 from __future__ import annotations
 
@@ -17,22 +21,34 @@ import threading
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 
-from scc.sil import mavlink_map as mm
+from scc.mavlink.ids import CC_COMPONENT_ID, CC_SYSTEM_ID, Mav, Message
+from scc.mavlink.signing import KeyRing, secure
+from scc.mavlink.zenoh import MavZenoh
 from scc.sil import protocol
 from scc.sil.keys import Keys
-from scc.sil.mavzenoh import MavZenoh
-from scc.sil.signing import KeyRing, secure
 from scc.sil.transport import Bus
 
 from .tlog import TlogWriter
 
-FrameBuilder = Callable[[mm.Mav], bytes]
-"""Builds one or several frames with the given packer (e.g. ``lambda mav: mm.encode_arm(...)``)."""
+FrameBuilder = Callable[[Mav], "bytes | None"]
+"""Sends one or several frames with the given MAVLink object, e.g. ``lambda mav:
+commands.send_arm(mav, ...)``. TEMPORARY: a builder of the old shape (``scc.sil.mavlink_map``'s
+``encode_*`` / ``pack``) returns the one frame it packed instead; it is sent the same way."""
+
+
+def run_builder(build: FrameBuilder, mav: Mav) -> None:
+    """Run ``build``: its frames end in ``mav``'s outbox, in packing order."""
+    legacy = build(mav)
+    if legacy:                         # an old-shape builder took its frame out: put it back
+        mav.file.write(bytes(legacy))
 
 
 def together(*builds: FrameBuilder) -> FrameBuilder:
     """One builder of the frames of ``builds``, in order: they go out as one datagram."""
-    return lambda mav: b"".join(build(mav) for build in builds)
+    def build_all(mav: Mav) -> None:
+        for build in builds:
+            run_builder(build, mav)
+    return build_all
 
 
 class VehicleLinks:
@@ -44,7 +60,7 @@ class VehicleLinks:
         self._bus, self._key = bus, keys.cc_tx()
         self.links: dict[int, MavZenoh] = {
             j: MavZenoh(lambda frames, att, j=j: self._out(j, frames, att), f"zenoh:{self._key}#{j}",
-                        source_system=mm.CC_SYSTEM_ID, source_component=mm.CC_COMPONENT_ID)
+                        source_system=CC_SYSTEM_ID, source_component=CC_COMPONENT_ID)
             for j in uavs}
         if ring is not None:                       # MAVLink 2 signing, one key per vehicle
             for j, link in self.links.items():
@@ -93,21 +109,20 @@ class VehicleLinks:
             self._pending.append((j, frames, attachment))
 
     def send(self, j: int, build: FrameBuilder, attachment: bytes | None = None) -> None:
-        """Build frames with link j's packer at the shared sequence number, send and log them
-        (with ``attachment`` for the radio, if given)."""
+        """Run ``build`` with link j's MAVLink object at the shared sequence number; send what
+        it packed as one datagram (with ``attachment`` for the radio, if given) and log it."""
         link = self.links[j]
         with self._lock:
             link.mav.seq = self._seq
-            frames = build(link.mav)
+            run_builder(build, link.mav)
             self._seq = link.mav.seq
-            link.write_with(frames, attachment)
-            self.tlog.write(_split(frames))
+            self.tlog.write(link.flush(attachment))
 
     def forward(self, j: int, frame: bytes) -> None:
         """A frame packed elsewhere (a ground station's) to vehicle j, as it is."""
         self.links[j].write(frame)
 
-    def receive(self, j: int, data: bytes) -> list[mm.Message]:
+    def receive(self, j: int, data: bytes) -> list[Message]:
         """Parse one datagram from link j (errors counted on the link), log the good frames."""
         msgs = self.links[j].messages(data)
         self.tlog.write([m.get_msgbuf() for m in msgs])
@@ -121,15 +136,3 @@ class VehicleLinks:
                 out[name] = out.get(name, 0) + n
         return out
 
-
-_V2_OVERHEAD, _SIGNATURE_LEN, _IFLAG_SIGNED = 12, 13, 0x01
-
-
-def _split(frames: bytes) -> list[bytes]:
-    """Concatenated MAVLink 2 frames (as our encoders build them) -> one bytes per frame."""
-    out, i = [], 0
-    while i + 3 <= len(frames):
-        n = _V2_OVERHEAD + frames[i + 1] + (_SIGNATURE_LEN if frames[i + 2] & _IFLAG_SIGNED else 0)
-        out.append(frames[i:i + n])
-        i += n
-    return out

@@ -9,8 +9,8 @@ the CC tells it apart from the others by its link, whatever its system id.
 URLs are pymavlink's: ``udpin:HOST:PORT`` (wait for the endpoint to send first; its address is
 then pinned and datagrams from any other address are dropped and counted), ``udpout:HOST:PORT``
 (send to the endpoint from the start), ``tcp:HOST:PORT`` (connect), ``tcpin:HOST:PORT`` (accept
-one connection). Byte streams (TCP) are re-framed with pymavlink, so every Zenoh sample holds
-whole frames. The bridge forwards frames as they are (signatures intact: signing is end to end
+one connection). Frames are cut with pymavlink (:class:`scc.mavlink.receive.Receiver`; a TCP byte
+stream keeps partial frames for the next read), so every Zenoh sample holds one whole frame. The bridge forwards frames as they are (signatures intact: signing is end to end
 between the CC and the vehicle) and never answers anything itself.
 """
 from __future__ import annotations
@@ -26,10 +26,11 @@ from collections import Counter
 import numpy as np
 from pymavlink import mavutil
 
-from scc.sil import mavlink_map as mm
+from scc.mavlink.geodesy import Origin
+from scc.mavlink.node import make_mav
+from scc.mavlink.receive import Receiver
+from scc.mavlink.truth import ground_truth
 from scc.sil import protocol
-from scc.sil.geodesy import Origin
-from scc.sil.mavzenoh import classify
 from scc.sil.process import ProcessError, freeze_heap, parser, run_main, setup
 from scc.sil.transport import Sample
 
@@ -67,6 +68,8 @@ class Endpoint:
         self.server = url.startswith("udpin:")
         self.peer: tuple[str, int] | None = None
         self.counts: Counter = Counter()
+        # frames of ids the dialect does not know are forwarded too (the CC counts them)
+        self.receiver = Receiver(make_mav(255, 0), datagram=self.udp, keep_unknown=True)
         self.inbox, self.key = inbox, key
         threading.Thread(target=self._read, daemon=True, name=f"endpoint {url}").start()
 
@@ -104,18 +107,14 @@ class Endpoint:
 
     def _frame(self, data: bytes) -> None:
         """Split received bytes into whole frames with pymavlink and queue them."""
-        try:
-            msgs = self.conn.mav.parse_buffer(data) or []
-        except Exception:  # noqa: BLE001 - garbage from the wire never stops the bridge
-            self.counts["bad_frame"] += 1
-            return
-        for msg in msgs:
-            reason = classify(msg)
-            if reason is not None and reason != "unknown_id":
-                self.counts[reason] += 1
-                continue
+        for msg in self.receiver.feed(data):
             self.counts["from_endpoint"] += 1
             self.inbox.put(Sample(self.key, bytes(msg.get_msgbuf()), None))
+
+    def summary(self) -> dict[str, int]:
+        """What the endpoint moved and refused, by name (refusals only when there were some)."""
+        refused = {name: n for name, n in self.receiver.counters.items() if n}
+        return {**self.counts, **refused}
 
     def write(self, data: bytes) -> None:
         """Send frames to the endpoint (dropped and counted while a udpin peer is unknown)."""
@@ -138,17 +137,12 @@ class TruthTap:
     def __init__(self, world, j: int) -> None:
         self.origin = Origin.of(world.scenario)
         self.hp = world.hps[j - 1]
-        self.parser = mavutil.mavlink.MAVLink(None)
-        self.parser.robust_parsing = True
+        self.receiver = Receiver(make_mav(255, 0))
         self.latest: np.ndarray | None = None
 
     def feed(self, frame: bytes) -> None:
-        try:
-            msgs = self.parser.parse_buffer(frame) or []
-        except Exception:  # noqa: BLE001 - never stop the bridge
-            return
-        for msg in msgs:
-            gt = mm.ground_truth(msg, self.origin)
+        for msg in self.receiver.feed(frame):
+            gt = ground_truth(msg, self.origin)
             if gt is not None:
                 self.latest = np.array([gt.north_m - self.hp[0], gt.east_m - self.hp[1],
                                         gt.vn, gt.ve, gt.an, gt.ae])
@@ -183,7 +177,7 @@ def serve(args):
             if tap is not None and tick.sub == 0 and tick.slot >= 0 and tap.latest is not None:
                 bus.put(k.truth(j), protocol.Truth(tick.slot, tap.latest).encode())
             if tick.final:
-                print(f"bridge UAV_A {j}: {dict(endpoint.counts)}", file=sys.stderr, flush=True)
+                print(f"bridge UAV_A {j}: {endpoint.summary()}", file=sys.stderr, flush=True)
                 return ctx
 
 

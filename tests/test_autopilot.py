@@ -15,7 +15,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from scc.config import load_scenario
 from scc.sil import mavlink_map as mm
 from scc.sil.flavours import flavour
-from scc.sil.geodesy import Origin
+from scc.mavlink.geodesy import Origin
 from scc.world import World
 from tests.conftest import CONFIGS
 from uav_sim.telemetry import StreamSchedule

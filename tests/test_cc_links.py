@@ -9,10 +9,12 @@ from pymavlink import mavutil
 
 from cc.links import VehicleLinks, together
 from cc.tlog import TlogWriter
-from scc.sil import mavlink_map as mm
+from scc.mavlink import setpoints
+from scc.mavlink.node import Node
+from scc.mavlink.signing import KeyRing, secure
 from scc.sil import protocol
 from scc.sil.keys import Keys
-from scc.sil.signing import KeyRing, secure
+from tests.test_mavlink import receiver, sent
 
 K = Keys("t")
 
@@ -34,7 +36,7 @@ def bundles(bus: RecordingBus) -> list[tuple]:
 
 
 def target(x: float):
-    return lambda mav: mm.encode_accel_target(mav, 1, 0, x, 0.0)
+    return lambda mav: setpoints.send_accel_target(mav, 1, 0, x, 0.0)
 
 
 def make(tmp_path, ring=None):
@@ -50,7 +52,7 @@ def test_a_send_outside_a_block_is_a_bundle_of_its_own(tmp_path):
     (first,), (second,) = bundles(bus)
     assert first[0] == 4 and first[2] == protocol.slot_attachment(3)
     assert second[0] == 2 and second[2] is None
-    msgs = [mm.FrameParser().feed(entry[1])[0] for entry in (first, second)]
+    msgs = [receiver().feed(entry[1])[0] for entry in (first, second)]
     assert [m.afx for m in msgs] == [0.5, 0.25]
     assert [m.get_seq() for m in msgs] == [0, 1]           # one counter over every link
 
@@ -61,11 +63,11 @@ def test_a_block_sends_one_bundle_in_order_at_its_end(tmp_path):
         links.send(3, target(0.1))
         with links.bundle():                                 # nested: the outer one's
             links.send(1, together(target(0.2), target(0.3)), attachment=b"\x01" * 8)
-        links.forward(9, bytes(mm.encode_accel_target(mm.make_mav(255, 190), 1, 0, 0.4, 0.0)))
+        links.forward(9, sent(Node(255, 190), setpoints.send_accel_target, 1, 0, 0.4, 0.0))
         assert bus.puts == []                                # nothing before the block ends
     (entries,) = bundles(bus)
     assert [(j, att) for j, _, att in entries] == [(3, None), (1, b"\x01" * 8), (9, None)]
-    assert [len(mm.FrameParser().feed(frames)) for _, frames, _ in entries] == [1, 2, 1]
+    assert [len(receiver().feed(frames)) for _, frames, _ in entries] == [1, 2, 1]
     tlog.close()
     logged = mavutil.mavlink_connection(str(tmp_path / "cc.tlog"))
     afx = []
@@ -101,7 +103,8 @@ def test_every_link_signs_with_its_own_vehicles_key(tmp_path):
         links.send(2, target(0.1))
         links.send(8, target(0.2))
     for j, frames, _ in bundles(bus)[0]:
-        own, other = mm.FrameParser(), mm.FrameParser()
+        own, other = receiver(), receiver()
         secure(own.mav, ring.key(j))
         secure(other.mav, ring.key(10 - j))
         assert len(own.feed(frames)) == 1 and other.feed(frames) == []
+        assert other.counters["bad_signature"] == 1 and other.counters["bad_crc"] == 0

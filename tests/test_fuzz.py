@@ -13,9 +13,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from scc.config import ConfigError, load_scenario, scenario_to_dict
-from scc.sil import mavlink_map as mm
-from scc.sil import protocol, signing
-from scc.sil.mavzenoh import MavZenoh
+from scc.mavlink import commands, heartbeat, setpoints, signing, statustext
+from scc.mavlink.node import Node
+from scc.mavlink.zenoh import MavZenoh
+from scc.sil import protocol
 from tests.conftest import CONFIGS
 
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -84,9 +85,16 @@ def test_mutated_valid_payloads_raise_only_protocol_errors(which, base, flips, c
 
 
 def _frames() -> list[bytes]:
-    mav = mm.make_mav(3, 1)
-    return [mm.encode_heartbeat(mav, 0, 4, 3), mm.encode_accel_target(mav, 3, 1000, 0.5, -0.5),
-            mm.encode_statustext(mav, 4, "x" * 120), mm.encode_arm(mav, 3, True)]
+    node = Node(3, 1)
+    sends = [lambda mav: heartbeat.send_heartbeat(mav, 0, 4, 3),
+             lambda mav: setpoints.send_accel_target(mav, 3, 1000, 0.5, -0.5),
+             lambda mav: statustext.send_statustext(mav, 4, "x" * 120),
+             lambda mav: commands.send_arm(mav, 3, True)]
+    out = []
+    for send in sends:
+        send(node.mav)
+        out.append(node.take_bytes())
+    return out
 
 
 @FUZZ
@@ -101,8 +109,9 @@ def test_mavlink_links_drop_garbage_without_raising(base, flips, cut, junk, sign
     for data in (frame, junk + frame, frame + junk, junk):
         msgs = link.messages(data)
         assert all(m.get_type() != "BAD_DATA" for m in msgs)
-    parser = mm.FrameParser()
-    parser.feed(junk + frame)
+    stream = Node(255, 190, datagram=False)
+    for data in (junk, frame, junk + frame):
+        assert all(m.get_type() != "BAD_DATA" for m in stream.parse(data))
 
 
 @FUZZ

@@ -10,13 +10,14 @@ import yaml
 
 from scc import engine
 from scc.config import load_scenario, scenario_from_dict, scenario_to_dict
-from scc.sil import mavlink_map as mm
+from scc.mavlink import ids, setpoints
+from scc.mavlink.node import Node
 from scc.sil import protocol
 from scc.sil.keys import Keys
 from scc.sil.launch import free_port, operator_endpoint, run_sil
 from scc.sil.transport import Bus, ZenohEndpoint
 from tests.conftest import CONFIGS, ROOT, grouped_config
-from tests.test_mavlink import craft_v2_frame
+from tests.test_mavlink import craft_v2_frame, sent
 
 SLOTS = 40
 
@@ -88,18 +89,18 @@ def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
     keys = Keys()
     clock = bus.subscribe_queue(keys.clock())
     parts = bus.subscribe_queue(keys.uav_sense_all())
-    cc = mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)
-    good = mm.encode_accel_target(cc, 2, 0, 0.1, 0.1)
+    cc = Node(ids.CC_SYSTEM_ID, ids.CC_COMPONENT_ID)
+    good = sent(cc, setpoints.send_accel_target, 2, 0, 0.1, 0.1)
     bad_crc = bytearray(good)
     bad_crc[-1] ^= 0xFF
     unknown = craft_v2_frame(60000, b"\x01\x02\x03\x04", crc_extra=0)
-    stranger = mm.make_mav(77, 1)                           # not the CC's system id
+    stranger = Node(77, 1)                           # not the CC's system id
     injected = {
         "bad_crc": bytes(bad_crc), "unknown_id": bytes(unknown),
-        "wrong_sysid": mm.encode_accel_target(stranger, 2, 0, 0.1, 0.1),
-        "nan": mm.encode_accel_target(cc, 2, 0, float("nan"), 0.0),
-        "inf": mm.encode_accel_target(cc, 2, 0, float("inf"), 0.0),
-        "over": mm.encode_accel_target(cc, 2, 0, 1e6, 0.0),
+        "wrong_sysid": sent(stranger, setpoints.send_accel_target, 2, 0, 0.1, 0.1),
+        "nan": sent(cc, setpoints.send_accel_target, 2, 0, float("nan"), 0.0),
+        "inf": sent(cc, setpoints.send_accel_target, 2, 0, float("inf"), 0.0),
+        "over": sent(cc, setpoints.send_accel_target, 2, 0, 1e6, 0.0),
     }
     try:
         while json.loads(clock.get(timeout=120)[1])["slot"] < 3:

@@ -8,7 +8,10 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 
 from scc import streams
 from scc.dynamics import step_truth
-from scc.sil import mavlink_map as mm
+from scc.mavlink import commands, ids, setpoints
+from scc.mavlink.fields import to_float32
+from scc.mavlink.node import Node
+from tests.test_mavlink import receiver, sent
 from uav_sim.flight import Guidance
 from uav_sim.vehicle import SimVehicle, default_sysid
 
@@ -16,15 +19,15 @@ UAV, SEED, BOOT = 4, 2, 500.0
 
 
 @pytest.fixture
-def cc() -> mm.Mav:
-    return mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)
+def cc() -> Node:
+    return Node(ids.CC_SYSTEM_ID, ids.CC_COMPONENT_ID)
 
 
 def ready(world, cc, flavour: str = "ardupilot") -> SimVehicle:
     """Armed in GUIDED (as today's CC does it), clocked, first tick at slot 0."""
     v = SimVehicle(world, UAV, SEED, flavour=flavour, boot_wall_s=BOOT)
-    v.handle(mm.encode_arm(cc, UAV, True), BOOT)
-    v.handle(mm.encode_set_mode(cc, UAV, mm.MODE_OFFBOARD), BOOT)
+    v.handle(sent(cc, commands.send_arm, UAV, True), BOOT)
+    v.handle(sent(cc, commands.send_set_mode, UAV, ids.MODE_OFFBOARD), BOOT)
     assert v.autopilot.mode == "GUIDED" and v.autopilot.armed
     v.tick(0, 0.0)
     return v
@@ -33,7 +36,7 @@ def ready(world, cc, flavour: str = "ardupilot") -> SimVehicle:
 def batch_step(world, x, u, z):
     out = np.empty(6)
     p = world.plant
-    step_truth(p.a, p.b, p.q_w_chol, x, np.array([mm.to_float32(u[0]), mm.to_float32(u[1])]), z, out)
+    step_truth(p.a, p.b, p.q_w_chol, x, np.array([to_float32(u[0]), to_float32(u[1])]), z, out)
     return out
 
 
@@ -51,7 +54,7 @@ def test_held_acceleration_slots_are_bit_exact_with_the_batch_step(paper_world, 
         u = rng.normal(0, 2, 2)
         for resend in range(3):                  # real time: the CC re-sends the same target
             wall += 0.1
-            v.handle(mm.encode_accel_target(cc, UAV, v.slot_ms(t - 1), *u), wall)
+            v.handle(sent(cc, setpoints.send_accel_target, UAV, v.slot_ms(t - 1), *u), wall)
             v.tick(t - 1, (t - 1) + 0.25 * resend)   # sub-slot ticks only move the clock
         v.tick(t, float(t))
         x = batch_step(paper_world, x, u, noise.next())
@@ -63,11 +66,11 @@ def test_one_noise_draw_per_slot_whatever_the_mode(paper_world, cc):
     v = ready(paper_world, cc)
     for t in range(1, 12):
         if t == 4:
-            v.handle(mm.encode_set_mode(cc, UAV, 5), BOOT + t)           # LOITER
+            v.handle(sent(cc, commands.send_set_mode, UAV, 5), BOOT + t)           # LOITER
         if t == 8:
-            v.handle(mm.encode_set_mode(cc, UAV, 4), BOOT + t)           # GUIDED again
+            v.handle(sent(cc, commands.send_set_mode, UAV, 4), BOOT + t)           # GUIDED again
         if t not in range(4, 8):
-            v.handle(mm.encode_accel_target(cc, UAV, v.slot_ms(t - 1), 0.2, 0.1), BOOT + t)
+            v.handle(sent(cc, setpoints.send_accel_target, UAV, v.slot_ms(t - 1), 0.2, 0.1), BOOT + t)
         v.tick(t, float(t))
     fresh = streams.process_noise(SEED, UAV).take(12)
     assert np.array_equal(v.process.next(), fresh[11])
@@ -92,16 +95,16 @@ def test_awaits_setpoint_for_the_previous_slot(paper_world, cc):
     assert not v.awaits_setpoint(0)
     assert v.awaits_setpoint(1)
     assert v.awaits_setpoint(0, sub=1)                # sub-slot ticks of slot 0 follow u_0
-    v.handle(mm.encode_accel_target(cc, UAV, 0, 0.1, 0.0), BOOT + 1)
+    v.handle(sent(cc, setpoints.send_accel_target, UAV, 0, 0.1, 0.0), BOOT + 1)
     assert not v.awaits_setpoint(1) and v.awaits_setpoint(2)
     assert not v.awaits_setpoint(0, sub=3) and v.awaits_setpoint(1, sub=1)
-    v.handle(mm.encode_set_mode(cc, UAV, 5), BOOT + 1)
+    v.handle(sent(cc, commands.send_set_mode, UAV, 5), BOOT + 1)
     assert not v.awaits_setpoint(2)                                       # not in GUIDED
 
 
 def test_failsafe_runs_on_the_sil_clock_not_the_wall_clock(paper_world, cc):
     v = ready(paper_world, cc)
-    v.handle(mm.encode_accel_target(cc, UAV, 0, 0.5, 0.0), BOOT + 1)
+    v.handle(sent(cc, setpoints.send_accel_target, UAV, 0, 0.5, 0.0), BOOT + 1)
     v.poll(BOOT + 100.0)                                                  # wall time flies by
     v.handle(b"", BOOT + 200.0)
     assert v.autopilot.mode == "GUIDED"
@@ -110,14 +113,14 @@ def test_failsafe_runs_on_the_sil_clock_not_the_wall_clock(paper_world, cc):
     assert v.autopilot.mode == "GUIDED"                                   # 3 s: not more than 3 s
     frames = v.tick(3, 3.2)                                               # sub-slot tick past it
     assert v.autopilot.mode == "BRAKE" and v.autopilot.in_failsafe
-    texts = [m for f in frames for m in mm.FrameParser().feed(f) if m.get_type() == "STATUSTEXT"]
+    texts = [m for f in frames for m in receiver().feed(f) if m.get_type() == "STATUSTEXT"]
     assert len(texts) == 1 and texts[0].severity == M.MAV_SEVERITY_CRITICAL
 
 
 def test_failsafe_takes_effect_at_the_timeout_inside_the_slot(paper_world, cc):
     v = ready(paper_world, cc)
     v.autopilot.params.set_key("failsafe_timeout_s", 2.5)
-    v.handle(mm.encode_accel_target(cc, UAV, 0, 0.5, 0.0), BOOT + 1)
+    v.handle(sent(cc, setpoints.send_accel_target, UAV, 0, 0.5, 0.0), BOOT + 1)
     v.tick(1, 1.0)
     v.tick(2, 2.0)
     before = v.flight.x.copy(), v.flight.altitude
@@ -146,10 +149,10 @@ def test_flight_phase_ticks_fly_on_the_sil_clock_without_noise(paper_world, cc):
     """The CC's lockstep flight phase: ticks of slot -1 carry sim time; the vehicle takes off on
     it (not on the wall clock), stays exactly at its HP, then slot 0 restarts the clock."""
     v = SimVehicle(paper_world, UAV, SEED, boot_wall_s=BOOT)
-    v.handle(mm.encode_set_mode(cc, UAV, mm.MODE_OFFBOARD), BOOT)
-    v.handle(mm.encode_arm(cc, UAV, True), BOOT)
+    v.handle(sent(cc, commands.send_set_mode, UAV, ids.MODE_OFFBOARD), BOOT)
+    v.handle(sent(cc, commands.send_arm, UAV, True), BOOT)
     v.tick(-1, -1.0)
-    v.handle(mm.pack(cc, cc.command_long_encode(UAV, 1, 22, 0, 0, 0, 0, 0, 0, 0, 50.0)), BOOT + 0.1)
+    v.handle(sent(cc, commands.send_command_long, UAV, 1, 22, 0, 0, 0, 0, 0, 0, 50.0), BOOT + 0.1)
     v.poll(BOOT + 500.0)                                   # the wall clock does not fly it
     assert v.altitude_m == 0.0
     for n in range(1, 301):
@@ -157,7 +160,7 @@ def test_flight_phase_ticks_fly_on_the_sil_clock_without_noise(paper_world, cc):
     assert v.altitude_m == pytest.approx(50.0, abs=0.05)
     assert np.array_equal(v.x, np.zeros(6)) and v.slot == -1
     v.tick(0, 0.0)
-    v.handle(mm.encode_accel_target(cc, UAV, 0, 0.3, 0.0), BOOT + 600)
+    v.handle(sent(cc, setpoints.send_accel_target, UAV, 0, 0.3, 0.0), BOOT + 600)
     v.tick(1, 1.0)
     assert np.array_equal(v.x, batch_step(paper_world, np.zeros(6), (0.3, 0.0),
                                           streams.process_noise(SEED, UAV).next()))

@@ -21,12 +21,12 @@ import time
 
 from pymavlink import mavutil
 
+from scc.mavlink.mavconn import read_frames, socket_of, write_frames
+from scc.mavlink.signing import KeyFileError, KeyRing
 from scc.sil import protocol
 from scc.sil.process import ProcessError, freeze_heap, parser, run_main, setup, timed_out
-from scc.mavlink.signing import KeyFileError, KeyRing
 from scc.sil.transport import Sample
 
-from scc.mavlink.mavconn import read_frames, socket_of, write_frames
 from .payload import RangingPayload
 from .vehicle import SimVehicle
 

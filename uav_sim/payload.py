@@ -1,6 +1,6 @@
 """The ranging payload of a UAV_A: TWR to its three UAV_B and its onboard sensors (eq. 2, 8).
 
-The payload is its own MAVLink component (:data:`~scc.sil.mavlink_map.SENSING_COMPONENT_ID`
+The payload is its own MAVLink component (:data:`~scc.mavlink.ids.SENSING_COMPONENT_ID`
 = 158, MAV_COMP_ID_PERIPHERAL) of the vehicle's system, apart from the autopilot (component
 1), so that a real autopilot can fly the UAV_A while the payload keeps ranging. It reads the
 vehicle's true state (in the SIL the simulated truth; next to a real SITL the ground truth that
@@ -14,7 +14,7 @@ payload answers COMMAND_ACK at once and sends the report of that slot as soon as
 measured it (a request that overtook the clock waits for its slot; requests for a slot already
 left behind are refused). The report travels over the three beacon links (the UAV_B relay it to
 their BS), one part per link k, not over the autopilot's link: :meth:`RangingPayload.report`
-builds the parts, :meth:`RangingPayload.publish_report` puts them in one message on the beacon
+builds the parts (:func:`scc.mavlink.ranging.report_parts`), :meth:`RangingPayload.publish_report` puts them in one message on the beacon
 links' key ``uav/j/sense``, the slot in the attachment.
 """
 from __future__ import annotations
@@ -25,9 +25,11 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc import streams
-from scc.sil import mavlink_map as mm
+from scc.mavlink.commands import decode_sensing_request, send_command_ack
+from scc.mavlink.ids import BROADCAST_ID, SENSING_COMPONENT_ID
+from scc.mavlink.node import Node
+from scc.mavlink.ranging import report_parts
 from scc.sil import protocol
-from scc.sil.signing import secure
 from scc.slot import vehicle_sense
 from scc.world import World
 
@@ -43,8 +45,7 @@ class RangingPayload:
         not configured (its link tells it apart: every request on it is for this payload)."""
         self.world, self.uav, self.j, self.sysid = world, uav, uav - 1, sysid
         own = sysid if sysid is not None else ((uav - 1) % 254) + 1
-        self.mav = mm.make_mav(own, mm.SENSING_COMPONENT_ID)
-        self.parser = mm.FrameParser()
+        self.node = Node(own, SENSING_COMPONENT_ID)
         self.sensor = streams.sensor_noise(seed, uav)
         self.beacon_ids = [int(b) + 1 for b in world.triples[self.j]]
         self.slot = -1
@@ -55,8 +56,12 @@ class RangingPayload:
 
     def sign_with(self, key: bytes) -> None:
         """MAVLink 2 signing: sign the reports and ACKs, accept only signed requests."""
-        secure(self.mav, key)
-        secure(self.parser.mav, key)
+        self.node.sign(key)
+
+    @property
+    def mav(self):
+        """The payload's pymavlink MAVLink object (packer and parser)."""
+        return self.node.mav
 
     @property
     def slot_ms_now(self) -> int:
@@ -76,21 +81,20 @@ class RangingPayload:
 
     def handle(self, data: bytes) -> list[bytes]:
         """Frames from the CC's link: sensing requests for this component; returns the ACKs."""
-        acks = []
-        for msg in self.parser.feed(data):
-            if msg.get_type() != "COMMAND_LONG" or msg.target_component != mm.SENSING_COMPONENT_ID:
+        for msg in self.node.parse(data):
+            if msg.get_type() != "COMMAND_LONG" or msg.target_component != SENSING_COMPONENT_ID:
                 continue                            # the autopilot's business
-            if self.sysid is not None and msg.target_system not in (mm.BROADCAST_ID, self.sysid):
+            if self.sysid is not None and msg.target_system not in (BROADCAST_ID, self.sysid):
                 continue
-            acks.append(mm.encode_command_ack(self.mav, msg.command, self._request(msg),
-                                              msg.get_srcSystem(), msg.get_srcComponent()))
-        return acks
+            send_command_ack(self.node.mav, msg.command, self._request(msg), msg.get_srcSystem(),
+                             msg.get_srcComponent())
+        return self.node.take()
 
     def _request(self, msg) -> int:
         """Record one sensing request; the MAV_RESULT for its ACK."""
         if msg.command != mavlink2.MAV_CMD_REQUEST_MESSAGE:
             return mavlink2.MAV_RESULT_UNSUPPORTED
-        slot_ms = mm.decode_sensing_request(msg)
+        slot_ms = decode_sensing_request(msg)
         if slot_ms is None:
             self.counts["request_bad_param"] += 1
             return mavlink2.MAV_RESULT_DENIED
@@ -126,8 +130,8 @@ class RangingPayload:
             self.requested = {ms for ms in self.requested if ms > now}
             return None
         self.requested = {ms for ms in self.requested if ms > now}
-        blobs = mm.encode_sensing_report(
-            self.mav, now, self.beacon_ids, list(self.ranges), (self.kin[0], self.kin[1]),
+        blobs = report_parts(
+            self.node.mav, now, self.beacon_ids, list(self.ranges), (self.kin[0], self.kin[1]),
             (self.kin[2], self.kin[3]), self.world.scenario.geometry.altitude_m)
         return protocol.ReportParts(tuple(enumerate(blobs)))
 
@@ -142,7 +146,7 @@ def serve(args):
     import sys
 
     from scc.sil.process import ProcessError, freeze_heap, setup
-    from scc.sil.signing import KeyFileError, KeyRing
+    from scc.mavlink.signing import KeyFileError, KeyRing
 
     ctx = setup("payload", args)
     j, k, bus = int(args.uav), ctx.keys, ctx.bus

@@ -18,10 +18,10 @@ import time
 from pymavlink import mavutil
 
 from scc.config import ConfigError, load_scenario
+from scc.mavlink.mavconn import read_frames, socket_of, write_frames
 from scc.mavlink.signing import KeyFileError, KeyRing
 from scc.world import World
 
-from scc.mavlink.mavconn import read_frames, socket_of, write_frames
 from .vehicle import SimVehicle
 
 POLL_S = 0.02

@@ -25,9 +25,10 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc import streams
-from scc.sil import mavlink_map as mm
+from scc.mavlink.geodesy import Origin
+from scc.mavlink.ids import CC_SYSTEM_ID
+from scc.mavlink.signing import secure
 from scc.sil.flavours import flavour as flavour_named
-from scc.sil.geodesy import Origin
 from scc.world import World
 
 from .autopilot import Autopilot, AutopilotSetup
@@ -59,7 +60,7 @@ def default_params(world: World, sysid: int, flavour: str, clocked: bool) -> dic
     """
     sc = world.scenario
     return {
-        "sysid": sysid, "gcs_sysid": mm.CC_SYSTEM_ID, "gcs_enforce": 1 if clocked else 0,
+        "sysid": sysid, "gcs_sysid": CC_SYSTEM_ID, "gcs_enforce": 1 if clocked else 0,
         "failsafe_timeout_s": sc.sil.failsafe_timeout_s,
         "failsafe_action": _FS_ACTION[flavour][sc.sil.failsafe_action],
         "accel_limit_mps2": sc.dynamics.accel_limit_mps2,
@@ -114,7 +115,6 @@ class SimVehicle:
 
     def sign_with(self, key: bytes) -> None:
         """MAVLink 2 signing on the autopilot's link: its one packer and its parser."""
-        from scc.sil.signing import secure
         secure(self.autopilot.mav, key)
         secure(self.autopilot.parser.mav, key)
 

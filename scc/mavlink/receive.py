@@ -15,6 +15,8 @@ partial frames are kept for the next feed.
 """
 from __future__ import annotations
 
+import sys
+
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from .ids import Mav, Message
@@ -24,18 +26,26 @@ PARSE_ERRORS = ("bad_crc", "unsigned", "bad_signature", "replayed", "unknown_id"
 SIGNING_REJECTS = ("bad_signature", "replayed")
 _REASONS = (("invalid MAVLink CRC", "bad_crc"), ("Invalid signature", "signature"))
 _HEADER_V1 = mavlink2.HEADER_LEN_V1 + 2
-_BAD, _UNKNOWN = mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown
 
 
 def classify(msg: Message) -> str | None:
     """The parse error ``msg`` stands for, None for a good message: ``bad_crc``,
-    ``signature`` (refused by signing), ``unknown_id`` or ``bad_frame``."""
-    if isinstance(msg, _UNKNOWN):
-        return "unknown_id"
-    if isinstance(msg, _BAD):
+    ``signature`` (refused by signing), ``unknown_id`` or ``bad_frame`` (by pymavlink's type
+    names, so that a MAVLink object of any dialect module is classified alike)."""
+    kind = msg.get_type()
+    if kind == "BAD_DATA":
         reason = str(msg.reason)
         return next((name for prefix, name in _REASONS if reason.startswith(prefix)), "bad_frame")
+    if kind.startswith("UNKNOWN_"):
+        return "unknown_id"
     return None
+
+
+def _refusal_types(mav: Mav, keep_unknown: bool) -> tuple[type, ...]:
+    """The classes of ``mav``'s dialect module that stand for a refused frame."""
+    module = sys.modules[type(mav).__module__]
+    bad = module.MAVLink_bad_data
+    return (bad,) if keep_unknown else (bad, module.MAVLink_unknown)
 
 
 def reset_parser(mav: Mav) -> None:
@@ -47,11 +57,17 @@ def reset_parser(mav: Mav) -> None:
 
 class Receiver:
     """Bytes in, good pymavlink messages out, with ``mav`` (a robust-parsing MAVLink object:
-    its ``signing`` state checks signatures); refusals in :attr:`counters`."""
+    its ``signing`` state checks signatures); refusals in :attr:`counters`.
 
-    def __init__(self, mav: Mav, *, datagram: bool = True) -> None:
+    With ``keep_unknown=True`` well-framed messages of ids the dialect does not know are
+    returned (``MAVLink_unknown``, the frame in ``get_msgbuf()``) instead of counted: a bridge
+    forwards them as they came.
+    """
+
+    def __init__(self, mav: Mav, *, datagram: bool = True, keep_unknown: bool = False) -> None:
         self.mav = mav
         self.datagram = datagram
+        self._refused = _refusal_types(mav, keep_unknown)
         self._counts: dict[str, int] = {name: 0 for name in PARSE_ERRORS}
         self.received = 0
 
@@ -67,7 +83,8 @@ class Receiver:
         if self.datagram and mav.buf_len() > 0:
             self._counts["bad_frame"] += 1
             reset_parser(mav)
-        good = [m for m in parsed if not isinstance(m, (_BAD, _UNKNOWN))]
+        refused = self._refused
+        good = [m for m in parsed if not isinstance(m, refused)]
         if len(good) != len(parsed):
             self._count_refused(parsed)
         self.received += len(good)
@@ -77,6 +94,8 @@ class Receiver:
         """Count the refused messages among ``parsed`` by reason."""
         checked = hasattr(self.mav, "signing_rejects")
         for msg in parsed:
+            if not isinstance(msg, self._refused):
+                continue
             reason = classify(msg)
             if reason == "signature":
                 if not is_signed(msg.get_msgbuf()):
