@@ -108,3 +108,19 @@ def test_every_link_signs_with_its_own_vehicles_key(tmp_path):
         secure(other.mav, ring.key(10 - j))
         assert len(own.feed(frames)) == 1 and other.feed(frames) == []
         assert other.counters["bad_signature"] == 1 and other.counters["bad_crc"] == 0
+
+
+def test_each_send_carries_its_own_frames_once(tmp_path):
+    """The link's outbox is emptied by every send: a frame is never sent (or logged) twice."""
+    bus, tlog, links = make(tmp_path)
+    links.send(2, target(0.1))
+    links.send(2, together(target(0.2), target(0.3)))
+    entries = [entry for bundle in bundles(bus) for entry in bundle]
+    assert [[round(m.afx, 3) for m in receiver().feed(frames)] for _, frames, _ in entries] == [
+        [0.1], [0.2, 0.3]]
+    tlog.close()
+    logged = mavutil.mavlink_connection(str(tmp_path / "cc.tlog"))
+    seqs = []
+    while (m := logged.recv_match(type="SET_POSITION_TARGET_LOCAL_NED")) is not None:
+        seqs.append(m.get_seq())
+    assert seqs == [0, 1, 2]

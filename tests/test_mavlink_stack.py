@@ -1,0 +1,195 @@
+"""The pieces of the MAVLink stack (scc.mavlink): outbox, receiver and its counters, node,
+signing refusals, the Zenoh link's datagrams, and the temporary old-name shim."""
+from __future__ import annotations
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from cc.links import run_builder, together
+from scc.mavlink import commands, ids, ranging, setpoints
+from scc.mavlink.node import Node, make_mav
+from scc.mavlink.outbox import Outbox, OutboxError, outbox_of
+from scc.mavlink.receive import PARSE_ERRORS, Receiver
+from scc.mavlink.signing import key_of
+from scc.mavlink.zenoh import MavZenoh
+from scc.sil import mavlink_map as mm
+from tests.test_mavlink import craft_v2_frame, sent
+
+KEY, OTHER_KEY = key_of("the vehicle's passphrase"), key_of("someone else's passphrase")
+
+
+def arm_frame(node: Node, target: int = 3) -> bytes:
+    return sent(node, commands.send_arm, target, True)
+
+
+def refused(rx: Receiver) -> dict[str, int]:
+    """The receiver's non-zero counters."""
+    return {name: n for name, n in rx.counters.items() if n}
+
+
+# --- outbox ------------------------------------------------------------------------------------
+
+def test_outbox_gives_each_frame_once_in_packing_order():
+    node = Node(255, 190)
+    commands.send_arm(node.mav, 3, True)
+    setpoints.send_accel_target(node.mav, 3, 100, 0.5, 0.0)
+    first = node.take()
+    assert [m.get_type() for f in first for m in Receiver(make_mav(1, 1)).feed(f)] == [
+        "COMMAND_LONG", "SET_POSITION_TARGET_LOCAL_NED"]
+    assert [m.get_seq() for f in first for m in Receiver(make_mav(1, 1)).feed(f)] == [0, 1]
+    assert node.take() == [] and node.take_bytes() == b""        # nothing is sent twice
+    commands.send_arm(node.mav, 3, False)
+    (again,) = node.take()
+    assert Receiver(make_mav(1, 1)).feed(again)[0].get_seq() == 2
+
+
+def test_outbox_of_names_a_mavlink_object_that_writes_elsewhere():
+    mav = mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)
+    with pytest.raises(OutboxError, match=r"\(7, 1\) writes to NoneType, not an Outbox"):
+        outbox_of(mav)
+    assert isinstance(outbox_of(make_mav(7, 1)), Outbox)
+
+
+# --- receiver: what is refused, and why --------------------------------------------------------
+
+def test_a_bad_frame_does_not_take_the_good_one_after_it():
+    good = arm_frame(Node(255, 190))
+    bad_crc = bytearray(arm_frame(Node(255, 190)))
+    bad_crc[-1] ^= 0xFF
+    rx = Receiver(make_mav(3, 1))
+    msgs = rx.feed(bytes(bad_crc) + good)
+    assert [m.get_type() for m in msgs] == ["COMMAND_LONG"]
+    assert refused(rx) == {"bad_crc": 1}
+    assert [m.get_type() for m in rx.feed(b"\x00junk" + good)] == ["COMMAND_LONG"]
+    assert refused(rx) == {"bad_crc": 1, "bad_frame": 1}
+
+
+def test_a_truncated_frame_is_never_accepted_and_counted_once():
+    frame = arm_frame(Node(255, 190))
+    rx = Receiver(make_mav(3, 1))
+    assert rx.feed(frame[:-1]) == []
+    assert refused(rx) == {"bad_frame": 1} and rx.received == 0
+    assert len(rx.feed(frame)) == 1                             # the next datagram is whole
+
+
+def test_a_stream_keeps_a_partial_frame_for_the_next_read():
+    first = arm_frame(Node(255, 190))
+    frames, cut = first + arm_frame(Node(255, 190)), len(first) + 10
+    rx = Receiver(make_mav(3, 1), datagram=False)
+    assert len(rx.feed(frames[:cut])) == 1 and len(rx.feed(frames[cut:])) == 1
+    assert refused(rx) == {}
+
+
+def test_unknown_ids_are_counted_or_kept_for_forwarding():
+    unknown = craft_v2_frame(60000, b"\x01\x02\x03\x04", crc_extra=0)
+    counting, keeping = Receiver(make_mav(3, 1)), Receiver(make_mav(3, 1), keep_unknown=True)
+    assert counting.feed(unknown) == [] and refused(counting) == {"unknown_id": 1}
+    (kept,) = keeping.feed(unknown)
+    assert bytes(kept.get_msgbuf()) == unknown and refused(keeping) == {}
+
+
+def test_a_mavlink_object_of_another_dialect_module_is_classified_alike():
+    """mavutil's default dialect (v1.0 'all') has classes of its own for bad data."""
+    mav = mavutil.mavlink.MAVLink(None)
+    mav.robust_parsing = True                                           # as mavutil connections
+    rx = Receiver(mav)
+    bad = bytearray(arm_frame(Node(255, 190)))
+    bad[-1] ^= 0xFF
+    assert rx.feed(bytes(bad)) == [] and refused(rx) == {"bad_crc": 1}
+
+
+def signed_pair() -> tuple[Node, Node]:
+    cc, vehicle = Node(255, 190), Node(3, 1)
+    cc.sign(KEY)
+    vehicle.sign(KEY)
+    return cc, vehicle
+
+
+def test_signing_refusals_are_counted_by_their_reason_never_as_crc_or_framing():
+    cc, vehicle = signed_pair()
+    unsigned_cc, stranger = Node(255, 190), Node(255, 190)
+    stranger.sign(OTHER_KEY)
+    first = arm_frame(cc)
+    assert len(vehicle.parse(first)) == 1
+    assert vehicle.parse(first) == []                               # replayed
+    assert vehicle.parse(arm_frame(unsigned_cc)) == []              # unsigned
+    assert vehicle.parse(arm_frame(stranger)) == []                 # wrong key
+    assert {n: c for n, c in vehicle.counters.items() if c} == {
+        "replayed": 1, "unsigned": 1, "bad_signature": 1}
+    assert len(vehicle.parse(arm_frame(cc))) == 1                   # the genuine sender goes on
+    assert set(vehicle.counters) == set(PARSE_ERRORS)
+
+
+def test_mavlink1_is_refused_on_a_signed_link():
+    cc, vehicle = signed_pair()
+    v1 = Node(255, 190)
+    v1.mav.send(v1.mav.command_long_encode(3, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0), force_mavlink1=True)
+    (frame,) = v1.take()
+    assert frame[0] == 0xFE
+    assert vehicle.parse(frame) == [] and vehicle.counters["unsigned"] == 1
+
+
+def test_a_node_signs_what_it_sends_and_its_replies_parse_at_the_sender():
+    cc, vehicle = signed_pair()
+    (request,) = vehicle.parse(sent(cc, commands.send_request_sensing, 3, 1200))
+    commands.send_command_ack(vehicle.mav, request.command, 0, 255, 190)
+    (ack,) = cc.parse(vehicle.take_bytes())
+    assert ack.get_type() == "COMMAND_ACK" and ack._signed
+    assert {n: c for n, c in cc.counters.items() if c} == {}
+
+
+# --- the sensing report's parts --------------------------------------------------------------------
+
+def test_report_parts_leave_earlier_frames_and_sign_each_beacon_link_apart():
+    payload = Node(3, ids.SENSING_COMPONENT_ID)
+    payload.sign(KEY)
+    commands.send_command_ack(payload.mav, 512, 0, 255, 190)          # sent, not yet taken
+    parts = ranging.report_parts(payload.mav, 1200, [2, 5, 7], [1500.0, 1600.0, 1700.0],
+                                 (0.1, 0.2), (0.3, 0.4), 50.0)
+    (ack,) = payload.take()
+    assert Receiver(make_mav(1, 1)).feed(ack)[0].get_type() == "COMMAND_ACK"
+    assert payload.mav.signing.link_id == 0                           # the payload's own again
+    cc = Receiver(make_mav(255, 190))
+    cc.mav.signing.secret_key = KEY
+    links = [[(m.get_type(), m._link_id) for m in cc.feed(part)] for part in parts]
+    assert links == [[("NAMED_VALUE_FLOAT", 1), ("LOCAL_POSITION_NED", 1), ("HIGHRES_IMU", 1)],
+                     [("NAMED_VALUE_FLOAT", 2)], [("NAMED_VALUE_FLOAT", 3)]]
+
+
+# --- the CC's Zenoh link ----------------------------------------------------------------------------
+
+def test_a_zenoh_link_sends_what_was_packed_as_one_datagram_once():
+    out: list[tuple[bytes, bytes | None]] = []
+    link = MavZenoh(lambda data, att: out.append((data, att)), "zenoh:t#3",
+                    source_system=255, source_component=190)
+    assert link.flush() == [] and out == []                          # nothing packed: nothing sent
+    commands.send_arm(link.mav, 3, True)
+    setpoints.send_accel_target(link.mav, 3, 0, 0.1, 0.0)
+    frames = link.flush(b"slot")
+    assert len(frames) == 2 and out == [(b"".join(frames), b"slot")]
+    assert link.flush() == [] and len(out) == 1
+
+
+# --- the temporary shim of the old names ------------------------------------------------------------
+
+def test_old_encoders_give_the_new_senders_bytes_and_leave_the_outbox_empty():
+    old, new = make_mav(255, 190), Node(255, 190)
+    assert mm.encode_accel_target(old, 3, 100, 0.5, -0.25) == sent(
+        new, setpoints.send_accel_target, 3, 100, 0.5, -0.25)
+    assert mm.pack(old, old.command_long_encode(3, 1, 22, 0, 0, 0, 0, 0, 0, 0, 5.0)) == sent(
+        new, commands.send_command_long, 3, 1, 22, 0, 0, 0, 0, 0, 0, 5.0)
+    assert outbox_of(old).frames == [] and old.seq == new.mav.seq == 2
+    parser = mm.FrameParser()
+    assert len(parser.feed(mm.encode_arm(old, 3, True))) == 1 and parser.received == 1
+
+
+def test_builders_old_and_new_keep_their_order_in_one_datagram():
+    mav = make_mav(255, 190)
+    old = lambda m: mm.encode_arm(m, 3, True)                          # noqa: E731
+    new = lambda m: setpoints.send_accel_target(m, 3, 0, 0.1, 0.0)     # noqa: E731
+    run_builder(together(new, old, new), mav)
+    frames = outbox_of(mav).take()
+    msgs = [m for f in frames for m in Receiver(make_mav(1, 1)).feed(f)]
+    assert [(m.get_type(), m.get_seq()) for m in msgs] == [
+        ("SET_POSITION_TARGET_LOCAL_NED", 0), ("COMMAND_LONG", 1), ("SET_POSITION_TARGET_LOCAL_NED", 2)]
