@@ -1,6 +1,6 @@
 """Every non-MAVLink Zenoh payload of the SIL: its schema, its encoder, its validating decoder.
 
-MAVLink frames cross Zenoh as raw bytes (:mod:`scc.sil.mavzenoh`); everything else a SIL
+MAVLink frames cross Zenoh as raw bytes (:mod:`scc.mavlink.zenoh`); everything else a SIL
 process publishes is defined here, once. Each decoder checks what it is given before any
 model code sees it (types, lengths, finite values, slot numbers, index ranges) and raises
 :class:`ProtocolError` naming the key and the problem; the receiving process drops and counts
