@@ -193,3 +193,19 @@ def test_builders_old_and_new_keep_their_order_in_one_datagram():
     msgs = [m for f in frames for m in Receiver(make_mav(1, 1)).feed(f)]
     assert [(m.get_type(), m.get_seq()) for m in msgs] == [
         ("SET_POSITION_TARGET_LOCAL_NED", 0), ("COMMAND_LONG", 1), ("SET_POSITION_TARGET_LOCAL_NED", 2)]
+
+
+def test_float32_rounding_is_numpys_including_overflow_and_subnormals():
+    import math
+
+    import numpy as np
+
+    from scc.mavlink.fields import to_float32
+    values = [0.1, -2.5e-3, 1523.4567, 1e-45, -7e-46, 3.4028235e38, 3.4028236e38, -1e39, 1e308,
+              math.inf, -math.inf, 2**24 + 1, np.float64(1 / 3)]
+    with np.errstate(over="ignore"):
+        expected = [float(np.float32(v)) for v in values]
+    assert [to_float32(v) for v in values] == expected
+    assert to_float32(3.4028235e38) == 3.4028234663852886e38      # rounds down to FLT_MAX
+    assert to_float32(3.4028236e38) == math.inf                   # past the halfway point
+    assert to_float32(-1e39) == -math.inf and math.isnan(to_float32(math.nan))

@@ -8,20 +8,26 @@ param (slot_ms, custom modes) are exact only up to 2^24.
 from __future__ import annotations
 
 import math
+import struct
 from typing import Sequence
 
 import numpy as np
 
 from .ids import UINT32_MAX
 
+_F32 = struct.Struct("<f")
+
 
 def to_float32(value: float) -> float:
-    """``value`` rounded to float32, as it will read after a MAVLink round trip.
+    """``value`` rounded to float32 (round to nearest even, as pymavlink's struct packing and
+    numpy's ``float32`` round), as it will read after a MAVLink round trip.
 
     Magnitudes beyond float32's range become +-inf (struct packing would raise instead).
     """
-    with np.errstate(over="ignore"):
-        return float(np.float32(value))
+    try:
+        return _F32.unpack(_F32.pack(value))[0]
+    except OverflowError:
+        return math.copysign(math.inf, value)
 
 
 def check_int_range(name: str, value: int, low: int, high: int) -> None:
