@@ -7,7 +7,7 @@ chunked text uses id = (sequence number of its first frame) + 1 (unique over the
 empty one if the text is a multiple of 50), as the MAVLink spec requires.
 
 Rate limiting. ArduPilot and PX4 both throttle repeated notices (``GCS_MAVLINK::send_text``
-drops duplicates from its queue; PX4's ``mavlink_log`` is rate-limited). Here each kind of notice
+drops a repeated text from its queue; PX4's ``mavlink_log`` is rate-limited). Here each kind of notice
 (a key such as ``denied_mode``) has a token bucket: a burst of :data:`BURST` notices, then one
 every :data:`REFILL_S` seconds; the suppressed ones are counted by the caller.
 """
