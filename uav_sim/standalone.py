@@ -19,10 +19,10 @@ from pymavlink import mavutil
 
 from scc import flavours
 from scc.config import ConfigError, load_scenario
-from scc.sil.signing import KeyFileError, KeyRing
+from scc.mavlink.mavconn import read_frames, socket_of, write_frames
+from scc.mavlink.signing import KeyFileError, KeyRing
 from scc.world import World
 
-from .mavconn import read_frames, socket_of, write_frames
 from .vehicle import SimVehicle
 
 POLL_S = 0.02
