@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 from scc.mavlink.signing import KeyFileError, KeyRing
-from scc.sil.process import ProcessError, freeze_heap, parser, run_main, setup
+from scc.node import ProcessError, freeze_heap, parser, run_main, setup
 
 from .gcs import GcsError
 from .service import EXIT_VEHICLE_LOST, ControlCentre

@@ -18,14 +18,14 @@ in the two drivers, which drive the CC through the few steps of :class:`Paced`.
 
 Sim time, as every node computes it: tick (slot t, sub-tick s) is
 :func:`slot_time_s` = ``(t + s / subs) * dt`` into the mission
-(:func:`scc.sil.protocol.tick_time_s`, which the vehicles use), ``subs`` = ticks per slot
-(:func:`scc.sil.protocol.subticks`). The CC's mission clock adds the flight phase before it
+(:func:`scc.bus.protocol.tick_time_s`, which the vehicles use), ``subs`` = ticks per slot
+(:func:`scc.bus.protocol.subticks`). The CC's mission clock adds the flight phase before it
 (``prelude_s``, sim time in lockstep).
 
 Lockstep messages per slot (what the lockstep rate is made of): tick (t, 0), whose channel
 state the radio has already sent after the previous slot's end; the allocation and the sensing
 requests, waiting for the radio's end of the slot (the one round trip a slot waits for); then
-one :class:`~scc.sil.protocol.SlotSteps` with u, the HEARTBEAT polls and the ``subs - 1``
+one :class:`~scc.bus.protocol.SlotSteps` with u, the HEARTBEAT polls and the ``subs - 1``
 sub-ticks (t, 1..subs-1) each with its round of setpoints, which the radio hands each vehicle
 as one message (with a bridged endpoint: a tick and a setpoint round per sub-tick instead).
 Every slot ends with its records written and the checkpoint replaced
@@ -44,9 +44,9 @@ from typing import ClassVar, ContextManager, Protocol
 
 import numpy as np
 
-from scc.sil import protocol
-from scc.sil.process import ProcessError, timed_out
-from scc.sil.transport import Bus
+from scc.bus import protocol
+from scc.node import ProcessError, timed_out
+from scc.bus.session import Bus
 
 from .counters import SilCounters
 
@@ -221,7 +221,7 @@ class LockstepClock(SilClock):
         self.lockstep_timeout_s = lockstep_timeout_s
         self.step_bundles = step_bundles
         """Send the rest of a slot (u, the HEARTBEAT polls, the sub-ticks and their setpoints) as
-        one :class:`~scc.sil.protocol.SlotSteps` (False with a bridged endpoint, whose frames take
+        one :class:`~scc.bus.protocol.SlotSteps` (False with a bridged endpoint, whose frames take
         another path than the ticks: then a tick and a setpoint round per sub-slot)."""
 
     @property

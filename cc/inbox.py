@@ -12,8 +12,8 @@ from collections.abc import Callable
 import numpy as np
 
 from scc.sil import mavlink_map as mm
-from scc.sil import protocol
-from scc.sil.keys import Keys
+from scc.bus import protocol
+from scc.bus.keys import Keys
 
 from .counters import SilCounters
 from .fleet import Fleet

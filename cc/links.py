@@ -1,7 +1,7 @@
 """The CC's MAVLink links to its vehicles: one pymavlink connection over Zenoh per UAV_A.
 
 Vehicles are told apart by their link (the UAV_A index j of an entry of the
-:class:`~scc.sil.protocol.LinkBundle` on ``cc/tx`` and ``cc/rx``), never by their system id:
+:class:`~scc.bus.protocol.LinkBundle` on ``cc/tx`` and ``cc/rx``), never by their system id:
 several ArduPilot SITLs all default to system id 1. What the CC sends to many vehicles at once
 (a round of setpoints, a slot's sensing requests) goes out as one bundle (:meth:`VehicleLinks.
 bundle`); the radio still carries each vehicle's datagram over that vehicle's own link.
@@ -24,9 +24,9 @@ from contextlib import contextmanager
 from scc.mavlink.ids import CC_COMPONENT_ID, CC_SYSTEM_ID, Mav, Message
 from scc.mavlink.signing import KeyRing, secure
 from scc.mavlink.zenoh import MavZenoh
-from scc.sil import protocol
-from scc.sil.keys import Keys
-from scc.sil.transport import Bus
+from scc.bus import protocol
+from scc.bus.keys import Keys
+from scc.bus.session import Bus
 
 from .tlog import TlogWriter
 
@@ -106,7 +106,7 @@ class VehicleLinks:
     @contextmanager
     def collect(self) -> Iterator[list[tuple[int, bytes, bytes | None]]]:
         """Like :meth:`bundle`, but the datagrams sent in the block are handed to the caller
-        (the entries of a lockstep :class:`~scc.sil.protocol.SlotSteps`), not published.
+        (the entries of a lockstep :class:`~scc.bus.protocol.SlotSteps`), not published.
         Sequence numbers, signing and the log are as if they had been sent."""
         with self._lock:
             if self._pending is not None:

@@ -23,7 +23,7 @@ import numpy as np
 from scc import atomic
 from scc.cc_core import CcCore
 from scc import trace
-from scc.sil.process import ProcessError
+from scc.node import ProcessError
 
 from . import checkpoint
 from .checkpoint import CheckpointError, RecordFile, RowLayout

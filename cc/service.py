@@ -27,7 +27,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc.cc_core import CcCore
 from scc.sil.geodesy import Origin
-from scc.sil.process import Context, ProcessError, freeze_heap
+from scc.node import Context, ProcessError, freeze_heap
 from scc.sil.signing import KeyRing
 
 from .clock import HOUSEKEEPING_PERIOD_S, TimeSource, clock_for, next_sample

@@ -24,7 +24,7 @@ import numpy as np
 
 from scc.cc_core import CcCore
 from scc.sil import mavlink_map as mm
-from scc.sil import protocol
+from scc.bus import protocol
 
 from .counters import SilCounters
 from .links import FrameBuilder

@@ -30,9 +30,9 @@ from scc.mavlink.geodesy import Origin
 from scc.mavlink.node import make_mav
 from scc.mavlink.receive import Receiver
 from scc.mavlink.truth import ground_truth
-from scc.sil import protocol
-from scc.sil.process import ProcessError, freeze_heap, parser, run_main, setup
-from scc.sil.transport import Sample
+from scc.bus import protocol
+from scc.node import ProcessError, freeze_heap, parser, run_main, setup
+from scc.bus.session import Sample
 
 SCHEMES = ("udpin:", "udpout:", "tcp:", "tcpin:")
 

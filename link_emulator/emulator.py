@@ -8,7 +8,7 @@ hits. Command links (CC -> UAV_A) are perfect unless a loss rate is set. Every f
 dropped is counted, with the reason.
 
 The radio never parses MAVLink: a part is known by its key (UAV_A j, beacon link k) and the
-slot it reports, which travels in the Zenoh attachment (:mod:`scc.sil.protocol`).
+slot it reports, which travels in the Zenoh attachment (:mod:`scc.bus.protocol`).
 """
 from __future__ import annotations
 

@@ -16,8 +16,8 @@ from types import FrameType
 
 import zenoh
 
-from scc.sil.transport import ROUTER_READY_PREFIX as READY_PREFIX
-from scc.sil.transport import router_config, zenoh_reason
+from scc.bus.session import ROUTER_READY_PREFIX as READY_PREFIX
+from scc.bus.session import router_config, zenoh_reason
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 

@@ -14,10 +14,11 @@ import time
 
 import pytest
 
-from scc.sil import access, secrets
+from scc.bus import access
+from scc.sil import secrets
 from scc.sil.graph import process_graph
-from scc.sil.keys import Keys
-from scc.sil.transport import Bus, ZenohEndpoint, wait_for_router
+from scc.bus.keys import Keys
+from scc.bus.session import Bus, ZenohEndpoint, wait_for_router
 from tests.conftest import ROOT
 from tests.test_transport import ENV, free_port
 

@@ -6,8 +6,8 @@ import pytest
 from cc.clock import (HOUSEKEEPING_PERIOD_S, SLOT_RETRY_S, LockstepClock, RealtimeClock, TimeSource,
                       prelude_time_s, slot_ms, slot_time_s)
 from cc.counters import SilCounters
-from scc.sil import protocol
-from scc.sil.process import ProcessError
+from scc.bus import protocol
+from scc.node import ProcessError
 
 
 class FakeTime:

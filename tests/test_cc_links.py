@@ -12,8 +12,8 @@ from cc.tlog import TlogWriter
 from scc.mavlink import setpoints
 from scc.mavlink.node import Node
 from scc.mavlink.signing import KeyRing, secure
-from scc.sil import protocol
-from scc.sil.keys import Keys
+from scc.bus import protocol
+from scc.bus.keys import Keys
 from tests.test_mavlink import receiver, sent
 
 K = Keys("t")

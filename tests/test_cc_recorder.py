@@ -8,7 +8,7 @@ import pytest
 from cc.counters import SilCounters
 from cc.recorder import Recorder, RunState, row_layout, sil_section
 from scc.cc_core import CcCore
-from scc.sil.process import ProcessError
+from scc.node import ProcessError
 
 IDENTITY = {"scenario": "paper", "seed": 3, "realtime": False}
 

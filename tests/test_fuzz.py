@@ -16,7 +16,7 @@ from scc.config import ConfigError, load_scenario, scenario_to_dict
 from scc.mavlink import commands, heartbeat, setpoints, signing, statustext
 from scc.mavlink.node import Node
 from scc.mavlink.zenoh import MavZenoh
-from scc.sil import protocol
+from scc.bus import protocol
 from tests.conftest import CONFIGS
 
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -12,7 +12,7 @@ from cc import checkpoint
 from link_emulator.__main__ import vehicle_shares
 from link_emulator.emulator import LinkModel
 from scc.config import load_scenario
-from scc.sil import protocol
+from scc.bus import protocol
 from scc.world import World
 from tests.conftest import CONFIGS
 

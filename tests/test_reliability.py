@@ -17,10 +17,10 @@ import numpy as np
 
 from scc import engine
 from scc.config import load_scenario
-from scc.sil import protocol
-from scc.sil.keys import Keys
+from scc.bus import protocol
+from scc.bus.keys import Keys
 from scc.sil.launch import free_port, operator_endpoint, run_sil
-from scc.sil.transport import Bus
+from scc.bus.session import Bus
 from tests.conftest import CONFIGS, GROUPED, ROOT, grouped_config
 from tests.test_sil_endpoints import write_secrets
 from tests.test_sil_lifecycle import alive, run_pids, start, wait_for_slots

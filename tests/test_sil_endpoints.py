@@ -12,10 +12,10 @@ from scc import engine
 from scc.config import load_scenario, scenario_from_dict, scenario_to_dict
 from scc.mavlink import ids, setpoints
 from scc.mavlink.node import Node
-from scc.sil import protocol
-from scc.sil.keys import Keys
+from scc.bus import protocol
+from scc.bus.keys import Keys
 from scc.sil.launch import free_port, operator_endpoint, run_sil
-from scc.sil.transport import Bus, ZenohEndpoint
+from scc.bus.session import Bus, ZenohEndpoint
 from tests.conftest import CONFIGS, ROOT, grouped_config
 from tests.test_mavlink import craft_v2_frame, sent
 

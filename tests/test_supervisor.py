@@ -202,7 +202,7 @@ def test_router_service_of_the_graph_starts_ready(tmp_path: Path) -> None:
     import socket
 
     from scc.sil.graph import ROUTER, process_graph, with_executable
-    from scc.sil.transport import ZenohEndpoint, wait_for_router
+    from scc.bus.session import ZenohEndpoint, wait_for_router
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

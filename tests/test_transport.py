@@ -18,8 +18,8 @@ from typing import cast
 
 import pytest
 
-from scc.sil.keys import Keys
-from scc.sil.transport import Bus, ZenohEndpoint, client_config, router_config, wait_for_router
+from scc.bus.keys import Keys
+from scc.bus.session import Bus, ZenohEndpoint, client_config, router_config, wait_for_router
 
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1"}
@@ -90,8 +90,8 @@ payload = cast(Callable[[int], bytes], _payload_ns["payload"])
 
 SENDER = """
 import random, sys, time
-from scc.sil.keys import Keys
-from scc.sil.transport import Bus, ZenohEndpoint
+from scc.bus.keys import Keys
+from scc.bus.session import Bus, ZenohEndpoint
 
 locator, n = sys.argv[1], int(sys.argv[2])
 keys = Keys()

@@ -9,7 +9,7 @@ MAVLink link is the vehicle's Zenoh keys ``uav/j/tx`` / ``uav/j/rx`` by default 
 (``python -m link_emulator.bridge``) carries into the SIL, as an external autopilot's would be;
 the clock still comes from the SIL, as in PX4's SITL lockstep. In lockstep, a Zenoh-linked
 vehicle gets the sub-ticks of a slot with its setpoints in one message on ``uav/j/rx``
-(:class:`scc.sil.protocol.VehicleSteps`), the slot ticks on ``clock/air``.
+(:class:`scc.bus.protocol.VehicleSteps`), the slot ticks on ``clock/air``.
 
 Without ``--connect`` the vehicle runs standalone (see :mod:`uav_sim.standalone`).
 """
@@ -25,9 +25,9 @@ from pymavlink import mavutil
 
 from scc.mavlink.mavconn import read_frames, socket_of, write_frames
 from scc.mavlink.signing import KeyFileError, KeyRing
-from scc.sil import protocol
-from scc.sil.process import ProcessError, freeze_heap, parser, run_main, setup, timed_out
-from scc.sil.transport import Sample
+from scc.bus import protocol
+from scc.node import ProcessError, freeze_heap, parser, run_main, setup, timed_out
+from scc.bus.session import Sample
 
 from .payload import RangingPayload
 from .vehicle import SimVehicle

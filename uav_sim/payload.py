@@ -29,7 +29,7 @@ from scc.mavlink.commands import decode_sensing_request, send_command_ack
 from scc.mavlink.ids import BROADCAST_ID, SENSING_COMPONENT_ID
 from scc.mavlink.node import Node
 from scc.mavlink.ranging import report_parts
-from scc.sil import protocol
+from scc.bus import protocol
 from scc.slot import vehicle_sense
 from scc.world import World
 
@@ -145,7 +145,7 @@ def serve(args):
     import queue
     import sys
 
-    from scc.sil.process import ProcessError, freeze_heap, setup
+    from scc.node import ProcessError, freeze_heap, setup
     from scc.mavlink.signing import KeyFileError, KeyRing
 
     ctx = setup("payload", args)
@@ -184,7 +184,7 @@ def serve(args):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from scc.sil.process import parser, run_main
+    from scc.node import parser, run_main
     ap = parser("uav_sim.payload")
     ap.add_argument("--uav", required=True, type=int, help="the UAV_A whose payload this is")
     ap.add_argument("--sysid", type=int, default=None, help="its autopilot's system id (default: J)")

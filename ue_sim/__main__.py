@@ -9,8 +9,8 @@ from __future__ import annotations
 import queue
 import sys
 
-from scc.sil import protocol
-from scc.sil.process import freeze_heap, get, parser, run_main, setup
+from scc.bus import protocol
+from scc.node import freeze_heap, get, parser, run_main, setup
 
 from .evaluator import UeEvaluator
 

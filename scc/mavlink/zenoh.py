@@ -2,7 +2,7 @@
 
 :class:`MavZenoh` is to Zenoh what ``mavutil.mavudp`` is to a UDP socket: a ``mavutil.mavfile``
 whose datagrams go to its owner's sender (the CC puts them, with the other vehicles' datagrams,
-in a :class:`~scc.sil.protocol.LinkBundle` on ``cc/tx``). Everything above the wire is
+in a :class:`~scc.bus.protocol.LinkBundle` on ``cc/tx``). Everything above the wire is
 pymavlink's: framing, sequence numbers, loss accounting per sender (``mav_loss``,
 ``packet_loss()``), message state (``messages``, ``flightmode``), MAVLink 2 signing.
 

@@ -16,7 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from scc.sil.supervisor import Service
-from scc.sil.transport import ROUTER_READY_PREFIX
+from scc.bus.session import ROUTER_READY_PREFIX
 
 PYTHON = "python"
 """``argv[0]`` of every service in the graph (the launcher substitutes ``sys.executable``)."""

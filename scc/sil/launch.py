@@ -20,13 +20,14 @@ import yaml
 from .. import atomic
 from ..config import Scenario, scenario_to_dict
 from ..world import World
-from . import access, secrets as run_secrets
+from scc.bus import access
+from scc.sil import secrets as run_secrets
 from .graph import CC, endpoints_of, external_sil_vehicles, process_graph, with_executable
-from .keys import Keys
-from .process import warm_up
+from scc.bus.keys import Keys
+from scc.node import warm_up
 from .signing import KeyFileError
 from .supervisor import ChildDied, Supervisor, SupervisorError
-from .transport import ZenohEndpoint
+from scc.bus.session import ZenohEndpoint
 
 EXIT_VEHICLE_LOST = 3
 

@@ -8,7 +8,7 @@ directory of mode 0700:
   keys that process needs (the CC all of them, vehicle J its own; the link emulator, the
   bridges and the evaluator none: they never parse MAVLink or only forward it);
 * ``zenoh-router.json5`` (users dictionary, access control, lease) and one
-  ``zenoh-<service>.json5`` per process with its credentials (:mod:`scc.sil.access`).
+  ``zenoh-<service>.json5`` per process with its credentials (:mod:`scc.bus.access`).
 
 :func:`with_secrets` adds ``--zenoh-config`` and ``--key-file`` to each service's command line;
 the file names are the same locally and in the containers, only the directory differs.
@@ -25,8 +25,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from . import access
-from .keys import Keys
+from scc.bus import access
+from scc.bus.keys import Keys
 from .signing import KeyFileError, KeyRing
 from .supervisor import Service
 

@@ -37,8 +37,8 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import atomic
-from .keys import Keys
+from scc import atomic
+from scc.bus.keys import Keys
 
 OPERATOR = "operator"
 LAUNCHER = "launcher"

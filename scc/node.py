@@ -15,10 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import ConfigError, Scenario, load_scenario
-from ..world import World
-from .keys import Keys
-from .transport import Bus, ZenohEndpoint
+from scc.config import ConfigError, Scenario, load_scenario
+from scc.world import World
+from scc.bus.keys import Keys
+from scc.bus.session import Bus, ZenohEndpoint
 
 
 class ProcessError(RuntimeError):
@@ -73,12 +73,12 @@ def _term(signum, _frame):  # SIGTERM -> clean SystemExit through finally blocks
 def warm_up(world: World) -> None:
     """Call every per-slot role function once on scratch data, so that loading the compiled
     code does not fall into the first slot (it would miss a real-time deadline)."""
-    from ..blocklength import success_probability
-    from ..cc_core import CcCore
-    from ..channel import snr
-    from ..dynamics import step_truth
-    from ..records import UeModel
-    from ..slot import link_delivery, ue_errors, vehicle_sense
+    from scc.blocklength import success_probability
+    from scc.cc_core import CcCore
+    from scc.channel import snr
+    from scc.dynamics import step_truth
+    from scc.records import UeModel
+    from scc.slot import link_delivery, ue_errors, vehicle_sense
     w = world
     m, p = w.n_ue, w.plant
     f = np.zeros

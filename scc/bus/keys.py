@@ -58,7 +58,7 @@ class Keys:
     @_cached
     def uav_sense(self, j: int) -> str:
         """Vehicle ``j`` -> link emulator, its sensing report (the parts of its three beacon
-        links in one message, :class:`scc.sil.protocol.ReportParts`)."""
+        links in one message, :class:`scc.bus.protocol.ReportParts`)."""
         return f"{self.prefix}/uav/{_check_index('j', j, 1)}/sense"
 
     @_cached
@@ -85,12 +85,12 @@ class Keys:
     # --- control centre ----------------------------------------------------
     def cc_tx(self) -> str:
         """CC -> link emulator, MAVLink frames for the vehicles: one
-        :class:`scc.sil.protocol.LinkBundle` per message, an entry per vehicle link j."""
+        :class:`scc.bus.protocol.LinkBundle` per message, an entry per vehicle link j."""
         return f"{self.prefix}/cc/tx"
 
     def cc_rx(self) -> str:
         """Link emulator -> CC, MAVLink frames that crossed the vehicles' links (telemetry and,
-        from the beacon links, the sensing reports): :class:`scc.sil.protocol.LinkBundle`,
+        from the beacon links, the sensing reports): :class:`scc.bus.protocol.LinkBundle`,
         the vehicle link j of each entry telling vehicles apart, never their system id."""
         return f"{self.prefix}/cc/rx"
 

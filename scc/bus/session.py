@@ -33,7 +33,7 @@ from typing import Any, Callable, NamedTuple
 
 import zenoh
 
-from scc.sil.keys import Keys
+from scc.bus.keys import Keys
 
 _LOG = logging.getLogger(__name__)
 

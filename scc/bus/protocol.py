@@ -6,7 +6,7 @@ model code sees it (types, lengths, finite values, slot numbers, index ranges) a
 :class:`ProtocolError` naming the key and the problem; the receiving process drops and counts
 the sample, it never crashes on it.
 
-Payloads (keys in :mod:`scc.sil.keys`, the contract in docs/sil.md):
+Payloads (keys in :mod:`scc.bus.keys`, the contract in docs/sil.md):
 
 =================  ======================================================  ==============
 what               payload                                                 codec
