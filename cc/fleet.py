@@ -32,8 +32,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc import flavours
 from scc.flavours import Flavour
-from scc.sil import mavlink_map as mm
-from scc.sil.geodesy import Origin
+from scc.mavlink.commands import send_command_long
+from scc.mavlink.geodesy import Origin
+from scc.mavlink.ids import AUTOPILOT_COMPONENT_ID, SENSING_COMPONENT_ID, Mav, Message
 
 from .links import FrameBuilder
 
@@ -85,7 +86,7 @@ class VehicleView:
     armed: bool = False
     status: int = 0
     last_heartbeat: float = -math.inf
-    position: mm.Message | None = None        # latest GLOBAL_POSITION_INT
+    position: Message | None = None        # latest GLOBAL_POSITION_INT
     phase: Phase = Phase.CONNECTING
     phase_since: float = 0.0
     last_try: float = -math.inf
@@ -137,7 +138,7 @@ class FlightPlan:
         self.hps = [(float(n), float(e)) for n, e in hps]
         self.targets_e7 = [origin.to_global_e7(n, e) for n, e in self.hps]
 
-    def arrived(self, uav: int, pos: mm.Message | None) -> bool:
+    def arrived(self, uav: int, pos: Message | None) -> bool:
         """Within tolerance of the hovering point, at altitude, and nearly still."""
         if pos is None:
             return False
@@ -148,18 +149,18 @@ class FlightPlan:
         still = math.hypot(pos.vx, pos.vy) / 100.0 <= SPEED_TOLERANCE_MPS
         return close and height and still
 
-    def at_altitude(self, pos: mm.Message | None) -> bool:
+    def at_altitude(self, pos: Message | None) -> bool:
         return pos is not None and pos.relative_alt / 1000.0 >= self.altitude_m - ALTITUDE_TOLERANCE_M
 
     def position_target(self, uav: int, sysid: int, time_ms: int) -> FrameBuilder:
         """SET_POSITION_TARGET_GLOBAL_INT to the hovering point at the scenario altitude."""
         lat, lon = self.targets_e7[uav - 1]
 
-        def build(mav: mm.Mav) -> bytes:
-            return mm.pack(mav, mav.set_position_target_global_int_encode(
-                time_ms & 0xFFFFFFFF, sysid, mm.AUTOPILOT_COMPONENT_ID,
+        def build(mav: Mav) -> None:
+            mav.set_position_target_global_int_send(
+                time_ms & 0xFFFFFFFF, sysid, AUTOPILOT_COMPONENT_ID,
                 mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, POSITION_ONLY_TYPE_MASK,
-                lat, lon, self.altitude_m, 0, 0, 0, 0, 0, 0, 0, 0))
+                lat, lon, self.altitude_m, 0, 0, 0, 0, 0, 0, 0, 0)
         return build
 
     def takeoff(self, view: VehicleView) -> FrameBuilder:
@@ -170,9 +171,8 @@ class FlightPlan:
 
 
 def _command(sysid: int, command: int, *params: float) -> FrameBuilder:
-    values = list(params) + [0.0] * (7 - len(params))
-    return lambda mav: mm.pack(mav, mav.command_long_encode(
-        sysid, mm.AUTOPILOT_COMPONENT_ID, command, 0, *values))
+    """COMMAND_LONG ``command`` to the autopilot of system ``sysid`` (missing params 0)."""
+    return lambda mav: send_command_long(mav, sysid, AUTOPILOT_COMPONENT_ID, command, *params)
 
 
 def set_mode(view: VehicleView, name: str) -> FrameBuilder:
@@ -202,7 +202,7 @@ class Fleet:
         self.views = {j: VehicleView(j, (expected_sysids or {}).get(j)) for j in range(1, n_uav + 1)}
 
     # --- what the vehicles say -------------------------------------------------------------
-    def on_message(self, j: int, msg: mm.Message, now: float) -> None:
+    def on_message(self, j: int, msg: Message, now: float) -> None:
         """Take one message from link j's autopilot (the payload's are not for the fleet)."""
         view = self.views[j]
         kind = msg.get_type()
@@ -213,8 +213,8 @@ class Fleet:
         elif kind == "COMMAND_ACK":
             view.acks[msg.command] = msg.result
 
-    def _on_heartbeat(self, view: VehicleView, msg: mm.Message, now: float) -> None:
-        if msg.type == mavlink2.MAV_TYPE_GCS or msg.get_srcComponent() == mm.SENSING_COMPONENT_ID:
+    def _on_heartbeat(self, view: VehicleView, msg: Message, now: float) -> None:
+        if msg.type == mavlink2.MAV_TYPE_GCS or msg.get_srcComponent() == SENSING_COMPONENT_ID:
             return
         flavour = flavours.of_autopilot(msg.autopilot)
         if flavour is None:

@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from scc.sil import mavlink_map as mm
+from scc.mavlink.statustext import StatusTextAssembler
 from scc.bus import protocol
 from scc.bus.keys import Keys
 
@@ -31,7 +31,7 @@ class Inbox:
                  wall: Callable[[], float]) -> None:
         self.w, self.keys, self.links, self.round, self.fleet = world, keys, links, round_, fleet
         self.recorder, self.tally, self.gcs, self.wall = recorder, tally, gcs, wall
-        self.texts = mm.StatusTextAssembler()
+        self.texts = StatusTextAssembler()
         self.csi: dict[int, np.ndarray] = {}
         self.done_slots: set[int] = set()
         self.link_counts: dict = {}

@@ -30,17 +30,14 @@ from scc.bus.session import Bus
 
 from .tlog import TlogWriter
 
-FrameBuilder = Callable[[Mav], "bytes | None"]
+FrameBuilder = Callable[[Mav], None]
 """Sends one or several frames with the given MAVLink object, e.g. ``lambda mav:
-commands.send_arm(mav, ...)``. TEMPORARY: a builder of the old shape (``scc.sil.mavlink_map``'s
-``encode_*`` / ``pack``) returns the one frame it packed instead; it is sent the same way."""
+commands.send_arm(mav, ...)``: they end in the link's outbox, in packing order."""
 
 
 def run_builder(build: FrameBuilder, mav: Mav) -> None:
     """Run ``build``: its frames end in ``mav``'s outbox, in packing order."""
-    legacy = build(mav)
-    if legacy:                         # an old-shape builder took its frame out: put it back
-        mav.file.write(bytes(legacy))
+    build(mav)
 
 
 def together(*builds: FrameBuilder) -> FrameBuilder:

@@ -26,9 +26,10 @@ from pathlib import Path
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc.cc_core import CcCore
-from scc.sil.geodesy import Origin
+from scc.mavlink.geodesy import Origin
+from scc.mavlink.heartbeat import send_gcs_heartbeat
+from scc.mavlink.signing import KeyRing
 from scc.node import Context, ProcessError, freeze_heap
-from scc.sil.signing import KeyRing
 
 from .clock import HOUSEKEEPING_PERIOD_S, TimeSource, clock_for, next_sample
 from .counters import SilCounters
@@ -38,7 +39,7 @@ from .inbox import Inbox
 from .links import VehicleLinks, together
 from .recorder import Recorder, RunState, sil_section
 from .slot_round import SensingRequests, SlotRound
-from .streaming import HEARTBEAT_PERIOD_S, SetpointStream, gcs_heartbeat
+from .streaming import HEARTBEAT_PERIOD_S, SetpointStream
 from .tlog import TlogWriter
 
 FLIGHT_REPORT_S = 10.0
@@ -361,7 +362,7 @@ class ControlCentre:
             with self.links.bundle():
                 for j in self.links:
                     if self.setpoints.heartbeat_due(j, wall):
-                        self.links.send(j, gcs_heartbeat)
+                        self.links.send(j, send_gcs_heartbeat)
             if self.gcs is not None:
                 self.gcs.heartbeat()
         if ((self.clock.fleet_on_wall_clock or self.in_mission) and not self.mission_over

@@ -23,7 +23,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from scc.cc_core import CcCore
-from scc.sil import mavlink_map as mm
+from scc.mavlink.commands import send_request_sensing
+from scc.mavlink.ids import SENSING_COMPONENT_ID, Message
+from scc.mavlink.ranging import SensingAssembler, SensingReport, decode_sensing_part
+from scc.mavlink.setpoints import send_accel_target
 from scc.bus import protocol
 
 from .counters import SilCounters
@@ -55,13 +58,13 @@ class SlotCommand:
 
 def accel_target(sysid: int, time_ms: int, ax: float, ay: float) -> FrameBuilder:
     """The acceleration target (ax, ay) for the autopilot of system ``sysid``."""
-    return lambda mav: mm.encode_accel_target(mav, sysid, time_ms, ax, ay)
+    return lambda mav: send_accel_target(mav, sysid, time_ms, ax, ay)
 
 
 def sensing_request(sysid: int, slot_ms: int) -> FrameBuilder:
     """The sensing request of slot ``slot_ms`` to the ranging payload of system ``sysid``."""
-    return lambda mav: mm.encode_request_sensing(mav, sysid, slot_ms,
-                                                 target_component=mm.SENSING_COMPONENT_ID)
+    return lambda mav: send_request_sensing(mav, sysid, slot_ms,
+                                            target_component=SENSING_COMPONENT_ID)
 
 
 class SlotRound:
@@ -71,8 +74,8 @@ class SlotRound:
         self.core, self.tally = core, tally
         w = core.world
         self.triples = {j + 1: [int(b) + 1 for b in w.triples[j]] for j in range(w.n_uav)}
-        self.assembler = mm.SensingAssembler(self.triples)
-        self.reports: dict[int, mm.SensingReport] = {}
+        self.assembler = SensingAssembler(self.triples)
+        self.reports: dict[int, SensingReport] = {}
         self.phi = np.zeros(w.n_uav, np.bool_)
         self.last: SensingRequests | None = None
 
@@ -90,12 +93,12 @@ class SlotRound:
         self.last = SensingRequests(t, protocol.Alloc(t, links), requests, protocol.slot_attachment(t))
         return self.last
 
-    def accept(self, uav: int, msg: mm.Message) -> bool:
+    def accept(self, uav: int, msg: Message) -> bool:
         """A message that came on UAV_A ``uav``'s link: True if it was a sensing-report part
         (taken, or rejected and counted by the assembler), False if it is something else."""
-        if msg.get_srcComponent() != mm.SENSING_COMPONENT_ID:
+        if msg.get_srcComponent() != SENSING_COMPONENT_ID:
             return False
-        part = mm.decode_sensing_part(msg)
+        part = decode_sensing_part(msg)
         if part is not None:
             rep = self.assembler.accept_part(replace(part, uav=uav))
             if rep is not None:

@@ -16,9 +16,8 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from scc.sil import mavlink_map as mm
+from scc.mavlink.heartbeat import send_gcs_heartbeat
 
 from .fleet import Fleet
 from .links import FrameBuilder, VehicleLinks, together
@@ -28,12 +27,6 @@ HEARTBEAT_PERIOD_S = 1.0
 STREAM_BUNDLE = 100
 """A round of setpoints goes out in bundles of this many vehicles, the streaming thread giving
 way in between: a whole fleet's round held the links for a slot's requests to wait on."""
-
-
-def gcs_heartbeat(mav: mm.Mav) -> bytes:
-    """The CC's HEARTBEAT: a ground station (MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID)."""
-    return mm.pack(mav, mav.heartbeat_encode(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID,
-                                             0, 0, mavlink2.MAV_STATE_ACTIVE))
 
 
 class SetpointStream:
@@ -86,7 +79,7 @@ class SetpointStream:
             return None
         if self.threaded and wall - self.beats.get(j, -math.inf) >= HEARTBEAT_PERIOD_S:
             self.beats[j] = wall
-            build = together(gcs_heartbeat, build)
+            build = together(send_gcs_heartbeat, build)
         return build
 
     # ---- new targets, and the real-time thread ------------------------------------------------

@@ -22,7 +22,7 @@ DEFAULT_CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 def warm(config: Path) -> None:
     """Compile what a batch run and every SIL process of ``config`` call."""
     from . import engine
-    from .sil.process import warm_up
+    from .node import warm_up
     from .world import World
 
     sc = load_scenario(config)

@@ -1,5 +1,5 @@
 """The pieces of the MAVLink stack (scc.mavlink): outbox, receiver and its counters, node,
-signing refusals, the Zenoh link's datagrams, and the temporary old-name shim."""
+signing refusals, the Zenoh link's datagrams, and the order of the CC's builders."""
 from __future__ import annotations
 
 import pytest
@@ -13,7 +13,6 @@ from scc.mavlink.outbox import Outbox, OutboxError, outbox_of
 from scc.mavlink.receive import PARSE_ERRORS, Receiver
 from scc.mavlink.signing import key_of
 from scc.mavlink.zenoh import MavZenoh
-from scc.sil import mavlink_map as mm
 from tests.test_mavlink import craft_v2_frame, sent
 
 KEY, OTHER_KEY = key_of("the vehicle's passphrase"), key_of("someone else's passphrase")
@@ -171,24 +170,13 @@ def test_a_zenoh_link_sends_what_was_packed_as_one_datagram_once():
     assert link.flush() == [] and len(out) == 1
 
 
-# --- the temporary shim of the old names ------------------------------------------------------------
+# --- the CC's builders --------------------------------------------------------------------------
 
-def test_old_encoders_give_the_new_senders_bytes_and_leave_the_outbox_empty():
-    old, new = make_mav(255, 190), Node(255, 190)
-    assert mm.encode_accel_target(old, 3, 100, 0.5, -0.25) == sent(
-        new, setpoints.send_accel_target, 3, 100, 0.5, -0.25)
-    assert mm.pack(old, old.command_long_encode(3, 1, 22, 0, 0, 0, 0, 0, 0, 0, 5.0)) == sent(
-        new, commands.send_command_long, 3, 1, 22, 0, 0, 0, 0, 0, 0, 5.0)
-    assert outbox_of(old).frames == [] and old.seq == new.mav.seq == 2
-    parser = mm.FrameParser()
-    assert len(parser.feed(mm.encode_arm(old, 3, True))) == 1 and parser.received == 1
-
-
-def test_builders_old_and_new_keep_their_order_in_one_datagram():
+def test_builders_keep_their_order_and_the_shared_sequence_in_one_datagram():
     mav = make_mav(255, 190)
-    old = lambda m: mm.encode_arm(m, 3, True)                          # noqa: E731
-    new = lambda m: setpoints.send_accel_target(m, 3, 0, 0.1, 0.0)     # noqa: E731
-    run_builder(together(new, old, new), mav)
+    arm = lambda m: commands.send_arm(m, 3, True)                        # noqa: E731
+    target = lambda m: setpoints.send_accel_target(m, 3, 0, 0.1, 0.0)    # noqa: E731
+    run_builder(together(target, arm, target), mav)
     frames = outbox_of(mav).take()
     msgs = [m for f in frames for m in Receiver(make_mav(1, 1)).feed(f)]
     assert [(m.get_type(), m.get_seq()) for m in msgs] == [

@@ -1,4 +1,4 @@
-"""The CC's slot round (cc.slot_round): real MAVLink frames in (built by the project's encoders
+"""The CC's slot round (cc.slot_round): real MAVLink frames in (sent by the project's senders
 as the ranging payload sends them), requests and the closed slot out; no bus, no clock."""
 import numpy as np
 import pytest
@@ -7,7 +7,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from cc.counters import SilCounters
 from cc.slot_round import SlotRound
 from scc.cc_core import CcCore
-from scc.sil import mavlink_map as mm
+from scc.mavlink import ids
+from scc.mavlink.heartbeat import send_heartbeat
+from scc.mavlink.node import Node, make_mav
+from scc.mavlink.ranging import report_parts
 
 SLOT_S_MS = 100
 QUIET = 8
@@ -36,10 +39,10 @@ def _plan(rnd, t):
 def _report(rnd, uav, slot_ms, base=100.0, sysid=1):
     """UAV_A uav's report of slot_ms as its payload sends it: three blobs (one per beacon
     link), ranges base+1, base+2, base+3 to its triple; parsed into pymavlink messages."""
-    payload = mm.make_mav(sysid, mm.SENSING_COMPONENT_ID)
-    blobs = mm.encode_sensing_report(payload, slot_ms, rnd.triples[uav],
-                                     [base + 1, base + 2, base + 3], (0.5, -0.25), (0.125, 0.75), 100.0)
-    parser = mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)
+    payload = make_mav(sysid, ids.SENSING_COMPONENT_ID)
+    blobs = report_parts(payload, slot_ms, rnd.triples[uav],
+                         [base + 1, base + 2, base + 3], (0.5, -0.25), (0.125, 0.75), 100.0)
+    parser = make_mav(ids.CC_SYSTEM_ID, ids.CC_COMPONENT_ID)
     return [parser.parse_buffer(blob) for blob in blobs]
 
 
@@ -54,12 +57,13 @@ def test_requests_go_to_the_scheduled_payloads_with_their_allocation(round_):
     theta = round_.core.last_plan.theta
     assert req.alloc.slot == QUIET and len(req.alloc.links) == 3 * 8
     assert req.alloc.links[4] == (2, 1, float(theta[1, 1]))
-    cc = mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)
+    cc = Node(ids.CC_SYSTEM_ID, ids.CC_COMPONENT_ID)
     uav, build = req.requests[2]
-    (msg,) = mm.make_mav(1, 1).parse_buffer(build(cc))
+    build(cc.mav)
+    (msg,) = make_mav(1, 1).parse_buffer(cc.take_bytes())
     assert uav == 3 and msg.get_type() == "COMMAND_LONG"
     assert msg.command == mavlink2.MAV_CMD_REQUEST_MESSAGE
-    assert (msg.target_system, msg.target_component) == (1, mm.SENSING_COMPONENT_ID)
+    assert (msg.target_system, msg.target_component) == (1, ids.SENSING_COMPONENT_ID)
     assert msg.param2 == QUIET * SLOT_S_MS
 
 
@@ -138,8 +142,7 @@ def test_a_report_nobody_asked_for_is_counted_not_used(paper_world):
 
 def test_autopilot_frames_are_not_the_rounds(round_):
     _plan(round_, QUIET)
-    ap = mm.make_mav(1, mm.AUTOPILOT_COMPONENT_ID)
-    beat = mm.pack(ap, ap.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                                           0, 0, mavlink2.MAV_STATE_ACTIVE))
-    (msg,) = mm.make_mav(255, 190).parse_buffer(beat)
+    ap = Node(1, ids.AUTOPILOT_COMPONENT_ID)
+    send_heartbeat(ap.mav, 0, 0, mavlink2.MAV_STATE_ACTIVE, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA)
+    (msg,) = make_mav(255, 190).parse_buffer(ap.take_bytes())
     assert not round_.accept(1, msg)

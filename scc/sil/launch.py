@@ -25,7 +25,7 @@ from scc.sil import secrets as run_secrets
 from .graph import CC, endpoints_of, external_sil_vehicles, process_graph, with_executable
 from scc.bus.keys import Keys
 from scc.node import warm_up
-from .signing import KeyFileError
+from scc.mavlink.signing import KeyFileError
 from .supervisor import ChildDied, Supervisor, SupervisorError
 from scc.bus.session import ZenohEndpoint
 

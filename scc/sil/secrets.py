@@ -27,7 +27,7 @@ from pathlib import Path
 
 from scc.bus import access
 from scc.bus.keys import Keys
-from .signing import KeyFileError, KeyRing
+from scc.mavlink.signing import KeyFileError, KeyRing
 from .supervisor import Service
 
 ROUTER_SERVICE = "router"
