@@ -19,10 +19,12 @@ import tracemalloc
 
 import numpy as np
 
-from scc.config import load_scenario
-from scc.sil import mavlink_map as mm
 from scc import flavours
+from scc.config import load_scenario
 from scc.flavours import flavour as flavour_named
+from scc.mavlink import commands, setpoints
+from scc.mavlink.ids import CC_COMPONENT_ID, CC_SYSTEM_ID
+from scc.mavlink.node import Node
 from scc.world import World
 from uav_sim.vehicle import SimVehicle
 
@@ -38,15 +40,21 @@ def world_for(n: int) -> World:
     return World.build(sc)
 
 
-def mission(vehicles: list[SimVehicle], cc: mm.Mav, flavour: str, seconds: int) -> float:
+def sent(cc: Node, send, *args) -> bytes:
+    """What ``send(cc.mav, *args)`` sent, as one datagram."""
+    send(cc.mav, *args)
+    return cc.take_bytes()
+
+
+def mission(vehicles: list[SimVehicle], cc: Node, flavour: str, seconds: int) -> float:
     """Clocked vehicles in the mission mode; CPU seconds of the whole run."""
     fl = flavour_named(flavour)
     c = fl.command(fl.mission_mode)
     wall = 0.0
     for v in vehicles:
-        v.handle(mm.encode_accel_target(cc, v.sysid, 0, 0.0, 0.0), wall)
-        v.handle(mm.encode_arm(cc, v.sysid, True), wall)
-        v.handle(mm.encode_mode_command(cc, v.sysid, c.base_mode, c.main, c.sub), wall)
+        v.handle(sent(cc, setpoints.send_accel_target, v.sysid, 0, 0.0, 0.0), wall)
+        v.handle(sent(cc, commands.send_arm, v.sysid, True), wall)
+        v.handle(sent(cc, commands.send_mode_command, v.sysid, c.base_mode, c.main, c.sub), wall)
         v.tick(0, 0.0)
     steps = int(1 / POLL_S)
     for v in vehicles:
@@ -54,7 +62,7 @@ def mission(vehicles: list[SimVehicle], cc: mm.Mav, flavour: str, seconds: int) 
     cpu0 = time.process_time()
     for t in range(1, seconds + 1):
         for v in vehicles:
-            v.handle(mm.encode_accel_target(cc, v.sysid, v.slot_ms(t - 1), 0.1, -0.1), wall)
+            v.handle(sent(cc, setpoints.send_accel_target, v.sysid, v.slot_ms(t - 1), 0.1, -0.1), wall)
         for _ in range(steps):
             wall += POLL_S
             for v in vehicles:
@@ -64,18 +72,18 @@ def mission(vehicles: list[SimVehicle], cc: mm.Mav, flavour: str, seconds: int) 
     return time.process_time() - cpu0
 
 
-def free_run(vehicles: list[SimVehicle], cc: mm.Mav, flavour: str, seconds: int) -> float:
+def free_run(vehicles: list[SimVehicle], cc: Node, flavour: str, seconds: int) -> float:
     """Standalone vehicles flying a velocity target (take-off first); CPU seconds."""
     wall = 0.0
     fl = flavour_named(flavour)
     c = fl.command(fl.mission_mode)
-    vel = lambda v: mm.pack(cc, cc.set_position_target_local_ned_encode(  # noqa: E731
+    vel = lambda v: sent(cc, lambda mav: mav.set_position_target_local_ned_send(  # noqa: E731
         0, v.sysid, 1, 1, 0b0000_1101_1100_0111, 0, 0, 0, 1.0, 0.5, 0, 0, 0, 0, 0, 0))
     for v in vehicles:
         v.handle(vel(v), wall)
-        v.handle(mm.encode_mode_command(cc, v.sysid, c.base_mode, c.main, c.sub), wall)
-        v.handle(mm.encode_arm(cc, v.sysid, True), wall)
-        v.handle(mm.pack(cc, cc.command_long_encode(v.sysid, 1, 22, 0, *[0] * 6, 20.0)), wall)
+        v.handle(sent(cc, commands.send_mode_command, v.sysid, c.base_mode, c.main, c.sub), wall)
+        v.handle(sent(cc, commands.send_arm, v.sysid, True), wall)
+        v.handle(sent(cc, commands.send_command_long, v.sysid, 1, 22, *[0] * 6, 20.0), wall)
     cpu0 = time.process_time()
     for _ in range(int(seconds / POLL_S)):
         wall += POLL_S
@@ -93,7 +101,7 @@ def main() -> None:
     ap.add_argument("--flavour", default="ardupilot", choices=flavours.names())
     args = ap.parse_args()
     world = world_for(args.vehicles)
-    cc = mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)
+    cc = Node(CC_SYSTEM_ID, CC_COMPONENT_ID)
     # warm-up: load the compiled step and the ZOH of the sub-step once (not per vehicle)
     mission([SimVehicle(world, 1, 2, flavour=args.flavour, boot_wall_s=0.0)], cc, args.flavour, 2)
     free_run([SimVehicle(world, 1, 2, flavour=args.flavour, clocked=False, boot_wall_s=0.0)],

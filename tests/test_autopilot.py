@@ -13,9 +13,14 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from scc.config import load_scenario
-from scc.sil import mavlink_map as mm
 from scc.flavours import flavour
 from scc.mavlink.geodesy import Origin
+from scc.mavlink.ids import ACCEL_ONLY_TYPE_MASK, CC_COMPONENT_ID, CC_SYSTEM_ID, Mav, Message
+from scc.mavlink.node import Node, make_mav
+from scc.mavlink.outbox import outbox_of
+from scc.mavlink.receive import Receiver
+from scc.mavlink.signing import key_of
+from scc.mavlink.truth import ground_truth
 from scc.world import World
 from tests.conftest import CONFIGS
 from uav_sim.telemetry import StreamSchedule
@@ -35,23 +40,23 @@ def quiet_world() -> World:
 
 
 @pytest.fixture
-def gcs() -> mm.Mav:
+def gcs() -> Mav:
     """A GCS with MAVSDK's default system id (245), not the CC's 255."""
-    return mm.make_mav(245, 190)
+    return make_mav(245, 190)
 
 
 def vehicle(world, name: str, clocked: bool = False) -> SimVehicle:
     return SimVehicle(world, UAV, 2, flavour=name, clocked=clocked, boot_wall_s=BOOT)
 
 
-def msgs(frames: list[bytes]) -> list[mm.Message]:
-    parser = mm.FrameParser()
+def msgs(frames: list[bytes]) -> list[Message]:
+    parser = Receiver(make_mav(CC_SYSTEM_ID, 0))
     out = [m for f in frames for m in parser.feed(f)]
     assert sum(parser.counters.values()) == 0
     return out
 
 
-def of_type(frames: list[bytes], kind: str) -> list[mm.Message]:
+def of_type(frames: list[bytes], kind: str) -> list[Message]:
     return [m for m in msgs(frames) if m.get_type() == kind]
 
 
@@ -60,42 +65,49 @@ def ack(frames: list[bytes], command: int) -> int:
     return a.result
 
 
-def cmd(gcs: mm.Mav, command: int, *params: float, component: int = 1) -> bytes:
+def packed(gcs: Mav, message: str, *fields) -> bytes:
+    """The frame of ``gcs.<message>_send(*fields)``, taken from the GCS's outbox."""
+    getattr(gcs, f"{message}_send")(*fields)
+    return outbox_of(gcs).take_bytes()
+
+
+def cmd(gcs: Mav, command: int, *params: float, component: int = 1) -> bytes:
     values = list(params) + [0.0] * (7 - len(params))
-    return mm.pack(gcs, gcs.command_long_encode(UAV, component, command, 0, *values))
+    return packed(gcs, "command_long", UAV, component, command, 0, *values)
 
 
-def set_mode(v: SimVehicle, gcs: mm.Mav, name: str, wall: float) -> int:
+def set_mode(v: SimVehicle, gcs: Mav, name: str, wall: float) -> int:
     """DO_SET_MODE as pymavlink/MAVSDK send it (MAVSDK also sets SAFETY_ARMED in param1)."""
     c = flavour(v.autopilot.flavour.name).command(name)
     base = c.base_mode | M.MAV_MODE_FLAG_SAFETY_ARMED
     return ack(v.handle(cmd(gcs, M.MAV_CMD_DO_SET_MODE, base, c.main, c.sub), wall), M.MAV_CMD_DO_SET_MODE)
 
 
-def heartbeat(v: SimVehicle) -> mm.Message:
-    (hb,) = msgs([v.autopilot.heartbeat()])
-    return hb
+def heartbeat(v: SimVehicle) -> Message:
+    """A HEARTBEAT sent now (taken from the autopilot's outbox with anything queued there)."""
+    v.autopilot.send_heartbeat()
+    return of_type(v.autopilot.node.take(), "HEARTBEAT")[-1]
 
 
 def mode_name(v: SimVehicle) -> str:
     return mavutil.mode_string_v10(heartbeat(v))
 
 
-def arm(v: SimVehicle, gcs: mm.Mav, wall: float, arm_: bool = True, force: bool = False) -> int:
+def arm(v: SimVehicle, gcs: Mav, wall: float, arm_: bool = True, force: bool = False) -> int:
     return ack(v.handle(cmd(gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, float(arm_), 21196.0 if force else 0.0),
                         wall), M.MAV_CMD_COMPONENT_ARM_DISARM)
 
 
-def target(gcs: mm.Mav, mask: int, pos=(0, 0, 0), vel=(0, 0, 0), acc=(0, 0, 0),
+def target(gcs: Mav, mask: int, pos=(0, 0, 0), vel=(0, 0, 0), acc=(0, 0, 0),
            frame: int = M.MAV_FRAME_LOCAL_NED, time_ms: int = 0) -> bytes:
-    msg = gcs.set_position_target_local_ned_encode(time_ms, UAV, 1, frame, mask, *pos, *vel, *acc, 0.3, 0.0)
-    return mm.pack(gcs, msg)
+    gcs.set_position_target_local_ned_send(time_ms, UAV, 1, frame, mask, *pos, *vel, *acc, 0.3, 0.0)
+    return outbox_of(gcs).take_bytes()
 
 
 # MAVSDK's type masks (offboard_impl.cpp): yaw used for position/velocity, ignored for acceleration.
 VEL_MASK = 0b0000_1001_1100_0111
 POS_MASK = 0b0000_1001_1111_1000
-ACC_MASK = mm.ACCEL_ONLY_TYPE_MASK
+ACC_MASK = ACCEL_ONLY_TYPE_MASK
 
 
 def run(v: SimVehicle, start: float, seconds: float, step: float = 0.02, gcs_frames=None) -> list[bytes]:
@@ -179,7 +191,7 @@ def test_set_mode_message_is_acked_like_the_autopilot(paper_world, gcs, name, ac
     v = vehicle(paper_world, name)
     fl = flavour(name)
     mode = "LAND" if name == "px4" else "GUIDED"
-    frame = mm.pack(gcs, gcs.set_mode_encode(UAV, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, fl.custom_mode(mode)))
+    frame = packed(gcs, "set_mode", UAV, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, fl.custom_mode(mode))
     assert ack(v.handle(frame, BOOT), ack_command) == M.MAV_RESULT_ACCEPTED
     assert mode_name(v) == mode
 
@@ -267,12 +279,12 @@ def test_set_message_interval_and_data_streams(paper_world, gcs, name):
     assert of_type(run(v, BOOT + 2, 2.0), kind) == []
     assert ack(v.handle(cmd(gcs, M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 1e5), BOOT + 4), 511) == M.MAV_RESULT_UNSUPPORTED
     # REQUEST_DATA_STREAM as MAVProxy sends it: all streams at 4 Hz, then position off
-    v.handle(mm.pack(gcs, gcs.request_data_stream_encode(UAV, 1, M.MAV_DATA_STREAM_ALL, 4, 1)), BOOT + 4)
+    v.handle(packed(gcs, "request_data_stream", UAV, 1, M.MAV_DATA_STREAM_ALL, 4, 1), BOOT + 4)
     frames = run(v, BOOT + 4, 2.0)
     assert 7 <= len(of_type(frames, "ATTITUDE")) <= 9 and 7 <= len(of_type(frames, "GLOBAL_POSITION_INT")) <= 9
     name_sr = "SR0_POSITION" if name == "ardupilot" else "SCC_SR_POSITION"
     assert v.autopilot.params.value(v.autopilot.params.index_of(name_sr)) == 4
-    v.handle(mm.pack(gcs, gcs.request_data_stream_encode(UAV, 1, M.MAV_DATA_STREAM_POSITION, 0, 0)), BOOT + 6)
+    v.handle(packed(gcs, "request_data_stream", UAV, 1, M.MAV_DATA_STREAM_POSITION, 0, 0), BOOT + 6)
     assert of_type(run(v, BOOT + 6, 2.0), "GLOBAL_POSITION_INT") == []
 
 
@@ -292,9 +304,9 @@ def test_autopilot_version_on_request(paper_world, gcs, name):
 def test_every_command_long_and_int_is_acked(paper_world, gcs, name):
     v = vehicle(paper_world, name)
     assert ack(v.handle(cmd(gcs, M.MAV_CMD_DO_SET_SERVO, 1, 1500), BOOT), M.MAV_CMD_DO_SET_SERVO) == M.MAV_RESULT_UNSUPPORTED
-    frame = mm.pack(gcs, gcs.command_int_encode(UAV, 1, 0, M.MAV_CMD_DO_REPOSITION, 0, 0, 0, 0, 0, 0, 1, 2, 3))
+    frame = packed(gcs, "command_int", UAV, 1, 0, M.MAV_CMD_DO_REPOSITION, 0, 0, 0, 0, 0, 0, 1, 2, 3)
     assert ack(v.handle(frame, BOOT), M.MAV_CMD_DO_REPOSITION) == M.MAV_RESULT_UNSUPPORTED
-    frame = mm.pack(gcs, gcs.command_int_encode(UAV, 1, 0, M.MAV_CMD_REQUEST_MESSAGE, 0, 0, 242, 0, 0, 0, 0, 0, 0))
+    frame = packed(gcs, "command_int", UAV, 1, 0, M.MAV_CMD_REQUEST_MESSAGE, 0, 0, 242, 0, 0, 0, 0, 0, 0)
     assert ack(v.handle(frame, BOOT), M.MAV_CMD_REQUEST_MESSAGE) == 0
     assert v.autopilot.counters["unsupported_command"] == 2
 
@@ -302,7 +314,7 @@ def test_every_command_long_and_int_is_acked(paper_world, gcs, name):
 # --- parameters -------------------------------------------------------------------------------------------
 
 
-def decode_param(name: str, m: mm.Message) -> float:
+def decode_param(name: str, m: Message) -> float:
     """As MAVProxy's handle_px4_param_value decodes PX4 (bytewise) integers."""
     if name == "px4" and m.param_type != M.MAV_PARAM_TYPE_REAL32:
         return struct.unpack("<i", struct.pack("<f", m.param_value))[0]
@@ -312,29 +324,48 @@ def decode_param(name: str, m: mm.Message) -> float:
 @pytest.mark.parametrize("name", FLAVOURS)
 def test_param_protocol(paper_world, gcs, name):
     v = vehicle(paper_world, name)
-    values = of_type(v.handle(mm.pack(gcs, gcs.param_request_list_encode(UAV, 1)), BOOT), "PARAM_VALUE")
+    values = of_type(v.handle(packed(gcs, "param_request_list", UAV, 1), BOOT), "PARAM_VALUE")
     assert sorted(m.param_index for m in values) == list(range(len(values)))
     assert {m.param_count for m in values} == {len(values)}
     by_name = {m.param_id: decode_param(name, m) for m in values}
     sysid, timeout = ("SYSID_THISMAV", "GUID_TIMEOUT") if name == "ardupilot" else ("MAV_SYS_ID", "COM_OF_LOSS_T")
     assert by_name[sysid] == UAV and by_name[timeout] == pytest.approx(3.0)
-    (one,) = of_type(v.handle(mm.pack(gcs, gcs.param_request_read_encode(UAV, 1, timeout.encode(), -1)), BOOT), "PARAM_VALUE")
+    (one,) = of_type(v.handle(packed(gcs, "param_request_read", UAV, 1, timeout.encode(), -1), BOOT), "PARAM_VALUE")
     assert one.param_id == timeout
-    (same,) = of_type(v.handle(mm.pack(gcs, gcs.param_request_read_encode(UAV, 1, b"", one.param_index)), BOOT), "PARAM_VALUE")
+    (same,) = of_type(v.handle(packed(gcs, "param_request_read", UAV, 1, b"", one.param_index), BOOT), "PARAM_VALUE")
     assert same.param_id == timeout
-    (new,) = of_type(v.handle(mm.pack(gcs, gcs.param_set_encode(UAV, 1, timeout.encode(), 1.5, M.MAV_PARAM_TYPE_REAL32)), BOOT), "PARAM_VALUE")
+    (new,) = of_type(v.handle(packed(gcs, "param_set", UAV, 1, timeout.encode(), 1.5, M.MAV_PARAM_TYPE_REAL32), BOOT), "PARAM_VALUE")
     assert new.param_value == 1.5 and v.autopilot.params["failsafe_timeout_s"] == 1.5
-    refused = v.handle(mm.pack(gcs, gcs.param_set_encode(UAV, 1, timeout.encode(), -4.0, M.MAV_PARAM_TYPE_REAL32)), BOOT)
+    refused = v.handle(packed(gcs, "param_set", UAV, 1, timeout.encode(), -4.0, M.MAV_PARAM_TYPE_REAL32), BOOT)
     assert of_type(refused, "PARAM_VALUE")[0].param_value == 1.5
     assert "outside" in of_type(refused, "STATUSTEXT")[0].text
-    assert v.handle(mm.pack(gcs, gcs.param_set_encode(UAV, 1, b"NO_SUCH_PARAM", 1, M.MAV_PARAM_TYPE_REAL32)), BOOT) == []
+    assert v.handle(packed(gcs, "param_set", UAV, 1, b"NO_SUCH_PARAM", 1, M.MAV_PARAM_TYPE_REAL32), BOOT) == []
     assert v.autopilot.counters["param_unknown"] == 1 and v.autopilot.counters["param_refused"] == 1
+
+
+def test_a_refused_param_set_is_answered_in_sequence_order_on_a_signed_link(paper_world):
+    """PARAM_VALUE, then the chunked STATUSTEXT saying why, packed in the order they go out: a
+    signed ground station accepts all of them (the STATUSTEXT was once packed before the
+    PARAM_VALUE but sent after it, and a signed receiver dropped it as replayed)."""
+    key = key_of("param protocol test")
+    v = vehicle(paper_world, "ardupilot")
+    v.sign_with(key)
+    station = Node(245, 190)
+    station.sign(key)
+    station.mav.param_set_send(UAV, 1, b"GUID_TIMEOUT", -4.0, M.MAV_PARAM_TYPE_REAL32)
+    replies = [m for f in v.handle(station.take_bytes(), BOOT) for m in station.parse(f)]
+    assert sum(station.counters.values()) == 0
+    assert [m.get_type() for m in replies] == ["PARAM_VALUE", "STATUSTEXT", "STATUSTEXT"]
+    seqs = [m.get_seq() for m in replies]
+    assert seqs == list(range(seqs[0], seqs[0] + 3))
+    assert replies[0].param_value == pytest.approx(3.0) and replies[1].id == seqs[1] + 1
+    assert "outside" in "".join(m.text for m in replies[1:])
 
 
 def test_px4_integer_params_bytewise_and_settable(paper_world, gcs):
     v = vehicle(paper_world, "px4")
     value = struct.unpack("<f", struct.pack("<i", 4))[0]
-    (new,) = of_type(v.handle(mm.pack(gcs, gcs.param_set_encode(UAV, 1, b"COM_OBL_RC_ACT", value, M.MAV_PARAM_TYPE_INT32)), BOOT), "PARAM_VALUE")
+    (new,) = of_type(v.handle(packed(gcs, "param_set", UAV, 1, b"COM_OBL_RC_ACT", value, M.MAV_PARAM_TYPE_INT32), BOOT), "PARAM_VALUE")
     assert decode_param("px4", new) == 4 and v.autopilot.params["failsafe_action"] == 4
 
 
@@ -360,7 +391,7 @@ def test_position_telemetry_and_ground_truth(quiet_world, gcs, name):
     (home,) = of_type(v.handle(cmd(gcs, M.MAV_CMD_REQUEST_MESSAGE, 242), wall + 1), "HOME_POSITION")
     assert origin.to_local_e7(home.latitude, home.longitude) == pytest.approx(tuple(hp), abs=0.02)
     assert (lpn.vx, lpn.vy) == pytest.approx(tuple(v.x[2:4]), abs=1e-5)
-    truth = mm.ground_truth(of_type(frames, "SIM_STATE" if name == "ardupilot" else "HIL_STATE_QUATERNION")[0], origin)
+    truth = ground_truth(of_type(frames, "SIM_STATE" if name == "ardupilot" else "HIL_STATE_QUATERNION")[0], origin)
     assert (truth.north_m - hp[0], truth.east_m - hp[1]) == pytest.approx(tuple(v.x[:2]), abs=0.02)
     assert truth.up_m == pytest.approx(v.altitude_m, abs=0.01)
     assert (truth.vn, truth.ve) == pytest.approx(tuple(v.x[2:4]), abs=0.01)
@@ -438,10 +469,9 @@ def test_global_position_targets_fly_to_that_place(quiet_world, gcs, name, frame
     origin, hp = Origin.of(quiet_world.scenario), quiet_world.hps[UAV - 1]
     lat, lon = origin.to_global_e7(hp[0] + 20.0, hp[1] - 10.0)
     alt = 15.0 + (origin.alt_m if frame == M.MAV_FRAME_GLOBAL_INT else 0.0)
-    msg = gcs.set_position_target_global_int_encode(0, UAV, 1, frame, POS_MASK, lat, lon, alt,
-                                                    0, 0, 0, 0, 0, 0, 0, 0)
     v.autopilot.params.set_key("failsafe_timeout_s", 60.0)
-    v.handle(mm.pack(gcs, msg), wall)
+    v.handle(packed(gcs, "set_position_target_global_int", 0, UAV, 1, frame, POS_MASK, lat, lon, alt,
+                    0, 0, 0, 0, 0, 0, 0, 0), wall)
     if name == "px4":
         assert set_mode(v, gcs, "OFFBOARD", wall) == 0
     run(v, wall, 40.0)
@@ -526,7 +556,7 @@ def test_land_descends_and_disarms(paper_world, gcs, name):
 
 
 def test_clocked_vehicle_takes_off_at_its_hp_before_the_first_tick_without_noise(paper_world):
-    gcs = mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID)     # a SIL vehicle obeys the CC only
+    gcs = make_mav(CC_SYSTEM_ID, CC_COMPONENT_ID)     # a SIL vehicle obeys the CC only
     v = SimVehicle(paper_world, UAV, 2, flavour="ardupilot", clocked=True, boot_wall_s=BOOT)
     set_mode(v, gcs, "GUIDED", BOOT)
     arm(v, gcs, BOOT)
@@ -578,24 +608,24 @@ def test_ardupilot_stop_in_guided_action_and_position_targets_never_time_out(qui
 
 def test_any_gcs_by_default_only_one_when_enforced(paper_world):
     v = vehicle(paper_world, "ardupilot")
-    mavsdk = mm.make_mav(245, 190)
+    mavsdk = make_mav(245, 190)
     assert arm(v, mavsdk, BOOT) == 0
     v.autopilot.params.set_key("gcs_enforce", 1)
     assert v.handle(cmd(mavsdk, M.MAV_CMD_COMPONENT_ARM_DISARM, 0), BOOT) == []
     assert v.autopilot.counters["wrong_sysid"] == 1 and v.autopilot.armed
-    assert arm(v, mm.make_mav(255, 190), BOOT, arm_=False) == 0
+    assert arm(v, make_mav(255, 190), BOOT, arm_=False) == 0
 
 
 def test_sil_vehicle_obeys_the_cc_only(paper_world, gcs):
     v = SimVehicle(paper_world, UAV, 2, flavour="ardupilot", clocked=True, boot_wall_s=BOOT)
     assert v.handle(cmd(gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 1), BOOT) == []
     assert not v.autopilot.armed and v.autopilot.counters["wrong_sysid"] == 1
-    assert arm(v, mm.make_mav(mm.CC_SYSTEM_ID, mm.CC_COMPONENT_ID), BOOT) == 0
+    assert arm(v, make_mav(CC_SYSTEM_ID, CC_COMPONENT_ID), BOOT) == 0
 
 
 def test_frames_for_other_systems_and_the_payload_are_not_answered(paper_world, gcs):
     v = vehicle(paper_world, "ardupilot")
-    other = mm.pack(gcs, gcs.command_long_encode(UAV + 1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+    other = packed(gcs, "command_long", UAV + 1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
     payload = cmd(gcs, M.MAV_CMD_REQUEST_MESSAGE, 251, 1000, component=158)
     assert v.handle(other, BOOT) == [] and v.handle(payload, BOOT) == []
     assert v.autopilot.counters["wrong_sysid"] == 1 and v.autopilot.counters["other_component"] == 1
@@ -604,14 +634,14 @@ def test_frames_for_other_systems_and_the_payload_are_not_answered(paper_world, 
 def test_system_time_from_anyone_changes_nothing(paper_world, gcs):
     v = SimVehicle(paper_world, UAV, 2, flavour="ardupilot", clocked=True, boot_wall_s=BOOT)
     for sysid in (255, 245, 1):
-        sender = mm.make_mav(sysid, 190)
-        assert v.handle(mm.pack(sender, sender.system_time_encode(1, 5000)), BOOT) == []
+        sender = make_mav(sysid, 190)
+        assert v.handle(packed(sender, "system_time", 1, 5000), BOOT) == []
     assert v.slot == -1 and sum(v.autopilot.counters.values()) == 0
 
 
 def test_timesync_answered(paper_world, gcs):
     v = vehicle(paper_world, "px4")
-    (reply,) = of_type(v.handle(mm.pack(gcs, gcs.timesync_encode(0, 123456)), BOOT + 2), "TIMESYNC")
+    (reply,) = of_type(v.handle(packed(gcs, "timesync", 0, 123456), BOOT + 2), "TIMESYNC")
     assert reply.ts1 == 123456 and reply.tc1 == pytest.approx(2e9, rel=1e-6)
 
 
@@ -619,10 +649,10 @@ VALID = [
     lambda g: cmd(g, M.MAV_CMD_COMPONENT_ARM_DISARM, 1),
     lambda g: cmd(g, M.MAV_CMD_DO_SET_MODE, 1, 4),
     lambda g: target(g, VEL_MASK, vel=(1, 2, 0)),
-    lambda g: mm.pack(g, g.param_set_encode(UAV, 1, b"GUID_TIMEOUT", 2.0, 9)),
-    lambda g: mm.pack(g, g.param_request_list_encode(UAV, 1)),
-    lambda g: mm.pack(g, g.request_data_stream_encode(UAV, 1, 0, 10, 1)),
-    lambda g: mm.pack(g, g.set_mode_encode(UAV, 1, 6)),
+    lambda g: packed(g, "param_set", UAV, 1, b"GUID_TIMEOUT", 2.0, 9),
+    lambda g: packed(g, "param_request_list", UAV, 1),
+    lambda g: packed(g, "request_data_stream", UAV, 1, 0, 10, 1),
+    lambda g: packed(g, "set_mode", UAV, 1, 6),
 ]
 
 
@@ -632,7 +662,7 @@ VALID = [
        st.sampled_from(FLAVOURS))
 def test_no_input_crashes_the_vehicle(paper_world, blobs, name):
     v = vehicle(paper_world, name)
-    g = mm.make_mav(245, 190)
+    g = make_mav(245, 190)
     wall = BOOT
     for which, garbage, where, xor in blobs:
         frame = bytearray(VALID[which](g))
@@ -650,7 +680,7 @@ def test_hostile_field_values_never_raise(paper_world, gcs, value):
     for command in (400, 176, 22, 511, 512, 510, 21, 20):
         v.handle(cmd(gcs, command, value, value, value, value, value, value, value), wall)
     v.handle(target(gcs, POS_MASK, pos=(value, value, value)), wall)
-    v.handle(mm.pack(gcs, gcs.param_set_encode(UAV, 1, b"SR0_POSITION", value, 4)), wall)
+    v.handle(packed(gcs, "param_set", UAV, 1, b"SR0_POSITION", value, 4), wall)
     run(v, wall, 2.0)
     assert all(math.isfinite(c) for c in v.x) and math.isfinite(v.altitude_m)
 

@@ -16,7 +16,6 @@ from scc.flavours import flavour as flavour_named
 from scc.mavlink import commands, ids, setpoints
 from scc.mavlink.fields import to_float32
 from scc.mavlink.node import Node
-from scc.sil import mavlink_map as mm
 from tests.interop import free_udp_port, standalone_vehicle
 from tests.test_mavlink import receiver, sent
 from uav_sim.flight import Guidance
@@ -234,12 +233,11 @@ def test_a_vehicle_flies_every_law_without_python_control(paper_world, cc, monke
     wall = BOOT
     if not fl.arms_before_mission_mode:
         mode = fl.command(fl.takeoff_mode)
-        v.handle(mm.pack(cc, cc.command_long_encode(UAV, 1, M.MAV_CMD_DO_SET_MODE, 0,
-                                                    mode.base_mode, mode.main, mode.sub, 0, 0, 0, 0)), wall)
-    v.handle(mm.encode_arm(cc, UAV, True), wall)
-    v.handle(mm.pack(cc, cc.command_long_encode(UAV, 1, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0,
-                                                math.nan, math.nan, math.nan,
-                                                fl.takeoff_param7(3.0, v.autopilot.telemetry.ident.origin.alt_m))), wall)
+        v.handle(sent(cc, commands.send_mode_command, UAV, mode.base_mode, mode.main, mode.sub), wall)
+    v.handle(sent(cc, commands.send_arm, UAV, True), wall)
+    height = fl.takeoff_param7(3.0, v.autopilot.telemetry.ident.origin.alt_m)
+    v.handle(sent(cc, commands.send_command_long, UAV, 1, M.MAV_CMD_NAV_TAKEOFF,
+                  0, 0, 0, math.nan, math.nan, math.nan, height), wall)
     for step in (0.02, 0.013, 0.05, 0.2):                   # polls at uneven intervals
         for _ in range(20):
             wall += step

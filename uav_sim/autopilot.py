@@ -26,6 +26,13 @@ Guidance log
     time it takes effect; the vehicle drains it with :meth:`take_guidance_log` to integrate
     piecewise.
 
+Frames
+    The autopilot is one :class:`~scc.mavlink.node.Node` (sysid, 1): its parts send with
+    pymavlink (``mav.<message>_send``) into the node's outbox, and :meth:`Autopilot.handle` /
+    :meth:`Autopilot.poll` take what was sent, once, at their end: packing order, so sequence
+    numbers and signing timestamps go out increasing. Frames sent between two calls (a failsafe
+    noticed by the vehicle's tick, the HEARTBEAT of a take-off's end) go out with the next one.
+
 Bad input never raises: everything dropped or refused is counted in :attr:`counters`.
 """
 from __future__ import annotations
@@ -37,8 +44,9 @@ from functools import partial
 
 from scc.flavours import Flavour
 from scc.flavours.base import ModeSpec
-from scc.sil import mavlink_map as mm
-from scc.sil.geodesy import Origin
+from scc.mavlink.geodesy import Origin
+from scc.mavlink.ids import AUTOPILOT_COMPONENT_ID, BROADCAST_ID, Message
+from scc.mavlink.node import Node
 
 from . import services
 from .commands import CommandHandler
@@ -76,25 +84,25 @@ class AutopilotSetup:
 class Autopilot:
     """The autopilot component of one simulated vehicle.
 
-    Attributes reachable for MAVLink 2 signing: :attr:`mav` (the one pymavlink packer of
-    (sysid, 1)) and :attr:`parser` (its :class:`~scc.sil.mavlink_map.FrameParser`).
+    :attr:`node` is the MAVLink component (sysid, 1): one pymavlink object that packs into its
+    outbox and parses what comes in (``node.sign(key)`` turns MAVLink 2 signing on for both).
     """
 
     def __init__(self, setup: AutopilotSetup, boot_wall_s: float, boot_now_s: float) -> None:
         self.flavour, self.sysid = setup.flavour, setup.sysid
-        mav = mm.make_mav(self.sysid, mm.AUTOPILOT_COMPONENT_ID)
-        self.parser = mm.FrameParser()
+        self.node = Node(self.sysid, AUTOPILOT_COMPONENT_ID)
+        mav = self.node.mav
         telemetry = TelemetryEncoder(mav, Identity(
             self.flavour, self.sysid, setup.origin, setup.home_ne, boot_wall_s))
         self.core = Component(self.flavour, self.sysid, mav, ParamTable(self.flavour, setup.params),
                               telemetry)
         self.modes = ModeMachine(self.core, boot_now_s)
-        self.messages = MessageScheduler(self.core, self.modes.heartbeat, boot_wall_s,
+        self.messages = MessageScheduler(self.core, self.modes.send_heartbeat, boot_wall_s,
                                          setup.stream_phase)
         self.commands = CommandHandler(self.core, self.modes, self.messages)
         self.setpoints = SetpointIntake(self.core, self.modes)
         self.param_protocol = ParamProtocol(self.core, self._params_changed)
-        self._handlers: dict[str, Callable[[mm.Message, float, float], list[bytes]]] = {
+        self._handlers: dict[str, Callable[[Message, float, float], None]] = {
             "COMMAND_LONG": self.commands.on_command,
             "COMMAND_INT": self.commands.on_command,
             "SET_MODE": self.commands.on_set_mode,
@@ -109,7 +117,6 @@ class Autopilot:
         }
 
     # --- the parts' state, as the vehicle and the tests read it ----------------------------------
-    mav = property(lambda self: self.core.mav)
     params = property(lambda self: self.core.params)
     telemetry = property(lambda self: self.core.telemetry)
     statustext = property(lambda self: self.core.statustext)
@@ -131,7 +138,7 @@ class Autopilot:
     @property
     def counters(self) -> dict[str, int]:
         """Everything rejected or dropped, by reason (parser errors included)."""
-        return {**self.parser.counters, **self.core.counts}
+        return {**self.node.counters, **self.core.counts}
 
     @property
     def mode_spec(self) -> ModeSpec:
@@ -165,49 +172,50 @@ class Autopilot:
         log, self.modes.guidance_log = self.modes.guidance_log, []
         return log
 
-    def heartbeat(self) -> bytes:
-        """HEARTBEAT: the flavour's MAV_AUTOPILOT, base_mode and custom_mode."""
-        return self.modes.heartbeat()
+    def send_heartbeat(self) -> None:
+        """Send a HEARTBEAT now (the flavour's MAV_AUTOPILOT, base_mode and custom_mode); it
+        goes out with the next :meth:`handle` / :meth:`poll`."""
+        self.modes.send_heartbeat()
 
     def handle(self, data: bytes, now: float, wall: float) -> list[bytes]:
-        """MAVLink bytes in -> anything queued, then the immediate replies (packing order, so
-        sequence numbers and signing timestamps go out increasing)."""
+        """MAVLink bytes in -> anything sent since the last call, then the immediate replies."""
         self.modes.check_failsafe(now, wall)
-        replies = self.core.take_outbox()
-        for msg in self.parser.feed(data):
-            replies.extend(self._dispatch(msg, now, wall))
-        return replies
+        for msg in self.node.parse(data):
+            self._dispatch(msg, now, wall)
+        return self.node.take()
 
     def poll(self, now: float, wall: float) -> list[bytes]:
-        """Frames due at ``wall`` (HEARTBEAT, streams) and queued ones (failsafe notice).
+        """Frames due at ``wall`` (HEARTBEAT, streams) after those sent since the last call
+        (failsafe notice).
 
-        O(1) when nothing is due: two comparisons and a list check.
+        O(1) when nothing is due: two comparisons and a length check.
         """
         self.modes.check_failsafe_if_due(now, wall)
-        if not self.core.outbox and self.messages.idle(wall):
+        if not self.node.outbox and self.messages.idle(wall):
             return []
-        frames = self.core.take_outbox()
-        frames.extend(self.messages.due(wall))
-        return frames
+        self.messages.send_due(wall)
+        return self.node.take()
 
     # --- routing ------------------------------------------------------------------------------------
-    def _dispatch(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+    def _dispatch(self, msg: Message, now: float, wall: float) -> None:
         kind = msg.get_type()
         if kind in SILENT_MESSAGES:
-            return []
+            return
         handler = self._handlers.get(kind)
         if handler is None:
             self.core.count("unhandled_message")
-            return []
+            return
         if not self._accepts_source(msg) or not self._addressed_to_me(msg):
-            return []
+            return
+        frames = self.node.outbox.frames
+        start = len(frames)
         try:
-            return handler(msg, now, wall)
+            handler(msg, now, wall)
         except (ValueError, OverflowError, struct.error):   # hostile field values
             self.core.count("bad_param")
-            return []
+            del frames[start:]                    # a refused message sends nothing, not half
 
-    def _accepts_source(self, msg: mm.Message) -> bool:
+    def _accepts_source(self, msg: Message) -> bool:
         """SYSID_ENFORCE: only the GCS system id commands the vehicle (else any system)."""
         params = self.core.params
         if params["gcs_enforce"] and msg.get_srcSystem() != int(params["gcs_sysid"]):
@@ -215,13 +223,13 @@ class Autopilot:
             return False
         return True
 
-    def _addressed_to_me(self, msg: mm.Message) -> bool:
-        target = getattr(msg, "target_system", mm.BROADCAST_ID)
-        if target not in (mm.BROADCAST_ID, self.sysid):
+    def _addressed_to_me(self, msg: Message) -> bool:
+        target = getattr(msg, "target_system", BROADCAST_ID)
+        if target not in (BROADCAST_ID, self.sysid):
             self.core.count("wrong_sysid")
             return False
-        component = getattr(msg, "target_component", mm.BROADCAST_ID)
-        if component not in (mm.BROADCAST_ID, mm.AUTOPILOT_COMPONENT_ID):
+        component = getattr(msg, "target_component", BROADCAST_ID)
+        if component not in (BROADCAST_ID, AUTOPILOT_COMPONENT_ID):
             self.core.count("other_component")       # e.g. the ranging payload (158): not ours
             return False
         return True

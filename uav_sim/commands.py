@@ -1,13 +1,15 @@
 """Command handling: COMMAND_LONG / COMMAND_INT (and the older SET_MODE message) dispatched to
 the mode machine or the message scheduler, every one answered with a COMMAND_ACK to its sender
-and then the frames it produces (https://mavlink.io/en/services/command.html)."""
+and then the frames it produces, all sent into the autopilot's outbox
+(https://mavlink.io/en/services/command.html)."""
 from __future__ import annotations
 
 from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from scc.sil import mavlink_map as mm
+from scc.mavlink.commands import send_command_ack
+from scc.mavlink.ids import Message
 
 from .component import Component, Result
 from .messaging import MessageScheduler
@@ -22,7 +24,7 @@ class CommandParams:
 
     __slots__ = ("command", "param1", "param2", "param3", "param4", "param5", "param6", "param7")
 
-    def __init__(self, msg: mm.Message) -> None:
+    def __init__(self, msg: Message) -> None:
         self.command = msg.command
         self.param1, self.param2, self.param3, self.param4 = msg.param1, msg.param2, msg.param3, msg.param4
         if msg.get_type() == "COMMAND_INT":
@@ -52,7 +54,7 @@ class CommandHandler:
             M.MAV_CMD_GET_HOME_POSITION: messages.request(M.MAVLINK_MSG_ID_HOME_POSITION),
         }
 
-    def on_command(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+    def on_command(self, msg: Message, now: float, wall: float) -> None:
         """COMMAND_LONG / COMMAND_INT -> COMMAND_ACK (+ frames), for every command."""
         command = self._commands.get(msg.command)
         if command is None:
@@ -60,9 +62,9 @@ class CommandHandler:
             result, then = M.MAV_RESULT_UNSUPPORTED, None
         else:
             result, then = command(CommandParams(msg), now, wall)
-        return self._ack(msg.command, result, then, msg)
+        self._ack(msg.command, result, then, msg)
 
-    def on_set_mode(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+    def on_set_mode(self, msg: Message, now: float, wall: float) -> None:
         """SET_MODE (deprecated, MAVProxy and QGC still send it) -> COMMAND_ACK."""
         f, name = self.core.flavour, None
         if msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -72,14 +74,14 @@ class CommandHandler:
             result, then = f.mode_refused, None
         else:
             result, then = self._answer(self.modes.change_mode(name, now), wall)
-        return self._ack(f.set_mode_ack_command, result, then, msg)
+        self._ack(f.set_mode_ack_command, result, then, msg)
 
-    def _ack(self, command: int, result: int, then: Callable[[], list[bytes]] | None,
-             msg: mm.Message) -> list[bytes]:
+    def _ack(self, command: int, result: int, then: Callable[[], None] | None,
+             msg: Message) -> None:
         """COMMAND_ACK to the sender, then the frames the command produces."""
-        ack = mm.encode_command_ack(self.core.mav, command, result, msg.get_srcSystem(),
-                                    msg.get_srcComponent())
-        return [ack, *(then() if then is not None else [])]
+        send_command_ack(self.core.mav, command, result, msg.get_srcSystem(), msg.get_srcComponent())
+        if then is not None:
+            then()
 
     def _answer(self, refusal: Refusal | None, wall: float) -> Result:
         """ACCEPTED, or the refusal counted, its result and its STATUSTEXT after the ACK."""

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc.flavours.base import ModeSpec
-from scc.sil import mavlink_map as mm
+from scc.mavlink.heartbeat import send_heartbeat
 
 from .component import Component
 from .flight import Guidance
@@ -65,11 +65,11 @@ class ModeMachine:
             return M.MAV_STATE_CRITICAL
         return M.MAV_STATE_ACTIVE if self.armed else M.MAV_STATE_STANDBY
 
-    def heartbeat(self) -> bytes:
+    def send_heartbeat(self) -> None:
         """HEARTBEAT: the flavour's MAV_AUTOPILOT, base_mode and custom_mode."""
         f = self.flavour
-        return mm.encode_heartbeat(self.core.mav, f.base_mode(self.mode, self.armed),
-                                   f.custom_mode(self.mode), self.system_status(), f.autopilot)
+        send_heartbeat(self.core.mav, f.base_mode(self.mode, self.armed), f.custom_mode(self.mode),
+                       self.system_status(), f.autopilot)
 
     def stream_alive(self, now: float) -> bool:
         """Setpoints arrived within the failsafe timeout (PX4: the offboard signal is valid)."""
@@ -105,7 +105,7 @@ class ModeMachine:
         after = self.flavour.mode_after_takeoff(self.mode)
         if after is not None:
             self.enter_mode(after, now, keep_hold_alt=True)
-            self.core.outbox.append(self.heartbeat())
+            self.send_heartbeat()
             return
         self.update_guidance(now)
 
@@ -232,7 +232,7 @@ class ModeMachine:
         f, core = self.flavour, self.core
         core.count("failsafe")
         text = f"Failsafe: setpoints lost for {now - since:.1f} s, {target}"
-        core.outbox.extend(core.text(M.MAV_SEVERITY_CRITICAL, text, "failsafe", wall))
+        core.text(M.MAV_SEVERITY_CRITICAL, text, "failsafe", wall)
         if target == f.stop_in_mission_on_failsafe:   # ArduCopter's own: stop, stay GUIDED
             self.targets.stopped_in_mission = True
             self.update_guidance(at)
@@ -241,7 +241,7 @@ class ModeMachine:
             self.targets.setpoint = None
         self.enter_mode(target, at)
         self.in_failsafe = True
-        core.outbox.append(self.heartbeat())     # a mode change of its own: say so at once
+        self.send_heartbeat()                    # a mode change of its own: say so at once
 
     # --- guidance ------------------------------------------------------------------------------------
     def update_guidance(self, now: float) -> None:

@@ -4,22 +4,22 @@ from __future__ import annotations
 
 import struct
 
-from scc.sil import mavlink_map as mm
+from scc.mavlink.ids import Message
 
 from .component import Component
 
 FTP_NAK, FTP_ERR_UNKNOWN_COMMAND = 129, 7    # MAVLink FTP opcode Nak, error UnknownCommand
 
 
-def on_timesync(core: Component, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+def on_timesync(core: Component, msg: Message, now: float, wall: float) -> None:
     """TIMESYNC request (tc1 = 0) -> answer tc1 = own time (ns), ts1 echoed."""
     if msg.tc1 != 0:
-        return []
+        return
     own_ns = int((wall - core.telemetry.ident.boot_wall_s) * 1e9)
-    return [mm.pack(core.mav, core.mav.timesync_encode(own_ns, msg.ts1))]
+    core.mav.timesync_send(own_ns, msg.ts1)
 
 
-def on_ftp(core: Component, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+def on_ftp(core: Component, msg: Message, now: float, wall: float) -> None:
     """No MAVLink FTP here: every request gets NAK UnknownCommand (the FTP service's answer
     to a command it does not support), so a GCS falls back to the parameter protocol at
     once instead of timing out (https://mavlink.io/en/services/ftp.html)."""
@@ -29,5 +29,5 @@ def on_ftp(core: Component, msg: mm.Message, now: float, wall: float) -> list[by
     reply = struct.pack("<HBBBBBBI", (seq + 1) % 65536, session, FTP_NAK, 1, opcode, 0, 0, 0)
     reply += bytes([FTP_ERR_UNKNOWN_COMMAND])
     reply += bytes(251 - len(reply))
-    return [mm.pack(core.mav, core.mav.file_transfer_protocol_encode(
-        0, msg.get_srcSystem(), msg.get_srcComponent(), list(reply)))]
+    core.mav.file_transfer_protocol_send(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                         list(reply))

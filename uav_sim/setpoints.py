@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from scc.sil import mavlink_map as mm
+from scc.mavlink.ids import Message
 
 from .component import Component
 from .guidance import Setpoint
@@ -96,33 +96,34 @@ class SetpointIntake:
     def __init__(self, core: Component, modes: ModeMachine) -> None:
         self.core, self.modes = core, modes
 
-    def on_local(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+    def on_local(self, msg: Message | LocalTarget, now: float, wall: float) -> None:
         """SET_POSITION_TARGET_LOCAL_NED: position, velocity or acceleration targets (yaw ignored)."""
         core = self.core
         refusal = target_refusal(msg, core.params["accel_limit_mps2"])
         if refusal is not None:
             reason, text = refusal
             core.count(reason)
-            return core.text(M.MAV_SEVERITY_WARNING, text, reason, wall)
+            core.text(M.MAV_SEVERITY_WARNING, text, reason, wall)
+            return
         setpoint = resolve_target(msg, core.state.x, core.state.altitude)
         why = self.modes.accept_setpoint(setpoint, now)
         if why is not None:
             core.count("denied_mode")
-            return core.text(M.MAV_SEVERITY_WARNING, why, "denied_mode", wall)
-        return []
+            core.text(M.MAV_SEVERITY_WARNING, why, "denied_mode", wall)
 
-    def on_global(self, msg: mm.Message, now: float, wall: float) -> list[bytes]:
+    def on_global(self, msg: Message, now: float, wall: float) -> None:
         """SET_POSITION_TARGET_GLOBAL_INT (ArduCopter GUIDED / PX4 OFFBOARD take it too): the
         position (degE7, m) turned into the local frame, then handled as a local target."""
         core = self.core
         amsl = GLOBAL_FRAMES.get(msg.coordinate_frame)
         if amsl is None:
             core.count("unsupported_frame")
-            return core.text(M.MAV_SEVERITY_WARNING,
-                             f"Setpoint ignored: unsupported coordinate_frame {msg.coordinate_frame}",
-                             "unsupported_frame", wall)
+            core.text(M.MAV_SEVERITY_WARNING,
+                      f"Setpoint ignored: unsupported coordinate_frame {msg.coordinate_frame}",
+                      "unsupported_frame", wall)
+            return
         north, east = core.telemetry.from_home_e7(msg.lat_int, msg.lon_int)
         height = msg.alt - core.telemetry.ident.origin.alt_m if amsl else msg.alt
         local = LocalTarget(M.MAV_FRAME_LOCAL_NED, msg.type_mask, north, east, -height,
                             msg.vx, msg.vy, msg.vz, msg.afx, msg.afy, msg.afz, msg.time_boot_ms)
-        return self.on_local(local, now, wall)
+        self.on_local(local, now, wall)

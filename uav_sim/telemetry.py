@@ -21,9 +21,10 @@ from typing import Callable, Mapping
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from scc.sil import mavlink_map as mm
 from scc.flavours import Flavour
-from scc.sil.geodesy import Origin
+from scc.mavlink.fields import to_float32
+from scc.mavlink.geodesy import Origin
+from scc.mavlink.ids import Mav, Message
 
 GRAVITY = 9.80665
 M = mavlink2
@@ -78,12 +79,13 @@ class Identity:
 
 
 class TelemetryEncoder:
-    """Builds the autopilot's telemetry frames with its one packer ``mav``."""
+    """Builds the autopilot's telemetry messages and sends them with its one pymavlink object
+    ``mav`` (into the autopilot's outbox)."""
 
-    def __init__(self, mav: mm.Mav, ident: Identity) -> None:
+    def __init__(self, mav: Mav, ident: Identity) -> None:
         self.mav, self.ident = mav, ident
         self._home_e7 = ident.origin.to_global_e7(*ident.home_ne)
-        self.builders: dict[int, Callable[[VehicleState, float], mm.Message]] = {
+        self.builders: dict[int, Callable[[VehicleState, float], Message]] = {
             M.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
             M.MAVLINK_MSG_ID_GPS_RAW_INT: self._gps_raw_int,
@@ -111,9 +113,9 @@ class TelemetryEncoder:
         """True if the autopilot can send message ``msg_id`` (HEARTBEAT included)."""
         return msg_id == M.MAVLINK_MSG_ID_HEARTBEAT or msg_id in self.builders
 
-    def frame(self, msg_id: int, state: VehicleState, wall_s: float) -> bytes:
-        """One frame of message ``msg_id`` (not HEARTBEAT: the autopilot builds that)."""
-        return mm.pack(self.mav, self.builders[msg_id](state, wall_s))
+    def send(self, msg_id: int, state: VehicleState, wall_s: float) -> None:
+        """Send message ``msg_id`` (not HEARTBEAT: the autopilot sends that)."""
+        self.mav.send(self.builders[msg_id](state, wall_s))
 
     # --- helpers --------------------------------------------------------------------------
     def boot_ms(self, wall_s: float) -> int:
@@ -127,34 +129,33 @@ class TelemetryEncoder:
         return int(round((self.ident.origin.alt_m + s.altitude) * 1000))
 
     # --- builders ----------------------------------------------------------------------------
-    def _sys_status(self, s: VehicleState, wall_s: float) -> mm.Message:
+    def _sys_status(self, s: VehicleState, wall_s: float) -> Message:
         """Every sensor present, enabled, healthy; GEOFENCE healthy (no breach) but absent, as
         ArduPilot reports a vehicle without a fence."""
         health = SENSORS | M.MAV_SYS_STATUS_GEOFENCE
         return self.mav.sys_status_encode(SENSORS, SENSORS, health, 0, 12600, -1, 100,
                                           0, 0, 0, 0, 0, 0)
 
-    def _system_time(self, s: VehicleState, wall_s: float) -> mm.Message:
+    def _system_time(self, s: VehicleState, wall_s: float) -> Message:
         return self.mav.system_time_encode(0, self.boot_ms(wall_s))
 
-    def _gps_raw_int(self, s: VehicleState, wall_s: float) -> mm.Message:
+    def _gps_raw_int(self, s: VehicleState, wall_s: float) -> Message:
         lat, lon = self._global_e7(s)
         speed = int(round(math.hypot(s.x[2], s.x[3]) * 100)) & 0xFFFF
         cog = int(round(math.degrees(math.atan2(s.x[3], s.x[2])) % 360 * 100)) % 36000
         return self.mav.gps_raw_int_encode(int(self.boot_ms(wall_s)) * 1000, M.GPS_FIX_TYPE_3D_FIX,
                                            lat, lon, self._amsl_mm(s), 70, 90, speed, cog, 16)
 
-    def _attitude(self, s: VehicleState, wall_s: float) -> mm.Message:
+    def _attitude(self, s: VehicleState, wall_s: float) -> Message:
         return self.mav.attitude_encode(self.boot_ms(wall_s), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
-    def _local_position(self, s: VehicleState, wall_s: float) -> mm.Message:
+    def _local_position(self, s: VehicleState, wall_s: float) -> Message:
         x = s.x
         return self.mav.local_position_ned_encode(
-            self.boot_ms(wall_s), mm.to_float32(x[0]), mm.to_float32(x[1]),
-            mm.to_float32(-s.altitude), mm.to_float32(x[2]), mm.to_float32(x[3]),
-            mm.to_float32(-s.climb_rate))
+            self.boot_ms(wall_s), to_float32(x[0]), to_float32(x[1]), to_float32(-s.altitude),
+            to_float32(x[2]), to_float32(x[3]), to_float32(-s.climb_rate))
 
-    def _global_position(self, s: VehicleState, wall_s: float) -> mm.Message:
+    def _global_position(self, s: VehicleState, wall_s: float) -> Message:
         lat, lon = self._global_e7(s)
         vx, vy, vz = (int(round(v * 100)) for v in (s.x[2], s.x[3], -s.climb_rate))
         clamp = lambda v: max(min(v, 32767), -32768)  # noqa: E731 - int16 fields
@@ -162,16 +163,16 @@ class TelemetryEncoder:
             self.boot_ms(wall_s), lat, lon, self._amsl_mm(s), int(round(s.altitude * 1000)),
             clamp(vx), clamp(vy), clamp(vz), 0)
 
-    def _home_position(self, s: VehicleState, wall_s: float) -> mm.Message:
+    def _home_position(self, s: VehicleState, wall_s: float) -> Message:
         lat, lon = self._home_e7
         alt = int(round(self.ident.origin.alt_m * 1000))
         return self.mav.home_position_encode(lat, lon, alt, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                                              0.0, 0.0, 0.0, int(self.boot_ms(wall_s)) * 1000)
 
-    def _extended_sys_state(self, s: VehicleState, wall_s: float) -> mm.Message:
+    def _extended_sys_state(self, s: VehicleState, wall_s: float) -> Message:
         return self.mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, s.landed_state)
 
-    def _autopilot_version(self, s: VehicleState, wall_s: float) -> mm.Message:
+    def _autopilot_version(self, s: VehicleState, wall_s: float) -> Message:
         """flight_sw_version: the release the flavour follows (major << 24 | minor << 16 |
         patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL); the parameter encoding it uses."""
         flavour = self.ident.flavour
@@ -186,7 +187,7 @@ class TelemetryEncoder:
         return self.mav.autopilot_version_encode(caps, version, 0, 0, 0, custom, custom, custom,
                                                  0, 0, 0x5CC0000 + self.ident.sysid)
 
-    def _sim_state(self, s: VehicleState, wall_s: float) -> mm.Message:
+    def _sim_state(self, s: VehicleState, wall_s: float) -> Message:
         """ArduPilot SITL's SIM_STATE: level, yaw 0 (NED = body axes), lat/lon also as int."""
         lat, lon = self._global_e7(s)
         x = s.x
@@ -195,7 +196,7 @@ class TelemetryEncoder:
             lat / 1e7, lon / 1e7, self.ident.origin.alt_m + s.altitude, 0.0, 0.0,
             x[2], x[3], -s.climb_rate, lat, lon)
 
-    def _hil_state_quaternion(self, s: VehicleState, wall_s: float) -> mm.Message:
+    def _hil_state_quaternion(self, s: VehicleState, wall_s: float) -> Message:
         """PX4 SITL's HIL_STATE_QUATERNION: speeds in cm/s, accelerations in mG (int16)."""
         lat, lon = self._global_e7(s)
         x = s.x

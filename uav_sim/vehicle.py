@@ -29,7 +29,6 @@ from scc.flavours import Flavour
 from scc.flavours import flavour as flavour_named
 from scc.mavlink.geodesy import Origin
 from scc.mavlink.ids import CC_SYSTEM_ID
-from scc.mavlink.signing import secure
 from scc.world import World
 
 from .autopilot import Autopilot, AutopilotSetup
@@ -77,7 +76,7 @@ class SimVehicle:
         x: the truth in the paper's state order, relative to the hovering point.
         altitude_m: truth height above home (the HP), 0 on the ground.
         slot: last slot the truth moved to (-1 before the first tick).
-        autopilot: the MAVLink autopilot (``.counters``, ``.mav``, ``.parser``).
+        autopilot: the MAVLink autopilot (``.counters``, ``.node``).
     """
 
     def __init__(self, world: World, uav: int, seed: int, *, sysid: int | None = None,
@@ -111,9 +110,9 @@ class SimVehicle:
         self._observe(wall)
 
     def sign_with(self, key: bytes) -> None:
-        """MAVLink 2 signing on the autopilot's link: its one packer and its parser."""
-        secure(self.autopilot.mav, key)
-        secure(self.autopilot.parser.mav, key)
+        """MAVLink 2 signing on the autopilot's link: what it sends is signed, only validly
+        signed frames are accepted (one pymavlink object for both)."""
+        self.autopilot.node.sign(key)
 
     # --- truth -------------------------------------------------------------------------------
     @property
