@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scc import streams
-from scc.blocklength import success_probability
-from scc.channel import snr
+from scc.models.blocklength import success_probability
+from scc.models.channel import snr
 from scc.slot import link_delivery
 from scc.world import World
 

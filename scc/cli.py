@@ -11,7 +11,7 @@ import yaml
 
 from . import atomic, schemes
 from .config import ConfigError, Scenario, load_scenario, scenario_to_dict
-from .geometry import GeometryError
+from .models.geometry import GeometryError
 
 EXIT_CONFIG = 2
 

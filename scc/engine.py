@@ -18,7 +18,7 @@ import numpy as np
 from . import streams, trace
 from .cc_core import CcCore
 from .config import Scenario
-from .dynamics import step_truth
+from .models.dynamics import step_truth
 from .metrics import Metrics
 from .records import Draws, Truth, UeModel
 from .slot import cc_close, cc_plan, link_delivery, ue_errors, vehicle_sense

@@ -73,10 +73,10 @@ def _term(signum, _frame):  # SIGTERM -> clean SystemExit through finally blocks
 def warm_up(world: World) -> None:
     """Call every per-slot role function once on scratch data, so that loading the compiled
     code does not fall into the first slot (it would miss a real-time deadline)."""
-    from scc.blocklength import success_probability
+    from scc.models.blocklength import success_probability
     from scc.cc_core import CcCore
-    from scc.channel import snr
-    from scc.dynamics import step_truth
+    from scc.models.channel import snr
+    from scc.models.dynamics import step_truth
     from scc.records import UeModel
     from scc.slot import link_delivery, ue_errors, vehicle_sense
     w = world

@@ -18,13 +18,13 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .channel import snr
-from .dynamics import command
-from .positioning import event_sum, projected_variance, range_report, serving_weight
-from .scheduling import kappa
+from .models.channel import snr
+from .models.dynamics import command
+from .models.positioning import event_sum, projected_variance, range_report, serving_weight
+from .models.scheduling import kappa
 from .schemes.dispatch import plan_scheme
-from .sensing import estimate_state_at, ils_solve_many, measure_kinematics, measure_ranges
-from .stability import predicted_position_moments, propagate, restart
+from .models.sensing import estimate_state_at, ils_solve_many, measure_kinematics, measure_ranges
+from .models.stability import predicted_position_moments, propagate, restart
 
 # The slot functions are compiled on their own (the SIL calls them one slot at a time) and are
 # called by the batch engine's compiled loop. Those marked _SLOT are inlined into it; cc_plan and
@@ -105,7 +105,7 @@ def _command(k_gain, x, limit, controlled, out):
 def cc_close(cc, st, cl):
     """Estimate (CL) or predict (OL), command u = K x (eq. 14), then advance (eq. 13, 15).
 
-    This is :func:`scc.stability.advance` with the command issued between its two steps: after
+    This is :func:`scc.models.stability.advance` with the command issued between its two steps: after
     a success the prediction restarts from the estimate, so x_bar is the state the command uses.
     Reads cl.success, cl.ranges, cl.kin; writes cl.xhat (of the UAV_A sensed) and cl.u.
     """

@@ -4,7 +4,7 @@ The models are compiled by numba and cached on disk (keyed by a hash of the sour
 :mod:`scc`). The set-up command (``make``) and the docker image build run this, so that a
 newcomer's first ``scc sim`` or ``scc sil`` does not spend half a minute compiling, and the
 SIL's dozen processes never compile at the same time. Building each scenario's World also fills
-the disk cache of its discretised plant and LQR gain (:func:`scc.dynamics.discretised_plant`),
+the disk cache of its discretised plant and LQR gain (:func:`scc.models.dynamics.discretised_plant`),
 so the SIL processes never import python-control (and matplotlib with it). Default: every
 scenario in configs/.
 """

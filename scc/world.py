@@ -7,12 +7,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .channel import mean_snr
+from .models.channel import mean_snr
 from .config import Scenario
-from .dynamics import Plant
-from .geometry import min_hdop_subset
-from .positioning import UeGeometry, projected_threshold
-from .sensing import crlb, noise_cov
+from .models.dynamics import Plant
+from .models.geometry import min_hdop_subset
+from .models.positioning import UeGeometry, projected_threshold
+from .models.sensing import crlb, noise_cov
 
 
 def beacon_positions(count: int, radius: float, first_angle_deg: float) -> np.ndarray:

@@ -4,9 +4,9 @@ import math
 import pytest
 from scipy.stats import norm
 
-from scc.blocklength import (allocate, blocklength, dispersion, per_link_target, q_function,
+from scc.models.blocklength import (allocate, blocklength, dispersion, per_link_target, q_function,
                              q_inverse, success_probability)
-from scc.channel import mean_snr
+from scc.models.channel import mean_snr
 
 
 def eq72_as_printed(p, gamma, d):

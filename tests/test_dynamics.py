@@ -3,7 +3,7 @@ import control
 import numpy as np
 import pytest
 
-from scc.dynamics import (Plant, command, continuous_model, discretise, lqr_gain,
+from scc.models.dynamics import (Plant, command, continuous_model, discretise, lqr_gain,
                           process_noise_cov, step_truth, zoh_discretisation, zoh_position_gain)
 
 RHO, DT = 0.01, 1.0
@@ -106,7 +106,7 @@ def test_step_truth_and_command():
 def test_plant_cache_equals_python_control(tmp_path, monkeypatch):
     """A, B, K from the disk cache are python-control's (eq. 11 by exact ZOH, dlqr), for both
     discretisations; a second build reads the file instead of computing."""
-    import scc.dynamics as dyn
+    import scc.models.dynamics as dyn
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     for disc in ("exact", "paper"):
         a, b, k = dyn.discretised_plant(0.01, 1.0, [1] * 6, [1, 1], disc)

@@ -15,12 +15,14 @@ PROCESSES = ("cc", "uav_sim", "link_emulator", "ue_sim")
 TOP_ONLY = ("scc.engine", "scc.reproduce", "scc.cli")    # what no process package may import
 
 
-# Layers of scc's model code (the modules of scc/ and scc/schemes/), bottom first: a module
+# Layers of scc's model code (the modules of scc/, scc/models/ and scc/schemes/), bottom first
+# (the paper's models alone at the bottom, with the atomic file writer their cache uses): a module
 # imports only from its own layer or below (within a layer, the graph has no circle).
 LAYERS = (
-    ("scc", "scc.atomic", "scc.geometry", "scc.channel", "scc.blocklength", "scc.streams",
-     "scc.metrics", "scc.dynamics", "scc.sensing", "scc.stability", "scc.positioning",
-     "scc.scheduling", "scc.schemes", "scc.schemes.registry"),
+    ("scc", "scc.atomic", "scc.models", "scc.models.geometry", "scc.models.channel",
+     "scc.models.blocklength", "scc.models.dynamics", "scc.models.sensing", "scc.models.stability",
+     "scc.models.positioning", "scc.models.scheduling"),
+    ("scc.streams", "scc.metrics", "scc.schemes", "scc.schemes.registry"),
     ("scc.config",),
     ("scc.world",),
     ("scc.records", "scc.tally", "scc.trace"),
@@ -185,7 +187,7 @@ def test_the_shared_package_never_imports_a_process_package(graph):
 def test_models_never_import_upward(graph):
     layer = {m: i for i, names in enumerate(LAYERS) for m in names}
     layered = [m for m in graph if m in layer]
-    folders = (ROOT / SHARED, ROOT / SHARED / "schemes")
+    folders = (ROOT / SHARED, ROOT / SHARED / "models", ROOT / SHARED / "schemes")
     missing = sorted(m for m, path in modules().items() if path.parent in folders
                      and m not in layer and m not in ABOVE_THE_MODELS)
     assert not missing, f"scc modules without a layer (add them to LAYERS): {missing}"

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from scc import engine
-from scc.positioning import UeGeometry, expected_mse, projected_threshold, projected_variance, threshold
-from scc.sensing import ils_fix
+from scc.models.positioning import UeGeometry, expected_mse, projected_threshold, projected_variance, threshold
+from scc.models.sensing import ils_fix
 
 
 def test_expected_mse_sums_all_events():

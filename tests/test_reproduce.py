@@ -207,7 +207,7 @@ def test_conventional_e_mse_is_the_open_loop_theory(quick, paper_world):
     """Without sensing, UE 1's E[MSE] for t+1 after slot t is eq. (38) with P^(c) = 0 and
     Q^(o) = sum_{k<=t} A^k Q_w A^k^T (x_bar stays 0): every slot of our run, and the report's
     "at 60 s" row, equal it."""
-    from scc.positioning import expected_mse, projected_variance
+    from scc.models.positioning import expected_mse, projected_variance
     res = quick["results"]["fig05_conventional"]
     w, p = paper_world, paper_world.plant
     mse = an.series(res, "exp_mse")[:, 0]
@@ -228,8 +228,8 @@ def test_continuous_resources_and_success_match_the_fading_theory(quick, paper):
     (E P^(s))^3 (eq. 37, 70: independent links); the periodic scheme senses 1/7 of slots."""
     from scipy.integrate import quad
 
-    from scc.blocklength import blocklength, q_inverse, success_probability
-    from scc.channel import mean_snr
+    from scc.models.blocklength import blocklength, q_inverse, success_probability
+    from scc.models.channel import mean_snr
     res = quick["results"]["fig08_long_continuous"]["metrics"]
     r = paper.radio
     snr = mean_snr(r.tx_power_dbm, r.noise_power_dbm, r.path_gain_db_at_1m, 1000.0,

@@ -4,7 +4,7 @@ import pytest
 
 from scc import schemes
 from scc.cc_core import CcCore
-from scc.scheduling import kappa
+from scc.models.scheduling import kappa
 
 
 def test_kappa_is_max_gap_over_served_ues():

@@ -1,8 +1,8 @@
 """State sensing (eq. 2-10) and anchor selection by minimum HDOP."""
 import numpy as np
 
-from scc.geometry import hdop, min_hdop_subset, range_jacobian
-from scc.sensing import crlb, estimate_state, ils_fix, measure_kinematics, measure_ranges, noise_cov
+from scc.models.geometry import hdop, min_hdop_subset, range_jacobian
+from scc.models.sensing import crlb, estimate_state, ils_fix, measure_kinematics, measure_ranges, noise_cov
 
 
 def symmetric_beacons(r=1500.0):

@@ -9,10 +9,10 @@ import pytest
 from scipy import optimize, stats
 
 from scc import engine
-from scc.blocklength import blocklength, success_probability
+from scc.models.blocklength import blocklength, success_probability
 from scc.cc_core import CcCore
 from scc.config import load_scenario
-from scc.positioning import expected_mse, projected_variance
+from scc.models.positioning import expected_mse, projected_variance
 from scc.world import World
 from tests.conftest import CONFIGS, ROOT
 
@@ -213,7 +213,7 @@ def test_optimized_senses_critical_uavs_with_the_eq49_target(paper_world):
     """The optimized scheme (docs/schemes.md): a UAV_A whose open-loop QoS ratio g_1 exceeds 1
     is sensed with P^(c) >= max(P_req, (g_1 - 1) / (g_1 - g_c)), so P g_c + (1 - P) g_1 <= 1
     (eq. 49); a UAV_A sensed a slot ago (g_2, g_3 <= 1) is not sensed."""
-    from scc.scheduling import qos_ratio
+    from scc.models.scheduling import qos_ratio
     w = paper_world
     xbar, e = _hand_state(w, np.random.default_rng(5))
     xbar[0] = 0.0

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from scc.stability import advance, predicted_position_moments
+from scc.models.stability import advance, predicted_position_moments
 
 
 def eq29(p, r_eta, xhat, dt_c):

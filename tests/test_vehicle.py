@@ -11,7 +11,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from scc import streams
-from scc.dynamics import step_truth
+from scc.models.dynamics import step_truth
 from scc.flavours import flavour as flavour_named
 from scc.mavlink import commands, ids, setpoints
 from scc.mavlink.fields import to_float32

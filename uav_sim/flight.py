@@ -5,10 +5,10 @@ Horizontal axes
     The truth is the paper's state x = [dq_x, dq_y, v_x, v_y, a_x, a_y] (eq. 1) relative to the
     hovering point, driven by the commanded acceleration u through eq. (56)-(58): a triple
     integrator per axis with a first-order acceleration lag rho. A whole slot on one held
-    acceleration target is one step of :func:`scc.dynamics.step_truth` with the batch engine's
+    acceleration target is one step of :func:`scc.models.dynamics.step_truth` with the batch engine's
     A, B and Q_w (bit-exact with ``scc sim``). Every other guidance law (velocity, position,
     stop-and-hold, drift) is integrated in sub-steps h <= :data:`SUBSTEP_S` of the same model
-    (``scc.dynamics.zoh_discretisation(rho, h)``, the ZOH in closed form, and ``step_truth``
+    (``scc.models.dynamics.zoh_discretisation(rho, h)``, the ZOH in closed form, and ``step_truth``
     with zero noise; no python-control in a vehicle, nothing slow in its loop), the inner loop
     computing u from the state at the start of each sub-step, clipped to the acceleration limit.
     The inner loops are ArduPilot/PX4-style cascades: position error -> velocity command (P,
@@ -29,7 +29,7 @@ from typing import Literal
 
 import numpy as np
 
-from scc.dynamics import step_truth, zoh_discretisation
+from scc.models.dynamics import step_truth, zoh_discretisation
 
 HorizontalLaw = Literal["idle", "accel", "velocity", "position", "stop", "drift"]
 

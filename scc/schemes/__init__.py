@@ -4,7 +4,7 @@ The registry (:class:`~scc.schemes.registry.SchemeSpec`) holds what the configur
 CLI need without compiling anything: the scheme's name, whether it controls (False for the
 conventional system of Sec. V-A: no command, B u removed), its own options with their defaults
 (``scheme.options`` in a scenario) and how many slots of open-loop look-ahead of the state it
-needs (``pl.ahead`` then has 1 + lookahead columns, see :func:`scc.scheduling.look_ahead`).
+needs (``pl.ahead`` then has 1 + lookahead columns, see :func:`scc.models.scheduling.look_ahead`).
 
 The scheme's module ``scc.schemes.<name>`` defines
 

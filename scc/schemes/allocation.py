@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numba
 
-from ..blocklength import allocate, success_probability
+from ..models.blocklength import allocate, success_probability
 
 _INLINE = dict(cache=True, inline="always", error_model="numpy")
 
@@ -17,7 +17,7 @@ _INLINE = dict(cache=True, inline="always", error_model="numpy")
 @numba.njit(**_INLINE)
 def link_allocation(q_inv, gamma, radio):
     """(theta, cap hit, P^(s)) of one link at SNR gamma for the per-link target given by
-    q_inv = Q^-1(1 - P): eq. (72), capped (see :func:`scc.blocklength.allocate`), and eq. (70)
+    q_inv = Q^-1(1 - P): eq. (72), capped (see :func:`scc.models.blocklength.allocate`), and eq. (70)
     for what was allocated. `radio` is :class:`~scc.records.RadioModel`."""
     th, hit = allocate(q_inv, gamma, radio.data_bits, radio.cap, radio.integer)
     return th, hit, success_probability(th, gamma, radio.data_bits)

@@ -3,8 +3,8 @@ needs it, and with the reliability the QoS needs (the derivation is in docs/sche
 
 Per UAV_A j and slot t, with g(Q) = max_m h^T Q h / sigma^2_dq,m over the UEs j serves (at most 1
 iff Prop. 1's per-UAV condition (46) holds for the second moment Q), and Q^o_t+k the open-loop
-second moment k slots ahead (eq. 29 with dt_c + k - 1, :func:`scc.stability.open_loop_moment_ahead`;
-the scheme fills ``pl.ahead`` itself with :func:`scc.scheduling.look_ahead`):
+second moment k slots ahead (eq. 29 with dt_c + k - 1, :func:`scc.models.stability.open_loop_moment_ahead`;
+the scheme fills ``pl.ahead`` itself with :func:`scc.models.scheduling.look_ahead`):
 
 * **critical**, g(Q^o_t+1) > 1 (without a success now, some UE's E{MSE} for t+1 may exceed
   MSE_req): sense, with the overall success target P = max(P_req, P_min), where
@@ -29,8 +29,8 @@ import math
 import numba
 import numpy as np
 
-from ..blocklength import blocklength, per_link_target, q_inverse, q_inverse_compiled
-from ..scheduling import look_ahead
+from ..models.blocklength import blocklength, per_link_target, q_inverse, q_inverse_compiled
+from ..models.scheduling import look_ahead
 from .allocation import allocate_scheduled
 from .registry import spec
 

@@ -6,7 +6,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..blocklength import per_link_target, q_inverse
+from ..models.blocklength import per_link_target, q_inverse
 from ..config import Scenario
 from ..world import World
 from . import code, get, spec

@@ -39,7 +39,7 @@ def look_ahead(steps, a, a_pred, q_w, served_h, served_sigma2, served_count, xba
                ahead, scratch):
     """What a scheme with a look-ahead needs of the state: ahead[j, 0] = g(Q^(c)_t+1) and
     ahead[j, k] = g(Q^(o)_t+k), k = 1 .. steps, with g the per-UAV QoS ratio of Prop. 1
-    (scc.scheduling.qos_ratio) and Q^(o)_t+k the open-loop second moment k slots ahead."""
+    (scc.models.scheduling.qos_ratio) and Q^(o)_t+k the open-loop second moment k slots ahead."""
     work, q2 = scratch[:6], scratch[6:8, :2]
     for j in range(xbar.shape[0]):
         n = served_count[j]

@@ -26,7 +26,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from . import atomic
+from scc import atomic
 
 
 def continuous_model(rho: float) -> tuple[np.ndarray, np.ndarray]:
