@@ -15,7 +15,7 @@ from typing import Any, Literal, Union, get_args, get_origin
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .schemes import registry
+from . import scheme_registry as registry
 
 
 class ConfigError(ValueError):
@@ -165,7 +165,7 @@ class Control(_Strict):
 class Scheme(_Strict):
     """Scheduling scheme and its parameters (eq. 50-52, Sec. V).
 
-    `name` is one of the registered schemes (scc.schemes.registry); `options` are the chosen
+    `name` is one of the registered schemes (scc.scheme_registry); `options` are the chosen
     scheme's own parameters (its registry entry declares them with their defaults).
     """
 

@@ -22,7 +22,7 @@ LAYERS = (
     ("scc", "scc.atomic", "scc.models", "scc.models.geometry", "scc.models.channel",
      "scc.models.blocklength", "scc.models.dynamics", "scc.models.sensing", "scc.models.stability",
      "scc.models.positioning", "scc.models.scheduling"),
-    ("scc.streams", "scc.metrics", "scc.schemes", "scc.schemes.registry"),
+    ("scc.streams", "scc.metrics", "scc.schemes", "scc.scheme_registry"),
     ("scc.config",),
     ("scc.world",),
     ("scc.records", "scc.tally", "scc.trace"),
@@ -204,7 +204,7 @@ def test_the_config_reads_the_scheme_registry_without_loading_the_kernels():
             "sc = load_scenario('configs/paper.yaml', ['scheme.name=optimized', "
             "'scheme.options={defer_cost_ratio: 2.0}']); "
             "print(sc.scheme.options, sorted(m for m in sys.modules "
-            "if m == 'numba' or m.startswith(('scc.schemes.', 'scc.records', 'scc.world'))))")
+            "if m in ('numba', 'scc.schemes') or m.startswith(('scc.schemes.', 'scc.records', 'scc.world'))))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          check=True).stdout.strip()
-    assert out == "{'defer_cost_ratio': 2.0} ['scc.schemes.registry']"
+    assert out == "{'defer_cost_ratio': 2.0} []"

@@ -1,6 +1,6 @@
-"""Sensing-scheduling schemes: one module each, registered by name in :mod:`.registry`.
+"""Sensing-scheduling schemes: one module each, registered by name in :mod:`scc.scheme_registry`.
 
-The registry (:class:`~scc.schemes.registry.SchemeSpec`) holds what the configuration and the
+The registry (:class:`~scc.scheme_registry.SchemeSpec`) holds what the configuration and the
 CLI need without compiling anything: the scheme's name, whether it controls (False for the
 conventional system of Sec. V-A: no command, B u removed), its own options with their defaults
 (``scheme.options`` in a scenario) and how many slots of open-loop look-ahead of the state it
@@ -27,7 +27,7 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-from .registry import REGISTRY, SchemeSpec, code, names, spec
+from ..scheme_registry import REGISTRY, SchemeSpec, code, names, spec
 
 __all__ = ["REGISTRY", "SchemeSpec", "code", "get", "names", "spec"]
 

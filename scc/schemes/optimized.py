@@ -32,7 +32,7 @@ import numpy as np
 from ..models.blocklength import blocklength, per_link_target, q_inverse, q_inverse_compiled
 from ..models.scheduling import look_ahead
 from .allocation import allocate_scheduled
-from .registry import spec
+from ..scheme_registry import spec
 
 _OPTIONS = tuple(spec("optimized").options)        # sp.values holds them in this order
 DEFER_COST_RATIO = _OPTIONS.index("defer_cost_ratio")

@@ -13,7 +13,7 @@ from . import code, get, spec
 
 
 class SchemeParams(NamedTuple):
-    """The scheme (its code in :mod:`scc.schemes.registry`) and the parameters every scheme may
+    """The scheme (its code in :mod:`scc.scheme_registry`) and the parameters every scheme may
     read; `values` holds the scheme's own options in the order of its registry entry's
     ``options``, `table` what the scheme derives from the world before the run (its ``table``;
     empty by default)."""
