@@ -75,3 +75,18 @@ def test_shipped_scenarios_match_the_paper():
     blk = load_scenario(CONFIGS / "link_blocking.yaml")
     assert [(b.uav, b.from_s, b.to_s) for b in blk.faults.blocked_links] == \
         [(4, 63, 72), (6, 98, 103), (7, 20, 24)]
+
+
+def test_warmup_runs_as_the_set_up_runs_it_and_names_a_bad_config(tmp_path):
+    """`python -m scc.warmup CONFIG` (what `make` runs on a fresh machine) exits 0 and says what
+    it compiled; a config it cannot read exits 2 naming it (it once failed on an import moved
+    away, and nothing but a fresh install noticed)."""
+    ok = subprocess.run([sys.executable, "-m", "scc.warmup", str(CONFIGS / "low_success.yaml")],
+                        cwd=ROOT, text=True, capture_output=True, timeout=600)
+    assert ok.returncode == 0, ok.stderr
+    assert "compiled for 1 scenario(s)" in ok.stderr
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("radio: {snr_db: oops}\n")
+    out = subprocess.run([sys.executable, "-m", "scc.warmup", str(bad)], cwd=ROOT, text=True,
+                         capture_output=True, timeout=120)
+    assert out.returncode == 2 and "bad.yaml" in out.stderr and "Traceback" not in out.stderr
