@@ -155,6 +155,19 @@ class Recorder:
         return RunState(int(meta["seq"]), float(meta["prelude_s"]), float(meta["flight_s"]),
                         dict(meta["link_counts"]), meta["fleet"], int(meta["resumes"]) + 1)
 
+    def finished_metrics(self, slots: int) -> dict | None:
+        """Resume: the metrics of a run whose every slot is on record and whose metrics.json
+        was written (the CC was killed after its end, while the other processes ended); None
+        when there is a slot left to run or the run's end to write."""
+        _, meta = self._checkpoint
+        path = self.out / "metrics.json"
+        if int(meta["slot"]) + 1 < slots or not path.exists():
+            return None
+        try:
+            return json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+
     # ---- the end ------------------------------------------------------------------------------
     def finish(self, slots: int, core: CcCore, seed: int, eval_errors: dict, sil: dict) -> dict:
         """``metrics.json`` (with the evaluator's truth-based ``eval_errors`` and ``sil``) and

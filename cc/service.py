@@ -120,6 +120,11 @@ class ControlCentre:
         if self.start_slot > slots:
             raise ProcessError(f"--resume: the checkpoint is at slot {self.start_slot - 1}, "
                                f"but the run has {slots} slots")
+        finished = self.recorder.finished_metrics(slots) if self.resumed else None
+        if finished is not None:          # killed after the run's end: its records are whole
+            print("cc: --resume: the run had finished (metrics.json written); nothing to resume",
+                  file=sys.stderr, flush=True)
+            return finished
         try:
             self.connect()
             if self.resumed:

@@ -146,3 +146,20 @@ def test_records_are_fsynced_once_a_second_of_wall_time_and_at_the_last_slot(tmp
     again = Recorder(tmp_path, paper_world, IDENTITY, resume=True)
     assert again.restore(CcCore(paper_world), SilCounters()).seq == 17
     assert again.row_file.count == len(walls)
+
+
+def test_a_resume_after_the_runs_end_takes_its_metrics_and_nothing_else(tmp_path, paper_world):
+    """Killed after metrics.json: the resumed CC has nothing to run (it must not wait for
+    vehicles that ended with the run); killed before it, or with slots left: it runs on."""
+    rec = Recorder(tmp_path, paper_world, IDENTITY, resume=False)
+    core, tally = CcCore(paper_world), SilCounters()
+    for t in range(3):
+        _slot(rec, core, t)
+        rec.commit(t, core, tally, _state(), Log(), wall=float(t), final=t == 2)
+    again = Recorder(tmp_path, paper_world, IDENTITY, resume=True)
+    assert again.finished_metrics(3) is None                  # no metrics.json yet: the end is left
+    summary = {"slots": 3, "max_position_error": 1.0, "sum_err2": 3.0, "err_count": 3}
+    m = rec.finish(3, core, 3, summary, {"mode": "lockstep"})
+    again = Recorder(tmp_path, paper_world, IDENTITY, resume=True)
+    assert again.finished_metrics(3) == json.loads(json.dumps(m))
+    assert again.finished_metrics(4) is None                  # a longer run: slot 3 is left

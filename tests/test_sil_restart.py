@@ -9,6 +9,7 @@ import json
 import os
 import signal
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,12 @@ SLOTS = 30
 
 def _kill_when(out: Path, name: str, after_slots: int, result: dict) -> threading.Thread:
     def victim() -> None:
-        wait_for_slots(out, after_slots)
+        # polled every 10 ms: lockstep runs ~100 slots/s, so a 0.2 s poll could miss the window
+        # and kill a CC that had already finished the run
+        path, deadline = out / "slots.jsonl", time.monotonic() + 120
+        while not (path.exists() and path.read_bytes().count(b"\n") >= after_slots):
+            assert time.monotonic() < deadline, f"fewer than {after_slots} slots recorded"
+            time.sleep(0.01)
         pid = json.loads((out / "processes.json").read_text())[name]
         os.kill(pid, signal.SIGKILL)
         result["killed"] = pid
