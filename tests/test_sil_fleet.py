@@ -24,7 +24,10 @@ def test_failsafe_is_noticed_and_the_vehicle_re_engaged(tmp_path):
     router = f"tcp/127.0.0.1:{free_port()}"
     secrets = write_secrets(cfg, router, tmp_path / "secrets")
     op = fault_at(router, secrets, 3, {"block_commands": {"uav": 4, "slots": 8}})
-    m = run_sil(str(cfg), sc, slots=30, out=str(tmp_path / "run"),
+    # 45 slots: lockstep runs ~100 slots/s, so the operator's command (put when it sees slot 3)
+    # may reach the radio many slots later; the block, the failsafe and the re-engagement must
+    # still fit before the end of the run
+    m = run_sil(str(cfg), sc, slots=45, out=str(tmp_path / "run"),
                 router=router, secrets=secrets)
     op.join(timeout=10)
     fleet = m["sil"]["fleet"]
