@@ -33,9 +33,11 @@ def test_failsafe_is_noticed_and_the_vehicle_re_engaged(tmp_path):
     fleet = m["sil"]["fleet"]
     v4 = fleet["per_vehicle"]["4"]
     assert v4["failsafes"] == 1 and v4["reengagements"] == 1 and v4["losses"] == 0
-    # 8 slots without commands: the failsafe after failsafe_timeout_s, then out of control until
-    # the link is back (sim time)
-    assert sc.sil.failsafe_timeout_s < 8 and 2.0 <= v4["out_of_control_s"] <= 8.0
+    # the block covers the rest of the slot the fault lands in and 8 more (until = slot + 8):
+    # the failsafe after failsafe_timeout_s (3 s), then out of control until the CC's mode
+    # command crosses again and the next HEARTBEAT shows GUIDED (sim time): 8 + 1 - 3 + 2 slots
+    # at most, 9 s; where in its slot the operator's fault lands moves it by one
+    assert sc.sil.failsafe_timeout_s < 8 and 2.0 <= v4["out_of_control_s"] <= 9.0
     assert v4["phase"] == "ready"
     assert {v["mode"] for v in fleet["per_vehicle"].values()} == {"LOITER"}   # held at the end
     others = [v for j, v in fleet["per_vehicle"].items() if j != "4"]
