@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cc import checkpoint
-from link_emulator.__main__ import vehicle_shares
+from link_emulator.radio import vehicle_shares
 from link_emulator.emulator import LinkModel
 from scc.config import load_scenario
 from scc.bus import protocol
