@@ -25,7 +25,7 @@ Sim time, as every node computes it: tick (slot t, sub-tick s) is
 Lockstep messages per slot (what the lockstep rate is made of): tick (t, 0), whose channel
 state the radio has already sent after the previous slot's end; the allocation and the sensing
 requests, waiting for the radio's end of the slot (the one round trip a slot waits for); then
-one :class:`~scc.bus.protocol.SlotSteps` with u, the HEARTBEAT polls and the ``subs - 1``
+one :class:`~scc.bus.lockstep.SlotSteps` with u, the HEARTBEAT polls and the ``subs - 1``
 sub-ticks (t, 1..subs-1) each with its round of setpoints, which the radio hands each vehicle
 as one message (with a bridged endpoint: a tick and a setpoint round per sub-tick instead).
 Every slot ends with its records written and the checkpoint replaced
@@ -45,6 +45,7 @@ from typing import ClassVar, ContextManager, Protocol
 import numpy as np
 
 from scc.bus import protocol
+from scc.bus import lockstep
 from scc.node import ProcessError, timed_out
 from scc.bus.session import Bus
 
@@ -221,7 +222,7 @@ class LockstepClock(SilClock):
         self.lockstep_timeout_s = lockstep_timeout_s
         self.step_bundles = step_bundles
         """Send the rest of a slot (u, the HEARTBEAT polls, the sub-ticks and their setpoints) as
-        one :class:`~scc.bus.protocol.SlotSteps` (False with a bridged endpoint, whose frames take
+        one :class:`~scc.bus.lockstep.SlotSteps` (False with a bridged endpoint, whose frames take
         another path than the ticks: then a tick and a setpoint round per sub-slot)."""
 
     @property
@@ -307,7 +308,7 @@ class LockstepClock(SilClock):
             with self.node.collect() as entries:
                 self.node.stream(time_ms=self.slot_ms(t, sub))
             steps.append((sub, tuple(entries)))
-        self.bus.put(self.clock_key, protocol.SlotSteps(t, tuple(steps)).encode())
+        self.bus.put(self.clock_key, lockstep.SlotSteps(t, tuple(steps)).encode())
         return None
 
 

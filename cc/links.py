@@ -103,7 +103,7 @@ class VehicleLinks:
     @contextmanager
     def collect(self) -> Iterator[list[tuple[int, bytes, bytes | None]]]:
         """Like :meth:`bundle`, but the datagrams sent in the block are handed to the caller
-        (the entries of a lockstep :class:`~scc.bus.protocol.SlotSteps`), not published.
+        (the entries of a lockstep :class:`~scc.bus.lockstep.SlotSteps`), not published.
         Sequence numbers, signing and the log are as if they had been sent."""
         with self._lock:
             if self._pending is not None:

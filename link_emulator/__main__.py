@@ -10,9 +10,9 @@ before anything else the CC hears from the radio (channel state, slot done, coun
 CC never hears of a slot's end before its reports.
 
 Lockstep: the CC sends the rest of a slot (its sub-ticks and their setpoints) as one
-:class:`~scc.bus.protocol.SlotSteps` on ``clock``; the radio judges every datagram in it on its
+:class:`~scc.bus.lockstep.SlotSteps` on ``clock``; the radio judges every datagram in it on its
 own link and hands each vehicle its share (sub-ticks and datagrams, in order) as one
-:class:`~scc.bus.protocol.VehicleSteps` on ``uav/j/rx``. Only slot ticks and the final tick go
+:class:`~scc.bus.lockstep.VehicleSteps` on ``uav/j/rx``. Only slot ticks and the final tick go
 on ``clock/air``.
 """
 from __future__ import annotations

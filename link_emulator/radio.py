@@ -9,6 +9,7 @@ import threading
 from collections.abc import Callable
 
 from scc.bus import protocol
+from scc.bus import lockstep
 from scc.bus.keys import Keys
 from scc.node import Context, ProcessError, get
 
@@ -38,8 +39,8 @@ class CcBundle:
             self.bus.put(self.key, protocol.LinkBundle(tuple(entries)).encode())
 
 
-def vehicle_shares(steps: protocol.SlotSteps, n_uav: int,
-                   crossed: Callable[[int, bytes | None], bool]) -> dict[int, protocol.VehicleSteps]:
+def vehicle_shares(steps: lockstep.SlotSteps, n_uav: int,
+                   crossed: Callable[[int, bytes | None], bool]) -> dict[int, lockstep.VehicleSteps]:
     """Each vehicle's share of a slot's steps: its sub-ticks and, in order, the datagrams that
     crossed its link. ``crossed(j, attachment)`` judges one datagram for vehicle j; it is called
     once per datagram in the order the CC sent them (the order of the link's random draws when
@@ -52,7 +53,7 @@ def vehicle_shares(steps: protocol.SlotSteps, n_uav: int,
         for j, frames, att in entries:
             if crossed(j, att):
                 share[j].append(frames)
-    return {j: protocol.VehicleSteps(steps.slot, tuple(items)) for j, items in share.items() if items}
+    return {j: lockstep.VehicleSteps(steps.slot, tuple(items)) for j, items in share.items() if items}
 
 
 class Radio:
@@ -109,18 +110,18 @@ class Radio:
             self.done_if_complete()
         return False
 
-    def forward_steps(self, steps: protocol.SlotSteps) -> None:
+    def forward_steps(self, steps: lockstep.SlotSteps) -> None:
         """Lockstep: the rest of a slot, each vehicle's share in one message."""
         k, bus, n = self.ctx.keys, self.ctx.bus, self.ctx.world.n_uav
         for j, share in vehicle_shares(steps, n, lambda j, att: self.crossed(j, att, k.clock())).items():
-            bus.put(k.uav_rx(j), share.encode(), attachment=protocol.STEPS_ATTACHMENT)
+            bus.put(k.uav_rx(j), share.encode(), attachment=lockstep.STEPS_ATTACHMENT)
 
     # ---- what arrives -----------------------------------------------------------------------
     def on_clock(self, key: str, data: bytes) -> None:
         """A tick (to every process, after every command sent before it) or a slot's steps."""
         k, model = self.ctx.keys, self.model
-        tick = protocol.decode_clock(data, key, self.ctx.world.n_uav)
-        if isinstance(tick, protocol.SlotSteps):
+        tick = lockstep.decode_clock(data, key, self.ctx.world.n_uav)
+        if isinstance(tick, lockstep.SlotSteps):
             self.forward_steps(tick)
             return
         self.ctx.bus.put(k.clock_air(), data)

@@ -7,6 +7,7 @@ from cc.clock import (HOUSEKEEPING_PERIOD_S, SLOT_RETRY_S, LockstepClock, Realti
                       prelude_time_s, slot_ms, slot_time_s)
 from cc.counters import SilCounters
 from scc.bus import protocol
+from scc.bus import lockstep
 from scc.node import ProcessError
 
 
@@ -36,7 +37,7 @@ class Bus:
         return [(t.slot, t.sub, t.final) for t in self.clock_messages() if isinstance(t, protocol.Tick)]
 
     def clock_messages(self):
-        return [protocol.decode_clock(p, k, 8) for k, p in self.puts if k == "run/clock"]
+        return [lockstep.decode_clock(p, k, 8) for k, p in self.puts if k == "run/clock"]
 
 
 class Node:
@@ -140,7 +141,7 @@ def test_lockstep_sends_the_rest_of_a_slot_as_one_slot_steps_message():
     assert clock.end_slot(3) is None
     first, steps = bus.clock_messages()
     assert (first.slot, first.sub) == (3, 0)
-    assert isinstance(steps, protocol.SlotSteps) and steps.slot == 3
+    assert isinstance(steps, lockstep.SlotSteps) and steps.slot == 3
     assert [(sub, [f for _, f, _ in entries]) for sub, entries in steps.steps] == [
         (0, [b"300", b"poll"]), (1, [b"325"]), (2, [b"350"]), (3, [b"375"])]
     assert clock.now() == pytest.approx(0.2 + 0.375)

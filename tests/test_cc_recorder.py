@@ -16,7 +16,7 @@ IDENTITY = {"scenario": "paper", "seed": 3, "realtime": False}
 def _slot(rec, core, t):
     w = core.world
     core.plan(t, np.ones(w.n_beacon))
-    cl = core.close(np.zeros(w.n_uav, bool), np.zeros((w.n_uav, 3)), np.zeros((w.n_uav, 4)))
+    core.close(np.zeros(w.n_uav, bool), np.zeros((w.n_uav, 3)), np.zeros((w.n_uav, 4)))
     rec.record_slot(t, core, 1.0)
 
 

@@ -18,7 +18,7 @@ import yaml
 from scc import engine
 from scc.config import load_scenario
 from scc.sil.compose import SECRETS, SECRETS_DIR, compose_services, compose_text
-from scc.sil.graph import (CC, COMPOSE_IMAGE, COMPOSE_ROUTER, COMPOSE_SEED, PYTHON, ROUTER, ZENOHD_IMAGE,
+from scc.sil.graph import (CC, COMPOSE_IMAGE, COMPOSE_SEED, PYTHON, ROUTER, ZENOHD_IMAGE,
                            process_graph, with_executable)
 
 REPO = Path(__file__).resolve().parents[1]

@@ -17,6 +17,7 @@ from scc.mavlink import commands, heartbeat, setpoints, signing, statustext
 from scc.mavlink.node import Node
 from scc.mavlink.zenoh import MavZenoh
 from scc.bus import protocol
+from scc.bus import lockstep
 from tests.conftest import CONFIGS
 
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -36,8 +37,8 @@ def _valid_payloads() -> list[bytes]:
             protocol.EvalSummary(3, 1.5, 2.0, 45).encode(), protocol.encode_counters({"a": 1}),
             protocol.ReportParts(((0, b"\xfd" * 30), (2, b"\xfd" * 12))).encode(),
             protocol.LinkBundle(((3, b"\xfd" * 20, b"\x01" * 8), (1, b"\xfd" * 9, None))).encode(),
-            protocol.SlotSteps(3, ((0, ((1, b"\xfd" * 9, None),)), (1, ()), (2, ((3, b"\xfd" * 4, None),)))).encode(),
-            protocol.VehicleSteps(3, (b"\xfd" * 9, 1, 2, b"\xfd" * 3)).encode()]
+            lockstep.SlotSteps(3, ((0, ((1, b"\xfd" * 9, None),)), (1, ()), (2, ((3, b"\xfd" * 4, None),)))).encode(),
+            lockstep.VehicleSteps(3, (b"\xfd" * 9, 1, 2, b"\xfd" * 3)).encode()]
 
 
 DECODERS = [
@@ -52,8 +53,8 @@ DECODERS = [
     lambda d: protocol.decode_slot_attachment(d, "k"),
     lambda d: protocol.ReportParts.decode(d, "k"),
     lambda d: protocol.LinkBundle.decode(d, "k", 8),
-    lambda d: protocol.decode_clock(d, "k", 8),
-    lambda d: protocol.VehicleSteps.decode(d, "k"),
+    lambda d: lockstep.decode_clock(d, "k", 8),
+    lambda d: lockstep.VehicleSteps.decode(d, "k"),
     lambda d: protocol.json_object(d, "k"),
 ]
 

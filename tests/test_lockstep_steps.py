@@ -13,14 +13,15 @@ from link_emulator.radio import vehicle_shares
 from link_emulator.emulator import LinkModel
 from scc.config import load_scenario
 from scc.bus import protocol
+from scc.bus import lockstep
 from scc.world import World
 from tests.conftest import CONFIGS
 
 A, B, C = b"\xfd" + bytes(20), b"\xfd" + bytes(range(30)), b"\xfd\x07"
 
 
-def _steps() -> protocol.SlotSteps:
-    return protocol.SlotSteps(7, ((0, ((1, A, None), (2, B, None))), (1, ((2, C, None),)),
+def _steps() -> lockstep.SlotSteps:
+    return lockstep.SlotSteps(7, ((0, ((1, A, None), (2, B, None))), (1, ((2, C, None),)),
                                   (2, ()), (3, ((1, C, None), (1, A, None)))))
 
 
@@ -28,18 +29,18 @@ def test_slot_steps_round_trip_and_malformed_shapes_refused():
     steps = _steps()
     data = steps.encode()
     assert data[:1] == b"S"
-    assert protocol.decode_clock(data, "k", 2) == steps
-    assert protocol.decode_clock(protocol.Tick(7, 0).encode(), "k", 2) == protocol.Tick(7, 0)
+    assert lockstep.decode_clock(data, "k", 2) == steps
+    assert lockstep.decode_clock(protocol.Tick(7, 0).encode(), "k", 2) == protocol.Tick(7, 0)
     head = struct.pack("<cqH", b"S", 7, 1)
     bad = {
-        "vehicle past the fleet": (lambda: protocol.SlotSteps.decode(data, "k", 1), "UAV_A 2"),
-        "truncated": (lambda: protocol.SlotSteps.decode(data[:-1], "k", 2), "left"),
-        "trailing byte": (lambda: protocol.SlotSteps.decode(data + b"\x00", "k", 2), "after the last step"),
-        "subs not increasing": (lambda: protocol.SlotSteps.decode(
+        "vehicle past the fleet": (lambda: lockstep.SlotSteps.decode(data, "k", 1), "UAV_A 2"),
+        "truncated": (lambda: lockstep.SlotSteps.decode(data[:-1], "k", 2), "left"),
+        "trailing byte": (lambda: lockstep.SlotSteps.decode(data + b"\x00", "k", 2), "after the last step"),
+        "subs not increasing": (lambda: lockstep.SlotSteps.decode(
             head[:-2] + struct.pack("<H", 2) + struct.pack("<HI", 3, 0) * 2, "k", 2), "sub 3 after 3"),
-        "step past the end": (lambda: protocol.SlotSteps.decode(
+        "step past the end": (lambda: lockstep.SlotSteps.decode(
             head + struct.pack("<HI", 1, 50), "k", 2), "50 bytes"),
-        "negative slot": (lambda: protocol.SlotSteps.decode(struct.pack("<cqH", b"S", -1, 0), "k", 2), "slot"),
+        "negative slot": (lambda: lockstep.SlotSteps.decode(struct.pack("<cqH", b"S", -1, 0), "k", 2), "slot"),
     }
     for what, (decode, match) in bad.items():
         with pytest.raises(protocol.ProtocolError, match=match):
@@ -47,9 +48,9 @@ def test_slot_steps_round_trip_and_malformed_shapes_refused():
 
 
 def test_vehicle_steps_round_trip_and_malformed_shapes_refused():
-    share = protocol.VehicleSteps(7, (A, 1, 2, C, 3))
+    share = lockstep.VehicleSteps(7, (A, 1, 2, C, 3))
     data = share.encode()
-    assert protocol.VehicleSteps.decode(data, "k") == share
+    assert lockstep.VehicleSteps.decode(data, "k") == share
     assert data[:8] == struct.pack("<q", 7) and data[8:13] == struct.pack("<BI", 1, len(A))
     slot = struct.pack("<q", 7)
     bad = {
@@ -63,7 +64,7 @@ def test_vehicle_steps_round_trip_and_malformed_shapes_refused():
     }
     for what, (raw, match) in bad.items():
         with pytest.raises(protocol.ProtocolError, match=match):
-            protocol.VehicleSteps.decode(raw, what)
+            lockstep.VehicleSteps.decode(raw, what)
 
 
 def test_each_vehicle_gets_its_ticks_and_the_datagrams_that_crossed_its_link_in_order():
@@ -75,9 +76,9 @@ def test_each_vehicle_gets_its_ticks_and_the_datagrams_that_crossed_its_link_in_
 
     shares = vehicle_shares(_steps(), 3, crossed)
     assert [j for j, _ in judged] == [1, 2, 2, 1, 1]   # every datagram judged once, in the CC's order
-    assert shares[1] == protocol.VehicleSteps(7, (A, 1, 2, 3, A))
-    assert shares[2] == protocol.VehicleSteps(7, (B, 1, C, 2, 3))
-    assert shares[3] == protocol.VehicleSteps(7, (1, 2, 3))   # no datagram: the ticks still come
+    assert shares[1] == lockstep.VehicleSteps(7, (A, 1, 2, 3, A))
+    assert shares[2] == lockstep.VehicleSteps(7, (B, 1, C, 2, 3))
+    assert shares[3] == lockstep.VehicleSteps(7, (1, 2, 3))   # no datagram: the ticks still come
 
 
 def test_command_loss_draws_are_those_of_the_datagrams_sent_one_by_one():
@@ -87,7 +88,7 @@ def test_command_loss_draws_are_those_of_the_datagrams_sent_one_by_one():
         model.start_slot(0)
         model.control({"command_loss_rate": 0.5})
     entries = [(j, bytes([0xFD, j, n]), None) for n in range(10) for j in (1, 2, 3)]
-    steps = protocol.SlotSteps(0, tuple((sub, tuple(entries[3 * sub:3 * sub + 3])) for sub in range(10)))
+    steps = lockstep.SlotSteps(0, tuple((sub, tuple(entries[3 * sub:3 * sub + 3])) for sub in range(10)))
     shares = vehicle_shares(steps, w.n_uav, lambda j, att: bundled.command(j - 1))
     for j in (1, 2, 3):
         alone = [f for jj, f, _ in entries if jj == j and one_by_one.command(j - 1)]

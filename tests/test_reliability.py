@@ -17,7 +17,7 @@ import numpy as np
 
 from scc import engine
 from scc.config import load_scenario
-from scc.bus import protocol
+from scc.bus import lockstep
 from scc.bus.keys import Keys
 from scc.sil.launch import free_port, operator_endpoint, run_sil
 from scc.bus.session import Bus
@@ -97,7 +97,7 @@ def operator(router: str, secrets: str, plan: list[tuple[int, dict]]) -> threadi
         with Bus.connect(operator_endpoint(secrets, router), timeout_s=120) as bus:
             clock = bus.subscribe_queue(K.clock())
             for slot, command in plan:
-                while protocol.decode_clock(clock.get(timeout=300).payload, "clock", 65535).slot < slot:
+                while lockstep.decode_clock(clock.get(timeout=300).payload, "clock", 65535).slot < slot:
                     pass
                 bus.put_json(K.link_control(), command)
     t = threading.Thread(target=run, daemon=True)

@@ -13,9 +13,10 @@ from scc.config import load_scenario, scenario_from_dict, scenario_to_dict
 from scc.mavlink import ids, setpoints
 from scc.mavlink.node import Node
 from scc.bus import protocol
+from scc.bus import lockstep
 from scc.bus.keys import Keys
 from scc.sil.launch import free_port, operator_endpoint, run_sil
-from scc.bus.session import Bus, ZenohEndpoint
+from scc.bus.session import Bus
 from tests.conftest import CONFIGS, ROOT, grouped_config
 from tests.test_mavlink import craft_v2_frame, sent
 
@@ -103,7 +104,7 @@ def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
         "over": sent(cc, setpoints.send_accel_target, 2, 0, 1e6, 0.0),
     }
     try:
-        while protocol.decode_clock(clock.get(timeout=120)[1], "clock", 65535).slot < 3:
+        while lockstep.decode_clock(clock.get(timeout=120)[1], "clock", 65535).slot < 3:
             pass
         for frame in injected.values():
             bus.put(keys.uav_rx(2), frame)
@@ -141,7 +142,7 @@ def test_run_time_fault_blocks_a_uav(tmp_path):
     keys = Keys()
     clock = bus.subscribe_queue(keys.clock())
     try:
-        while protocol.decode_clock(clock.get(timeout=120)[1], "clock", 65535).slot < 2:
+        while lockstep.decode_clock(clock.get(timeout=120)[1], "clock", 65535).slot < 2:
             pass
         bus.put_json(keys.link_control(), {"block": {"uav": 2, "slots": 1000}})
         bus.put_json(keys.link_control(), {"block": {"uav": 99}})          # bad: counted, ignored

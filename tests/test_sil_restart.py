@@ -21,7 +21,6 @@ from scc.config import load_scenario
 from scc.sil.launch import free_port, run_sil
 from scc.sil.supervisor import Service, Supervisor
 from tests.conftest import CONFIGS, GROUPED
-from tests.test_sil_lifecycle import wait_for_slots
 
 SLOTS = 30
 

@@ -4,14 +4,11 @@ standalone vehicle, no project-specific message; their ranging payload runs apar
 on udpin, tcp and udpout), while a ground station on the CC's --gcs output sees the fleet."""
 from __future__ import annotations
 
-import json
 import socket
 import subprocess
 import sys
 import threading
-import time
 
-import pytest
 import yaml
 from pymavlink import mavutil
 

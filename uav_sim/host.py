@@ -7,7 +7,7 @@ reports go out over the beacon links' key ``uav/j/sense``. The autopilot's MAVLi
 vehicle's Zenoh keys ``uav/j/tx`` / ``uav/j/rx`` (:class:`ZenohLink`) or a real MAVLink
 connection that the bridge carries into the SIL (:class:`UdpLink`). In lockstep a Zenoh-linked
 vehicle gets the sub-ticks of a slot with its setpoints in one message on ``uav/j/rx``
-(:class:`scc.bus.protocol.VehicleSteps`).
+(:class:`scc.bus.lockstep.VehicleSteps`).
 """
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pymavlink import mavutil
 
 from scc.bus import protocol
+from scc.bus import lockstep
 from scc.bus.session import Sample
 from scc.mavlink.mavconn import read_frames, socket_of, write_frames
 from scc.mavlink.signing import KeyRing
@@ -130,11 +131,11 @@ class VehicleHost:
         return v.tick(tick.slot, sim_s)
 
     def play_steps(self, j: int, data: bytes, where: str) -> None:
-        """Lockstep: vehicle j's share of the rest of a slot (see protocol.VehicleSteps), in
+        """Lockstep: vehicle j's share of the rest of a slot (see lockstep.VehicleSteps), in
         order; what it sends in reply goes out as one datagram. Its datagrams are the
         autopilot's (setpoints, requests to component 1): the payload, which answers only
         sensing requests, is not given them to parse."""
-        steps = protocol.VehicleSteps.decode(data, where)
+        steps = lockstep.VehicleSteps.decode(data, where)
         v, out = self.vehicles[j], []
         for item in steps.items:
             if isinstance(item, int):
@@ -183,7 +184,7 @@ class VehicleHost:
             self.links[j].send(self.vehicles[j].handle(data, time.monotonic()))
             return
         j = self.rx_of[key]                    # from the radio: autopilot (Zenoh link) and payload
-        if attachment == protocol.STEPS_ATTACHMENT and self.opts.mavlink is None:
+        if attachment == lockstep.STEPS_ATTACHMENT and self.opts.mavlink is None:
             try:
                 self.play_steps(j, data, key)
             except protocol.ProtocolError as err:
