@@ -197,3 +197,19 @@ def test_float32_rounding_is_numpys_including_overflow_and_subnormals():
     assert to_float32(3.4028235e38) == 3.4028234663852886e38      # rounds down to FLT_MAX
     assert to_float32(3.4028236e38) == math.inf                   # past the halfway point
     assert to_float32(-1e39) == -math.inf and math.isnan(to_float32(math.nan))
+
+
+def test_the_stack_makes_mavutil_speak_mavlink_2_whatever_was_imported_first():
+    """A node that imports pymavlink's mavutil before scc.mavlink (as the bridge and the vehicle
+    host do) and runs without MAVLINK20 in its environment (a docker-compose service, a shell)
+    still opens MAVLink 2 connections: mavutil picks its dialect when it is imported."""
+    import os
+    import subprocess
+    import sys
+    env = {k: v for k, v in os.environ.items() if k != "MAVLINK20"}
+    code = ("from pymavlink import mavutil; import scc.mavlink; "
+            "c = mavutil.mavlink_connection('udpout:127.0.0.1:9', source_system=3); "
+            "print(mavutil.mavlink.WIRE_PROTOCOL_VERSION, type(c.mav).__module__)")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=60, check=True).stdout.split()
+    assert out[0] == "2.0" and out[1].startswith("pymavlink.dialects.v20."), out

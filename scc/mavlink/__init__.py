@@ -32,3 +32,11 @@ Modules, one concept each:
 
 The mapping of the paper's quantities to messages is in ``docs/mavlink.md``.
 """
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402  (after MAVLINK20: mavutil picks its dialect on import)
+
+if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":   # mavutil was imported before this package
+    mavutil.set_dialect(mavutil.current_dialect)
+
