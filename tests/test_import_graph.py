@@ -208,3 +208,29 @@ def test_the_config_reads_the_scheme_registry_without_loading_the_kernels():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "{'defer_cost_ratio': 2.0} []"
+
+
+def test_the_compiled_code_cache_is_keyed_by_every_package_that_holds_kernels(tmp_path):
+    """numba checks only the timestamp of the file a compiled function is defined in, so the
+    cache directory is keyed by a hash of scc's kernel sources: a change in any file of scc/,
+    scc/models/ or scc/schemes/ (where the inlined helpers live) must give another directory."""
+    import importlib.util
+    import shutil
+
+    tree = tmp_path / "scc"
+    shutil.copytree(ROOT / "scc", tree, ignore=shutil.ignore_patterns("__pycache__"))
+    spec = importlib.util.spec_from_file_location("scc_copy", tree / "__init__.py")
+
+    def key() -> str:
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod._numba_cache_dir()
+
+    base = key()
+    for rel in ("slot.py", "models/dynamics.py", "schemes/proposed.py"):
+        path = tree / rel
+        original = path.read_text()
+        path.write_text(original + "\n# edited\n")
+        assert key() != base, f"an edit of scc/{rel} keeps the compiled-code cache"
+        path.write_text(original)
+    assert key() == base
