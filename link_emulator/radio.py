@@ -28,6 +28,8 @@ class CcBundle:
         self.size = 0
 
     def add(self, j: int, frames: bytes) -> None:
+        """One datagram of vehicle j's link; one a link cannot carry is refused alone."""
+        protocol.check_datagram(frames, f"UAV_A {j}'s datagram to the CC")
         self.entries.append((j, bytes(frames), None))
         self.size += len(frames)
         if self.size >= MAX_BUNDLE_BYTES:
@@ -139,6 +141,7 @@ class Radio:
         if j > self.ctx.world.n_uav:
             raise ValueError(f"no UAV_A {j}")
         if kind == "tx":
+            protocol.check_datagram(data, key)           # refused here, not in the CC's bundle
             model.counts["telemetry_passed"] += 1
             self.deliver(j, data, to_vehicle=False)
         elif kind == "sense":

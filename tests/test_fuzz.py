@@ -190,5 +190,6 @@ def test_link_bundle_round_trip_and_every_malformed_shape_refused():
     for what, (data, says) in bad.items():
         with pytest.raises(protocol.ProtocolError, match=says):
             protocol.LinkBundle.decode(data, what, 7)
-    with pytest.raises(struct.error):                     # a datagram past u16 is not encoded short
+    # a datagram past u16 is not encoded short: refused with a ProtocolError, as the decoder would
+    with pytest.raises(protocol.ProtocolError, match="65536 bytes"):
         protocol.LinkBundle(((1, bytes(65_536), None),)).encode()

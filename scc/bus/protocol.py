@@ -186,6 +186,17 @@ class ReportParts:
 
 
 _ENTRY = struct.Struct("<HHB")
+MAX_DATAGRAM_BYTES = 65535
+"""The largest datagram a link carries (a bundle entry's u16 length): a vehicle's datagram above
+it, or an empty one, is refused where it enters the radio, never inside a bundle."""
+
+
+def check_datagram(frames: bytes, where: str) -> bytes:
+    """``frames`` if a link can carry it (1..MAX_DATAGRAM_BYTES bytes), else a ProtocolError."""
+    if not 0 < len(frames) <= MAX_DATAGRAM_BYTES:
+        raise ProtocolError(f"{where}: a datagram of {len(frames)} bytes "
+                            f"(a link carries 1..{MAX_DATAGRAM_BYTES})")
+    return frames
 
 
 @dataclass(frozen=True)
@@ -202,9 +213,13 @@ class LinkBundle:
     entries: tuple[tuple[int, bytes, bytes | None], ...]
 
     def encode(self) -> bytes:
+        """The bundle's bytes; an entry the decoder would refuse is a ProtocolError here."""
         out = []
         for j, frames, attachment in self.entries:
             att = b"" if attachment is None else attachment
+            check_datagram(frames, f"bundle entry for UAV_A {j}")
+            if not 1 <= j <= 0xFFFF or len(att) > 0xFF:
+                raise ProtocolError(f"bundle entry for UAV_A {j}: {len(att)} bytes of attachment")
             out.append(_ENTRY.pack(j, len(frames), len(att)))
             out.append(att)
             out.append(frames)
