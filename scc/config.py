@@ -138,7 +138,9 @@ class Positioning(_Strict):
 class Dynamics(_Strict):
     """UAV_A dynamics (eq. 11, 56-68)."""
 
-    slot_s: float = Field(1.0, gt=0, description="Delta t")
+    slot_s: float = Field(1.0, ge=0.01, le=10.0,
+                          description="Delta t (the SIL ticks every process at least once a slot and "
+                                      "command_rate_hz times a second: bounded so a run's tick count is)")
     lag_time_constant_s: float = Field(0.01, gt=0, description="rho")
     process_noise_intensity_x_m2ps3: float = Field(0.25, ge=0, description="varsigma_x^2")
     process_noise_intensity_y_m2ps3: float = Field(0.25, ge=0, description="varsigma_y^2")
@@ -242,7 +244,9 @@ class Sil(_Strict):
         None, description="MAVLink signing passphrases per UAV_A (default: fresh ones per run)")
     autopilot: Literal["ardupilot", "px4"] = Field(
         "ardupilot", description="flavour of the simulated vehicles' autopilot")
-    command_rate_hz: float = Field(10.0, ge=2.0, description="acceleration targets streamed at this rate")
+    command_rate_hz: float = Field(10.0, ge=2.0, le=50.0,
+                                   description="acceleration targets streamed at this rate (PX4's offboard "
+                                               "minimum 2 Hz; 50 Hz is what autopilots take from a GCS link)")
     mission_telemetry_interval_s: float | None = Field(
         None, gt=0, le=3600, description="from slot 0 the CC asks every vehicle for its status and "
         "position streams at this interval (a large fleet's radio budget); default: as the "
@@ -295,6 +299,7 @@ class Scenario(_Strict):
             if b.uav > n_a:
                 raise ValueError(f"faults.blocked_links: uav {b.uav} does not exist (N_A = {n_a})")
         seen: set[int] = set()
+        endpoints: dict[tuple[str, str], int] = {}
         for i, v in enumerate(self.sil.vehicles):
             where = f"sil.vehicles[{i}]"
             if v.uav > n_a:
@@ -306,11 +311,25 @@ class Scenario(_Strict):
                 raise ValueError(f"{where}: sysid and clock describe an endpoint; give its mavlink URL")
             if v.mavlink is not None and not 1 <= int(v.mavlink.rsplit(":", 1)[1]) <= 65535:
                 raise ValueError(f"{where}.mavlink: port must be in 1..65535")
+            if v.mavlink is not None:
+                same = endpoints.setdefault(_endpoint_key(v.mavlink), i)
+                if same != i:
+                    raise ValueError(f"{where}.mavlink: {v.mavlink} is the endpoint of "
+                                     f"sil.vehicles[{same}] too (one endpoint flies one UAV_A)")
         return self
 
     @property
     def n_uav(self) -> int:
         return len(self.geometry.hovering_points_m)
+
+
+def _endpoint_key(url: str) -> tuple[str, str]:
+    """What makes two MAVLink endpoints the same: a listening one (udpin:, tcpin:) by its kind and
+    port, whatever address it binds; a connecting one by its whole URL."""
+    kind, _, rest = url.partition(":")
+    if kind in ("udpin", "tcpin"):
+        return kind, rest.rsplit(":", 1)[1]
+    return kind, rest
 
 
 def _format_error(err: ValidationError, source: str) -> str:

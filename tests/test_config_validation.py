@@ -10,6 +10,7 @@ import time
 import pytest
 
 from scc import cli
+from scc.config import load_scenario
 from tests.conftest import CONFIGS
 
 PAPER = str(CONFIGS / "paper.yaml")
@@ -38,6 +39,14 @@ BAD_OVERRIDES = [
     ("sil.vehicle_lost_s=1.0e+9", "sil.vehicle_lost_s: Input should be less than or equal to 86400"),
     ("sil.vehicles_per_process=500", "sil.vehicles_per_process: Input should be less than or equal to 100"),
     ("sil.command_rate_hz=1", "sil.command_rate_hz: Input should be greater than or equal to 2"),
+    # accepted once and hung `scc sil` (issue 18, item 9): a run's tick count must be bounded
+    ("sil.command_rate_hz=1.0e+4", "sil.command_rate_hz: Input should be less than or equal to 50"),
+    ("dynamics.slot_s=1.0e-6", "dynamics.slot_s: Input should be greater than or equal to 0.01"),
+    ("dynamics.slot_s=1.0e+6", "dynamics.slot_s: Input should be less than or equal to 10"),
+    ("sil.vehicles=[{uav: 2, mavlink: 'udpout:10.0.0.5:14550'}, {uav: 3, mavlink: 'udpout:10.0.0.5:14550'}]",
+     "sil.vehicles[1].mavlink: udpout:10.0.0.5:14550 is the endpoint of sil.vehicles[0] too"),
+    ("sil.vehicles=[{uav: 2, mavlink: 'udpin:0.0.0.0:14550'}, {uav: 3, mavlink: 'udpin:127.0.0.1:14550'}]",
+     "sil.vehicles[1].mavlink: udpin:127.0.0.1:14550 is the endpoint of sil.vehicles[0] too"),
     ("sil.vehicles=[{uav: 9, mavlink: 'udpin:0.0.0.0:14550'}]", "sil.vehicles[0].uav: UAV_A 9 does not exist"),
     ("sil.vehicles=[{uav: 0, mavlink: 'udpin:0.0.0.0:14550'}]", "sil.vehicles.0.uav: Input should be greater"),
     ("sil.vehicles=[{uav: 2, mavlink: 'http://host'}]", "sil.vehicles.0.mavlink: must be a pymavlink URL"),
@@ -145,3 +154,12 @@ def test_the_largest_allowed_ue_count_loads_quickly():
     t0 = time.monotonic()
     w = World.build(sc)
     assert w.n_ue == 20000 and time.monotonic() - t0 < 60
+
+
+def test_distinct_endpoints_and_the_bounds_themselves_are_accepted():
+    sc = load_scenario(PAPER, ["sil.vehicles=[{uav: 2, mavlink: 'udpin:0.0.0.0:14550'}, "
+                               "{uav: 3, mavlink: 'udpin:0.0.0.0:14551'}, "
+                               "{uav: 4, mavlink: 'tcpin:0.0.0.0:14550'}]",
+                               "sil.command_rate_hz=50", "dynamics.slot_s=0.01"])
+    assert [v.uav for v in sc.sil.vehicles] == [2, 3, 4]
+    assert load_scenario(PAPER, ["dynamics.slot_s=10"]).dynamics.slot_s == 10.0
