@@ -107,3 +107,33 @@ def test_ctrl_c_stops_every_process(tmp_path):
     assert not [name for name, pid in pids.items() if alive(pid)]
     lines = (tmp_path / "slots.jsonl").read_text().splitlines()
     assert all(json.loads(x) for x in lines)
+
+
+def test_a_second_run_into_a_live_runs_out_is_refused_and_the_first_goes_on(tmp_path):
+    """Issue 18, item 7: the launcher holds --out for its run's life; a second scc sil into it
+    (even with --force) exits 2 in one line instead of rewriting the first run's secrets and
+    records under its processes; an --out that cannot be made is exit 2 in one line too."""
+    out = tmp_path / "run"
+    first = start("--slots", "600", out=out)
+    try:
+        wait_for_slots(out, 1)
+        second = subprocess.run([sys.executable, "-m", "scc.cli", "sil", "configs/paper.yaml",
+                                 "--out", str(out), "--force", "--slots", "5"], cwd=ROOT,
+                                capture_output=True, text=True, timeout=120)
+        assert second.returncode == 2, second.stderr
+        lines = second.stderr.strip().splitlines()
+        assert len(lines) == 1 and "in use by another scc sil" in lines[0]
+        assert f"pid {first.pid}" in lines[0]
+        _, err = first.communicate(timeout=300)
+        assert first.returncode == 0, err
+        assert len((out / "slots.jsonl").read_text().splitlines()) == 600
+    finally:
+        if first.poll() is None:
+            os.killpg(first.pid, signal.SIGKILL)
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    bad = subprocess.run([sys.executable, "-m", "scc.cli", "sil", "configs/paper.yaml",
+                          "--out", str(blocker / "run"), "--slots", "5"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1 and str(blocker / "run") in bad.stderr

@@ -9,7 +9,9 @@ runs without signing and without Zenoh authentication.
 """
 from __future__ import annotations
 
+import fcntl
 import json
+import os
 import shutil
 import socket
 from dataclasses import dataclass, replace
@@ -75,6 +77,36 @@ RUN_FILES = ("metrics.json", "traces.npz", "slots.jsonl", "cc.tlog", "processes.
 """What a run leaves in its --out directory (with logs/ and, unless --secrets, secrets/)."""
 
 
+LOCK_NAME = ".scc-sil.lock"
+"""Held (flock) by the launcher for its run's life: a second ``scc sil`` into the same --out
+would rewrite the first run's secrets and records under its processes."""
+
+
+def lock_out(out_dir: Path):
+    """Hold ``out_dir`` for this run (the open lock file; closing it, or the launcher's death,
+    lets it go). Another run holding it, or an --out that cannot be made, is exit 2 in one line."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise SilError(f"sil: --out {out_dir}: not a directory", exit_code=2)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        lock = open(out_dir / LOCK_NAME, "a+")
+    except OSError as err:
+        raise SilError(f"sil: --out {out_dir}: {err.strerror or err}", exit_code=2) from None
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.seek(0)
+        holder = lock.read().strip() or "?"
+        lock.close()
+        raise SilError(f"sil: --out {out_dir} is in use by another scc sil (pid {holder}); give "
+                       f"another --out or wait for it to end", exit_code=2) from None
+    lock.seek(0)
+    lock.truncate()
+    lock.write(f"{os.getpid()}\n")
+    lock.flush()
+    return lock
+
+
 def prepare_out(out_dir: Path, opts: RunOptions) -> None:
     """Refuse an --out that holds a run unless --force (start afresh) or --resume (continue)."""
     if out_dir.exists() and not out_dir.is_dir():
@@ -111,7 +143,19 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
             raise SilError(f"sil: sil.vehicles[{i}] (UAV_A {v.uav}) is an autopilot on its own clock "
                            f"(clock: wall): it runs only with --realtime", exit_code=2)
     out_dir = Path(opts.out or f"runs/sil-{sc.name}")
-    prepare_out(out_dir, opts)
+    lock = lock_out(out_dir)
+    try:
+        return _run(config_path, sc, opts, out_dir)
+    finally:
+        lock.close()
+
+
+def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path) -> dict:
+    """The run of :func:`run_sil` in the --out it holds."""
+    try:
+        prepare_out(out_dir, opts)
+    except OSError as err:
+        raise SilError(f"sil: --out {out_dir}: {err.strerror or err}", exit_code=2) from None
     resolved = out_dir / "config.yaml"                 # every process reads the same config
     resolved.write_text(yaml.safe_dump(scenario_to_dict(sc), sort_keys=False))
     locator = router_locator(sc, opts.router)
