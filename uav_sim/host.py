@@ -28,6 +28,7 @@ from scc.mavlink.signing import KeyRing
 from scc.node import Context, ProcessError, timed_out
 
 from .payload import RangingPayload
+from .setpoint_hold import SetpointHold
 from .vehicle import SimVehicle
 
 SETPOINT_WAIT_S = 2.0
@@ -109,6 +110,9 @@ class VehicleHost:
                 bus.subscribe_queue(k.uav_rx(j), self.q)
         self.rx_of = {k.uav_rx(j): j for j in opts.ids}
         self.udp_of = {f"udp/{j}": j for j in opts.ids}
+        # lockstep over --mavlink: a setpoint may overtake its tick (see setpoint_hold)
+        self.holds = ({j: SetpointHold() for j in opts.ids}
+                      if opts.mavlink is not None and not opts.realtime else {})
         self.slot_s = ctx.scenario.dynamics.slot_s
         self.subs = protocol.subticks(ctx.scenario.sil.command_rate_hz, self.slot_s)
         self.deferred: list[tuple[protocol.Tick, float]] = []   # ticks waiting for a setpoint
@@ -145,9 +149,12 @@ class VehicleHost:
         self.links[j].send(out)
 
     def do_tick(self, tick: protocol.Tick) -> None:
-        """Every vehicle at ``tick``; at the final one, their counters to the CC."""
+        """Every vehicle at ``tick`` (then the held setpoints now due); at the final one, their
+        counters to the CC."""
         for j in self.vehicles:
             self.links[j].send(self.tick_vehicle(j, tick))
+        for j, hold in self.holds.items():
+            self.handle_link(j, hold.release(None if tick.final else self.vehicles[j].sim_ms))
         if tick.final:
             k, bus = self.ctx.keys, self.ctx.bus
             for j, v in self.vehicles.items():
@@ -170,6 +177,11 @@ class VehicleHost:
         return tick
 
     # ---- what arrives -----------------------------------------------------------------------
+    def handle_link(self, j: int, datagrams: list[bytes]) -> None:
+        """Vehicle j's autopilot takes datagrams from its MAVLink link; its replies go back."""
+        for data in datagrams:
+            self.links[j].send(self.vehicles[j].handle(data, time.monotonic()))
+
     def on_sample(self, key: str, data: bytes, attachment: bytes | None) -> None:
         """One received sample: a tick, the autopilot's frames, or the radio's delivery."""
         k, bus = self.ctx.keys, self.ctx.bus
@@ -181,7 +193,8 @@ class VehicleHost:
             return
         if key in self.udp_of:                        # autopilot frames from the MAVLink link
             j = self.udp_of[key]
-            self.links[j].send(self.vehicles[j].handle(data, time.monotonic()))
+            hold = self.holds.get(j)
+            self.handle_link(j, [data] if hold is None else hold.offer(data, self.vehicles[j].sim_ms))
             return
         j = self.rx_of[key]                    # from the radio: autopilot (Zenoh link) and payload
         if attachment == lockstep.STEPS_ATTACHMENT and self.opts.mavlink is None:

@@ -126,6 +126,12 @@ class SimVehicle:
     def slot_ms(self, t: int) -> int:
         return int(round(t * self._slot_s * 1000))
 
+    @property
+    def sim_ms(self) -> int | None:
+        """The SIL clock's time this vehicle has played, in ms; None before its first slot tick
+        (free run or the flight phase)."""
+        return int(round(self._sim_s * 1000)) if self._ticked else None
+
     # --- MAVLink ------------------------------------------------------------------------------
     def handle(self, data: bytes, wall_s: float) -> list[bytes]:
         """MAVLink bytes from the CC/GCS link -> immediate replies of the autopilot."""
