@@ -16,38 +16,13 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from . import scheme_registry as registry
+from .events import Event, check_events
+from .expectations import Expect
+from .schema import Strict as _Strict
 
 
 class ConfigError(ValueError):
     """A scenario file or override is invalid; the message names the field and the problem."""
-
-
-def _kinds(annotation: Any) -> set[type]:
-    """The plain types a field annotation admits (``int | None`` -> {int, NoneType})."""
-    args = get_args(annotation)
-    if get_origin(annotation) in (Union, UnionType):
-        return set().union(*(_kinds(a) for a in args))
-    return {annotation} if isinstance(annotation, type) else set()
-
-
-class _Strict(BaseModel):
-    """Unknown fields refused, NaN and infinities refused, no silent coercion: a number field
-    takes a number (not ``true``, not ``"5"``), a flag takes true or false."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-    @field_validator("*", mode="before")
-    @classmethod
-    def _no_coercion(cls, value: Any, info) -> Any:
-        kinds = _kinds(cls.model_fields[info.field_name].annotation)
-        numeric = bool(kinds & {int, float})
-        if numeric and (isinstance(value, (bool, str))):
-            raise ValueError(f"must be a number, not {type(value).__name__} {value!r}")
-        if kinds == {bool} and not isinstance(value, bool):
-            raise ValueError(f"must be true or false, not {value!r}")
-        if int in kinds and float not in kinds and isinstance(value, float):
-            raise ValueError(f"must be an integer, not {value!r}")
-        return value
 
 
 MAX_UAVS = 1000
@@ -287,6 +262,8 @@ class Scenario(_Strict):
     control: Control = Control()
     scheme: Scheme = Scheme()
     faults: Faults = Faults()
+    events: list[Event] = Field(default_factory=list, description="timed events (scc/events.py)")
+    expect: Expect | None = Field(None, description="what the run must achieve (scc/expectations.py)")
     sil: Sil = Sil()
 
     @model_validator(mode="after")
@@ -298,6 +275,10 @@ class Scenario(_Strict):
         for b in self.faults.blocked_links:
             if b.uav > n_a:
                 raise ValueError(f"faults.blocked_links: uav {b.uav} does not exist (N_A = {n_a})")
+        check_events(self.events, n_a, self.geometry.beacon_count,
+                     self.slots * self.dynamics.slot_s, self.sil.flight_timeout_s)
+        if self.expect is not None:
+            self.expect.check_targets(n_a, self.geometry.ue_count)
         seen: set[int] = set()
         endpoints: dict[tuple[str, str], int] = {}
         for i, v in enumerate(self.sil.vehicles):
@@ -334,7 +315,7 @@ def _endpoint_key(url: str) -> tuple[str, str]:
 
 def _format_error(err: ValidationError, source: str) -> str:
     first = err.errors()[0]
-    loc = ".".join(str(p) for p in first["loc"])
+    loc = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in first["loc"]).lstrip(".")
     msg = first["msg"].removeprefix("Value error, ")
     if first["type"] == "extra_forbidden":
         msg = "unknown field"
