@@ -3,9 +3,11 @@
 Per slot it draws the Rayleigh fading of every UAV_B -> BS link (publishing the channel state
 the CC estimates), and each sensing report part that crosses beacon link k of UAV_A j is
 delivered with the finite-blocklength success probability (eq. 70-71) of the blocklength the
-CC allocated to it, unless the link is blocked (scenario or run-time fault) or a forced loss
-hits. Command links (CC -> UAV_A) are perfect unless a loss rate is set. Every frame passed or
-dropped is counted, with the reason.
+CC allocated to it times the scenario's factor on the link (its faults and timed link events,
+:class:`scc.link_faults.SensingFaults`: the batch engine's numbers), unless a run-time fault
+blocks it. Command links (CC -> UAV_A) are perfect unless a loss rate, a timed command event or
+a run-time fault says otherwise (:class:`scc.link_faults.CommandFaults`, judged at the sim time
+of the tick a datagram follows). Every frame passed or dropped is counted, with the reason.
 
 The radio never parses MAVLink: a part is known by its key (UAV_A j, beacon link k) and the
 slot it reports, which travels in the Zenoh attachment (:mod:`scc.bus.protocol`).
@@ -18,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scc import streams
+from scc.link_faults import CommandFaults, SensingFaults
 from scc.models.blocklength import success_probability
 from scc.models.channel import snr
 from scc.slot import link_delivery
@@ -46,6 +49,11 @@ class LinkModel:
         self.fading = [streams.fading(seed, i + 1) for i in range(world.n_beacon)]
         self.transmission = [streams.transmission(seed, j + 1) for j in range(world.n_uav)]
         self.command_loss = [streams.command_loss(seed, j + 1) for j in range(world.n_uav)]
+        self.jitter = [streams.command_jitter(seed, j + 1) for j in range(world.n_uav)]
+        self.sensing_faults = SensingFaults(world, seed)
+        self.command_faults = CommandFaults(world, seed)
+        self.keep = np.ones((world.n_uav, 3))          # the slot's factor on every sensing link
+        self.time_s: float | None = None               # sim time of the last tick (None: flight phase)
         self.data_bits = float(sc.radio.data_bits)
         self.slot = -1
         self.gain = np.zeros(world.n_beacon)
@@ -71,6 +79,7 @@ class LinkModel:
             self.gain = self.next_gain() if self._next_gain is None else self._next_gain
             self._next_gain = None
             self.uniforms = np.array([s.next() for s in self.transmission])
+            self.keep = self.sensing_faults.keep(t, 1)[0]
         self.expected, self.handled = {}, set()
         self.allocated = False
         self.done_reported = False
@@ -104,12 +113,18 @@ class LinkModel:
         self.done_reported = True
         return True
 
-    def blocked(self, j: int) -> bool:
-        return self.world.blocked(j, self.slot) or self.faults.blocked_until.get(j + 1, -1) >= self.slot
+    def blocked_at_run_time(self, j: int) -> bool:
+        return self.faults.blocked_until.get(j + 1, -1) >= self.slot
 
-    def forced_loss(self) -> float:
+    def link_keep(self, j: int, k: int) -> float:
+        """The factor on P^(s) of link k of UAV_A j (0-based) this slot: the scenario's
+        (faults, events), or a run-time forced loss instead of faults.forced_loss_rate."""
+        keep = float(self.keep[j, k])
         f = self.faults.forced_loss_rate
-        return self.world.scenario.faults.forced_loss_rate if f is None else f
+        if f is None or keep == 0.0:
+            return keep
+        scenario = 1.0 - self.world.scenario.faults.forced_loss_rate
+        return keep / scenario * (1.0 - f) if scenario > 0 else 0.0
 
     # ---- frames ---------------------------------------------------------------------------
     def sensing_part(self, j: int, k: int, slot: int) -> bool:
@@ -130,12 +145,12 @@ class LinkModel:
         gamma = snr(self.world.mean_snr[b], self.gain[b])
         ps = np.array([success_probability(theta, gamma, self.data_bits)])
         out = np.zeros(1, np.bool_)
-        blocked = self.blocked(j)
-        link_delivery(ps, self.uniforms[j, k:k + 1], blocked, self.forced_loss(), out)
+        keep = 0.0 if self.blocked_at_run_time(j) else self.link_keep(j, k)
+        link_delivery(ps, self.uniforms[j, k:k + 1], np.array([keep]), out)
         if out[0]:
             self.counts["sense_delivered"] += 1
             return True
-        reason = "blocked" if blocked else ("fading" if self.uniforms[j, k] >= ps[0] else "forced_loss")
+        reason = "blocked" if keep == 0.0 else ("fading" if self.uniforms[j, k] >= ps[0] else "forced_loss")
         self.counts[f"sense_dropped_{reason}"] += 1
         return False
 
@@ -150,16 +165,31 @@ class LinkModel:
                 self.counts["sense_dropped_no_request"] += 1
 
     def command(self, j: int) -> bool:
-        """Deliver (True) or drop one CC -> UAV_A frame blob of UAV_A j (0-based)."""
+        """Deliver (True) or drop one CC -> UAV_A frame blob of UAV_A j (0-based), sent after
+        the tick at :attr:`time_s`."""
         if self.faults.commands_blocked_until.get(j + 1, -2) >= self.slot:
             self.counts["command_dropped_blocked"] += 1
             return False
+        keep = self.command_faults.keep(j + 1, self.time_s)
         rate = self.faults.command_loss_rate
-        rate = self.world.scenario.faults.command_loss_rate if rate is None else rate
-        if rate > 0 and self.command_loss[j].next()[0] < rate:
+        if rate is not None:                    # a run-time rate replaces the scenario's
+            base = self.command_faults.base
+            keep = 0.0 if base == 0 else keep / base * (1.0 - rate)
+        if keep == 0.0:
+            self.counts["command_dropped_event" if self.command_faults.keep(j + 1, None) > 0
+                        else "command_dropped_loss"] += 1
+            return False
+        if keep < 1.0 and self.command_loss[j].next()[0] < 1.0 - keep:
             self.counts["command_dropped_loss"] += 1
             return False
         self.counts["command_delivered"] += 1
+        return True
+
+    def telemetry_crosses(self) -> bool:
+        """A vehicle -> CC datagram crosses unless a radio blackout is on."""
+        if self.command_faults.blackout(self.time_s):
+            self.counts["telemetry_dropped_blackout"] += 1
+            return False
         return True
 
     CONTROL_KEYS = ("clear", "block", "block_commands", "forced_loss_rate", "command_loss_rate",
@@ -194,6 +224,13 @@ class LinkModel:
                 setattr(self.faults, key, float(v))
         self.counts["control_applied"] += 1
 
-    def latency_s(self) -> float:
+    def latency_s(self, uav: int | None = None) -> float:
+        """The real-time delivery delay of a datagram of UAV_A ``uav`` (1-based): a timed
+        latency event's (with its jitter: one uniform of the vehicle's jitter stream), else
+        the run-time fault's, else faults.added_latency_ms."""
+        if uav is not None and self.command_faults.latency:
+            lat = self.command_faults.latency_s(uav, self.time_s, float(self.jitter[uav - 1].next()[0]))
+            if lat is not None:
+                return lat
         v = self.faults.latency_ms
         return (self.world.scenario.faults.added_latency_ms if v is None else v) / 1000.0

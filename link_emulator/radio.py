@@ -42,18 +42,18 @@ class CcBundle:
 
 
 def vehicle_shares(steps: lockstep.SlotSteps, n_uav: int,
-                   crossed: Callable[[int, bytes | None], bool]) -> dict[int, lockstep.VehicleSteps]:
+                   crossed: Callable[[int, bytes | None, int], bool]) -> dict[int, lockstep.VehicleSteps]:
     """Each vehicle's share of a slot's steps: its sub-ticks and, in order, the datagrams that
-    crossed its link. ``crossed(j, attachment)`` judges one datagram for vehicle j; it is called
-    once per datagram in the order the CC sent them (the order of the link's random draws when
-    they came tick by tick)."""
+    crossed its link. ``crossed(j, attachment, sub)`` judges one datagram for vehicle j sent
+    after sub-tick ``sub``; it is called once per datagram in the order the CC sent them (the
+    order of the link's random draws when they came tick by tick)."""
     share: dict[int, list[int | bytes]] = {j: [] for j in range(1, n_uav + 1)}
     for sub, entries in steps.steps:
         if sub:
             for items in share.values():
                 items.append(sub)
         for j, frames, att in entries:
-            if crossed(j, att):
+            if crossed(j, att, sub):
                 share[j].append(frames)
     return {j: lockstep.VehicleSteps(steps.slot, tuple(items)) for j, items in share.items() if items}
 
@@ -72,13 +72,14 @@ class Radio:
         self.max_theta = float(ctx.scenario.radio.max_blocklength_symbols)
         self.to_cc = CcBundle(bus, k)
         self.prefix_uav = f"{k.prefix}/uav/"
+        self.subs = protocol.subticks(ctx.scenario.sil.command_rate_hz, ctx.scenario.dynamics.slot_s)
         self.done = False
 
     # ---- moving bytes -----------------------------------------------------------------------
     def deliver(self, j: int, data: bytes, to_vehicle: bool) -> None:
         """A datagram that crossed vehicle j's link, after the link's latency (real time)."""
         k, bus = self.ctx.keys, self.ctx.bus
-        lat = self.model.latency_s() if self.realtime else 0.0
+        lat = self.model.latency_s(j) if self.realtime else 0.0
         if lat <= 0:
             if to_vehicle:
                 bus.put(k.uav_rx(j), data)
@@ -115,7 +116,12 @@ class Radio:
     def forward_steps(self, steps: lockstep.SlotSteps) -> None:
         """Lockstep: the rest of a slot, each vehicle's share in one message."""
         k, bus, n = self.ctx.keys, self.ctx.bus, self.ctx.world.n_uav
-        for j, share in vehicle_shares(steps, n, lambda j, att: self.crossed(j, att, k.clock())).items():
+        model, slot_s, subs = self.model, self.ctx.scenario.dynamics.slot_s, self.subs
+
+        def crossed(j: int, att: bytes | None, sub: int) -> bool:
+            model.time_s = protocol.tick_time_s(protocol.Tick(steps.slot, sub), slot_s, subs)
+            return self.crossed(j, att, k.clock())
+        for j, share in vehicle_shares(steps, n, crossed).items():
             bus.put(k.uav_rx(j), share.encode(), attachment=lockstep.STEPS_ATTACHMENT)
 
     # ---- what arrives -----------------------------------------------------------------------
@@ -127,6 +133,8 @@ class Radio:
             self.forward_steps(tick)
             return
         self.ctx.bus.put(k.clock_air(), data)
+        model.time_s = (protocol.tick_time_s(tick, self.ctx.scenario.dynamics.slot_s, self.subs)
+                        if tick.slot >= 0 else None)
         if tick.final:
             self.to_the_cc(k.link_stats(), protocol.encode_counters(model.counts))
             self.done = True
@@ -142,8 +150,9 @@ class Radio:
             raise ValueError(f"no UAV_A {j}")
         if kind == "tx":
             protocol.check_datagram(data, key)           # refused here, not in the CC's bundle
-            model.counts["telemetry_passed"] += 1
-            self.deliver(j, data, to_vehicle=False)
+            if model.telemetry_crosses():
+                model.counts["telemetry_passed"] += 1
+                self.deliver(j, data, to_vehicle=False)
         elif kind == "sense":
             slot = protocol.decode_slot_attachment(attachment, key)
             report = protocol.ReportParts.decode(data, key)

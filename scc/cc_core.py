@@ -18,6 +18,7 @@ import numpy as np
 
 from . import schemes, trace
 from .config import Scenario, with_scheme
+from .link_faults import SensingFaults
 from .metrics import Metrics
 from .records import CcModel, CcState, Close, Plan
 from .schemes.params import SchemeParams, parameters
@@ -47,6 +48,7 @@ class CcCore:
         self.last_close = Close.alloc(world.n_uav)
         self._row = trace.allocate(1, world)
         self._row_record = trace.record(self._row)
+        self._faults = SensingFaults(world)     # the trace's "blocked" (no seed: not random)
         self.slot = -1
         self._planned = False
 
@@ -89,7 +91,7 @@ class CcCore:
         """The last slot's row of the run record (copies): the fields of
         :data:`scc.trace.CC_ROW`, in table order (no truth), written by
         :func:`scc.trace.record_slot` as the batch engine writes its rows."""
-        blocked = self.world.blocked_mask(self.slot, 1)
+        blocked = self._faults.blocked(self.slot, 1)
         trace.record_slot(0, self.last_plan, self.last_close, blocked, self._row_record)
         return {k: self._row[k][0].copy() for k in trace.CC_ROW}
 

@@ -1,4 +1,5 @@
-"""The `scc` command: `scc sim` (batch engine), `scc sil` (the SIL system), `scc reproduce`."""
+"""The `scc` command: `scc sim` (batch engine), `scc sil` (the SIL system), `scc check`
+(scenario tests), `scc reproduce`."""
 from __future__ import annotations
 
 import argparse
@@ -102,6 +103,11 @@ def cmd_sil(args) -> int:
     return 0
 
 
+def cmd_check(args) -> int:
+    from .check import main as check_main
+    return check_main(args)
+
+
 def cmd_reproduce(args) -> int:
     from .reproduce.runner import main as reproduce_main
     return reproduce_main(args)
@@ -142,6 +148,16 @@ def parser() -> argparse.ArgumentParser:
     sil.add_argument("--allow-lost", action="store_true",
                      help="exit 0 even if a vehicle was lost (default: exit 3)")
     sil.set_defaults(func=cmd_sil)
+    chk = sub.add_parser("check", help="run scenario files and judge their expectations")
+    chk.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario files (e.g. scenarios/*.yaml)")
+    chk.add_argument("--out", default="runs/check", metavar="DIR", help="one run directory per scenario in DIR")
+    chk.add_argument("--set", action="append", default=[], metavar="dotted.key=value",
+                     help="override a field of every scenario, e.g. expect.service_failure_rate.max=0.001")
+    chk.add_argument("--junit", default=None, metavar="FILE", help="write JUnit XML (one testcase per scenario)")
+    chk.add_argument("--realtime", action="store_true", help="wall-clock slots instead of lockstep")
+    chk.add_argument("--jobs", type=int, default=None, metavar="N",
+                     help="scenarios run side by side (default: one per core)")
+    chk.set_defaults(func=cmd_check)
     rep = sub.add_parser("reproduce", help="rebuild the figures and tables of Sec. V")
     rep.add_argument("--out", default="reproduction", metavar="DIR")
     rep.add_argument("--quick", action="store_true", help="10^4-slot sweeps")
@@ -161,6 +177,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     if getattr(args, "sweep_slots", None) is not None and args.sweep_slots < 1:
         print(f"scc: error: --sweep-slots must be >= 1 (got {args.sweep_slots})", file=sys.stderr)
+        return EXIT_CONFIG
+    if getattr(args, "jobs", None) is not None and args.jobs < 1:
+        print(f"scc: error: --jobs must be >= 1 (got {args.jobs})", file=sys.stderr)
         return EXIT_CONFIG
     if getattr(args, "seed", None) is not None and not 0 <= args.seed < 2**63:
         print(f"scc: error: --seed must be an integer in [0, 2^63) (got {args.seed})", file=sys.stderr)

@@ -384,9 +384,44 @@ def scenario_from_dict(data: dict, source: str = "config") -> Scenario:
         raise ConfigError(_format_error(err, source)) from None
 
 
+def _deep_merge(base: dict, top: dict) -> dict:
+    """``top`` over ``base``: mappings merged key by key, anything else (lists too) replaced."""
+    out = dict(base)
+    for key, value in top.items():
+        out[key] = (_deep_merge(out[key], value) if isinstance(value, dict)
+                    and isinstance(out.get(key), dict) else value)
+    return out
+
+
+MAX_BASE_DEPTH = 4
+
+
+def _read_mapping(path: Path, depth: int = 0) -> dict:
+    """The YAML mapping of ``path`` over the files its ``base:`` names (relative to it)."""
+    data = _read_yaml(path)
+    base = data.pop("base", None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise ConfigError(f"{path}: base: expected the path of a scenario file, got {base!r}")
+    if depth >= MAX_BASE_DEPTH:
+        raise ConfigError(f"{path}: base: more than {MAX_BASE_DEPTH} files deep (a cycle?)")
+    return _deep_merge(_read_mapping(path.parent / base, depth + 1), data)
+
+
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
-    """Read a YAML scenario, apply overrides, validate. Raises ConfigError with one clear line."""
+    """Read a YAML scenario (over the file its ``base:`` names, if any: a scenario file holds
+    what differs from its base), apply overrides, validate. Raises ConfigError with one clear
+    line."""
     path = Path(path)
+    data = _read_mapping(path)
+    if overrides:
+        data = apply_overrides(data, overrides)
+    return scenario_from_dict(data, str(path) + (" with --set" if overrides else ""))
+
+
+def _read_yaml(path: Path) -> dict:
+    """The top-level mapping of YAML file ``path``; ConfigError naming it otherwise."""
     try:
         with open(path, "rb") as fh:
             raw = fh.read(MAX_CONFIG_BYTES + 1)
@@ -406,9 +441,7 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
         raise ConfigError(f"{path}: not valid YAML ({str(err).splitlines()[0]})") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: top level must be a mapping")
-    if overrides:
-        data = apply_overrides(data, overrides)
-    return scenario_from_dict(data, str(path) + (" with --set" if overrides else ""))
+    return data
 
 
 def with_scheme(sc: Scenario, name: str) -> Scenario:

@@ -17,7 +17,9 @@ import numpy as np
 
 from . import streams, trace
 from .cc_core import CcCore
-from .config import Scenario
+from .config import ConfigError, Scenario
+from .events import batch_refusal
+from .link_faults import SensingFaults
 from .models.dynamics import step_truth
 from .metrics import Metrics
 from .records import Draws, Truth, UeModel
@@ -81,7 +83,7 @@ _INLINE = dict(cache=True, inline="always", error_model="numpy")
 
 
 @numba.njit(**_INLINE)
-def _sense(s, truth, tu, sz, blocked, pl, x, cl, delivered):
+def _sense(s, truth, tu, sz, keep, pl, x, cl, delivered):
     """Slot s of the chunk: the three links of every scheduled UAV_A deliver or drop (link
     emulator) and, when all deliver, its report is what the CC receives (vehicle)."""
     phi, ps = pl.phi, pl.ps
@@ -90,7 +92,7 @@ def _sense(s, truth, tu, sz, blocked, pl, x, cl, delivered):
     for j in range(phi.shape[0]):
         success[j] = False
         if phi[j]:
-            link_delivery(ps[j], tu[j, s], blocked[s, j], truth.forced_loss, delivered)
+            link_delivery(ps[j], tu[j, s], keep[s, j], delivered)
             success[j] = delivered[0] and delivered[1] and delivered[2]
             if success[j]:
                 vehicle_sense(x[j], hps[j], tri_beacons[j], truth.sigma_d, truth.sigma_v,
@@ -98,13 +100,14 @@ def _sense(s, truth, tu, sz, blocked, pl, x, cl, delivered):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def run_chunk(t0, n, sp, cc, truth, ue, draws, blocked, x, st, pl, cl, tally, tr):
+def run_chunk(t0, n, sp, cc, truth, ue, draws, keep, blocked, x, st, pl, cl, tally, tr):
     """Slots t0 .. t0+n-1 of a run: the CC plans (cc_plan), the scheduled links deliver or
     drop, the CC closes the slot (cc_close), the slot is counted (count_plan), every UAV_A moves
     (eq. 11) and the UEs fix their positions (ue_errors, count_errors).
 
     Random draws are stream-major: draws.process[j, s] is slot s of UAV_A j's process-noise
-    stream, etc.; blocked[s, j] is the link-blocking fault of UAV_A j in slot s.
+    stream, etc.; keep[s, j, k] is the factor of the scenario's faults and link events on P^(s)
+    of link k of UAV_A j in slot s, blocked[s, j] whether one of them blocks it (the trace).
     """
     n_a = x.shape[0]
     m_ue = ue.ues.shape[0]
@@ -120,7 +123,7 @@ def run_chunk(t0, n, sp, cc, truth, ue, draws, blocked, x, st, pl, cl, tally, tr
         for i in range(n_b):
             gains[i] = fade[i, s, 0]
         cc_plan(t0 + s, sp, cc, st, gains, pl)
-        _sense(s, truth, tu, sz, blocked, pl, x, cl, delivered)
+        _sense(s, truth, tu, sz, keep, pl, x, cl, delivered)
         cc_close(cc, st, cl)
         count_plan(tally, pl, cl.success, cc.mse_req)
         if tr.on:
@@ -147,7 +150,11 @@ def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
     if n_total < 1:
         raise ValueError(f"a run needs at least one slot (got {n_total})")
     seed = sc.seed if seed is None else int(seed)
+    refused = batch_refusal(sc.events)
+    if refused is not None:
+        raise ConfigError(f"{sc.name}: {refused}")
     w = world or World.build(sc)
+    faults = SensingFaults(w, seed)
     core = CcCore(w, scheme, scenario=sc)
     truth = Truth.build(w, core.spec.controlled)
     ue = UeModel.build(w)
@@ -160,9 +167,9 @@ def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
     while done < n_total:
         n = min(chunk, n_total - done)
         draws = Draws(*rs.fill(bufs, n))
-        blocked = w.blocked_mask(done, n)
+        keep, blocked = faults.keep(done, n), faults.blocked(done, n)
         tr = trace.allocate(n, w) if traces else None
-        run_chunk(done, n, core.params, core.model, truth, ue, draws, blocked, x, core.state,
+        run_chunk(done, n, core.params, core.model, truth, ue, draws, keep, blocked, x, core.state,
                   core.last_plan, core.last_close, core.tally,
                   trace.record(tr) if traces else dummy)
         if traces:

@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 from pydantic import Field, model_validator
 
 from .schema import Strict
@@ -135,3 +136,109 @@ class Verdict:
 
     def line(self) -> str:
         return f"{'PASS' if self.passed else 'FAIL'}  {self.name} = {self.measured}  (expected {self.bound})"
+
+
+def metric_at(metrics: dict, path: str) -> Any:
+    """The value at dotted ``path`` of metrics.json (None if absent)."""
+    node: Any = metrics
+    for part in path.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def _bounded(name: str, value: Any, bound: Bound) -> Verdict:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return Verdict(name, False, "not measured" if value is None else repr(value), str(bound))
+    return Verdict(name, bound.holds(float(value)), f"{value:g}", str(bound))
+
+
+def _events_of(events, uav: int) -> list:
+    """The mission events that act on UAV_A ``uav``: those naming it and the radio-wide ones."""
+    return [ev for ev in events if ev.during == "mission"
+            and (getattr(ev.body, "uav", None) == uav or ev.kind == "radio_blackout")]
+
+
+def reengaged_within(intervals: list, events: list, run_end_s: float, within_s: float) -> tuple[bool, str]:
+    """Every time out of control that overlaps an event (or the ``within_s`` after it) ended at
+    most ``within_s`` after that event's end; (holds, what was measured)."""
+    worst = 0.0
+    for ev in events:
+        end = ev.end_s(run_end_s)
+        for start, stop in intervals:
+            stop = run_end_s if stop is None else stop
+            if start <= end + within_s and stop >= ev.at_s:
+                worst = max(worst, stop - end)
+    return worst <= within_s, f"{worst:g} s after the event's end"
+
+
+def _uav_verdicts(j: int, want: UavExpect, metrics: dict, events: list, run_end_s: float) -> list[Verdict]:
+    fleet = metric_at(metrics, f"sil.fleet.per_vehicle.{j}")
+    per_uav = {row["uav"]: row for row in metrics.get("per_uav", [])}.get(j, {})
+    out = []
+    for name in ("failsafes", "takeovers", "reengagements", "out_of_control_s"):
+        bound = getattr(want, name)
+        if bound is not None:
+            out.append(_bounded(f"uav {j} {name}", None if fleet is None else fleet.get(name), bound))
+    for name in ("schedules", "successes"):
+        bound = getattr(want, name)
+        if bound is not None:
+            out.append(_bounded(f"uav {j} {name}", per_uav.get(name), bound))
+    if want.never_lost is not None:
+        losses = None if fleet is None else fleet.get("losses")
+        ok = losses is not None and (losses == 0) == want.never_lost
+        out.append(Verdict(f"uav {j} never_lost", ok, "not measured" if losses is None
+                           else f"lost {losses} time(s)", "never lost" if want.never_lost else "lost"))
+    if want.reengaged_within_s is not None:
+        intervals = None if fleet is None else fleet.get("out_of_control")
+        name, bound = f"uav {j} reengaged_within_s", f"<= {want.reengaged_within_s:g} s"
+        if intervals is None:
+            out.append(Verdict(name, False, "not measured", bound))
+        else:
+            ok, measured = reengaged_within(intervals, _events_of(events, j), run_end_s,
+                                            want.reengaged_within_s)
+            out.append(Verdict(name, ok, measured, bound))
+    return out
+
+
+def _ue_verdicts(m: int, want: UeExpect, traces: dict | None, mse_req: float) -> list[Verdict]:
+    col = m - 1
+    values = {}
+    if traces is not None:
+        mse = traces["exp_mse"][:, col]
+        values = {"max_expected_mse": float(mse.max()),
+                  "service_failure_rate": float((mse > mse_req).mean()),
+                  "max_position_error": float(traces["ils_err"][:, col].max())}
+    return [_bounded(f"ue {m} {name}", values.get(name), getattr(want, name))
+            for name in ("max_expected_mse", "service_failure_rate", "max_position_error")
+            if getattr(want, name) is not None]
+
+
+def equal_traces(sil: dict | None, batch: dict | None) -> Verdict:
+    """The SIL's run record equals the batch engine's, field by field, exactly."""
+    name = "sil_equals_batch"
+    if sil is None or batch is None:
+        return Verdict(name, False, "no traces", "every field equal")
+    for key in sorted(set(sil) & set(batch)):
+        a, b = sil[key], batch[key]
+        if a.shape != b.shape:
+            return Verdict(name, False, f"{key}: shape {a.shape} vs {b.shape}", "every field equal")
+        if not np.array_equal(a, b):
+            first = int(np.argwhere(a != b)[0][0])
+            return Verdict(name, False, f"{key} differs from slot {first}", "every field equal")
+    return Verdict(name, True, f"{len(set(sil) & set(batch))} fields equal", "every field equal")
+
+
+def evaluate(expect: Expect, sc, metrics: dict, traces: dict | None,
+             batch_traces: dict | None = None) -> list[Verdict]:
+    """Every expectation of ``expect`` against a run of scenario ``sc``."""
+    run_end_s = metrics.get("slots", sc.slots) * sc.dynamics.slot_s
+    out = [_bounded(path, metric_at(metrics, path), bound) for path, bound in expect.metrics.items()]
+    for j, want in sorted(expect.uav.items()):
+        out += _uav_verdicts(j, want, metrics, sc.events, run_end_s)
+    for m, want in sorted(expect.ue.items()):
+        out += _ue_verdicts(m, want, traces, sc.positioning.mse_req_m2)
+    if expect.sil_equals_batch:
+        out.append(equal_traces(traces, batch_traces))
+    return out

@@ -83,7 +83,7 @@ def warm_up(world: World) -> None:
     m, p = w.n_ue, w.plant
     f = np.zeros
     CcCore(w).warm_up()
-    link_delivery(np.ones(1), np.zeros(1), False, 0.0, np.zeros(1, np.bool_))
+    link_delivery(np.ones(1), np.zeros(1), np.ones(1), np.zeros(1, np.bool_))
     success_probability(100.0, snr(w.mean_snr[0], 1.0), 256.0)
     vehicle_sense(f(6), w.hps[0], w.beacons_of(0), 1.0, 0.5, 0.1, f(7), f(3), f(4))
     step_truth(p.a, p.b, p.q_w_chol, f(6), f(2), f(6), f(6))

@@ -136,15 +136,13 @@ class Truth(NamedTuple):
     sigma_d: float
     sigma_v: float
     sigma_a: float
-    forced_loss: float          # extra loss on every sensing link (faults)
 
     @classmethod
     def build(cls, w: World, controlled: bool) -> "Truth":
         sc, p, s = w.scenario, w.plant, w.scenario.sensing
         return cls(p.a, p.b if controlled else np.zeros_like(p.b), p.q_w_chol, w.hps,
                    np.ascontiguousarray(w.beacons[w.triples]), float(np.sqrt(s.range_variance_m2)),
-                   float(s.velocity_std_mps), float(s.acceleration_std_mps2),
-                   float(sc.faults.forced_loss_rate))
+                   float(s.velocity_std_mps), float(s.acceleration_std_mps2))
 
 
 class UeModel(NamedTuple):

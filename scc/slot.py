@@ -75,10 +75,11 @@ def cc_plan(t, sp, cc, st, gains, pl):
 
 
 @numba.njit(**_SLOT)
-def link_delivery(ps, uniforms, blocked, forced_loss, out):
-    """Sensing link k delivers iff u_k < P^(s)_k (1 - forced loss) and the link is not blocked."""
+def link_delivery(ps, uniforms, keep, out):
+    """Sensing link k delivers iff u_k < P^(s)_k keep_k (eq. 70; keep_k: the scenario's faults
+    and link events on the link, 0 when it is blocked, see :mod:`scc.link_faults`)."""
     for k in range(ps.shape[0]):
-        out[k] = (not blocked) and uniforms[k] < ps[k] * (1.0 - forced_loss)
+        out[k] = uniforms[k] < ps[k] * keep[k]
 
 
 @numba.njit(**_SLOT)

@@ -122,6 +122,11 @@ def ue_ranging(seed: int, ue: int, n_serving: int) -> Stream:
     return Stream(seed, f"ue_ranging/ue{ue}", "normal", n_serving)
 
 
+def command_jitter(seed: int, uav: int) -> Stream:
+    """One uniform per delayed CC -> UAV_A datagram: the jitter of a timed latency event."""
+    return Stream(seed, f"command_jitter/uav{uav}", "uniform", 1)
+
+
 def command_loss(seed: int, uav: int) -> Stream:
     """One uniform per slot for a lossy CC -> UAV_A command link (SIL faults)."""
     return Stream(seed, f"command_loss/uav{uav}", "uniform", 1)

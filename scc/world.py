@@ -79,17 +79,6 @@ class World:
         """Slot t (0-based) ends at (t + 1) dt: the paper's slot numbering 1, 2, ... in seconds."""
         return (t + 1) * self.scenario.dynamics.slot_s
 
-    def blocked(self, j: int, t: int) -> bool:
-        """Are the sensing links of UAV_A j (0-based) blocked in slot t (faults.blocked_links)?"""
-        return bool(self.blocked_mask(t, 1)[0, j])
-
-    def blocked_mask(self, t0: int, n: int) -> np.ndarray:
-        out = np.zeros((n, self.n_uav), dtype=np.bool_)
-        times = self.slot_time_s(np.arange(t0, t0 + n))
-        for b in self.scenario.faults.blocked_links:
-            out[(times >= b.from_s) & (times <= b.to_s), b.uav - 1] = True
-        return out
-
     @classmethod
     def build(cls, sc: Scenario) -> "World":
         g, d, s, p, r = sc.geometry, sc.dynamics, sc.sensing, sc.positioning, sc.radio

@@ -21,12 +21,12 @@ TOP_ONLY = ("scc.engine", "scc.reproduce", "scc.cli")    # what no process packa
 LAYERS = (
     ("scc", "scc.atomic", "scc.schema", "scc.models", "scc.models.geometry", "scc.models.channel",
      "scc.models.blocklength", "scc.models.dynamics", "scc.models.sensing", "scc.models.stability",
-     "scc.models.positioning", "scc.models.scheduling"),
+     "scc.models.positioning", "scc.models.scheduling", "scc.models.burst"),
     ("scc.streams", "scc.metrics", "scc.schemes", "scc.scheme_registry", "scc.events",
      "scc.expectations"),
     ("scc.config",),
     ("scc.world",),
-    ("scc.records", "scc.tally", "scc.trace"),
+    ("scc.records", "scc.tally", "scc.trace", "scc.link_faults"),
     ("scc.schemes.allocation", "scc.schemes.proposed", "scc.schemes.continuous",
      "scc.schemes.periodic", "scc.schemes.none", "scc.schemes.optimized",
      "scc.schemes.dispatch", "scc.schemes.params"),
@@ -36,7 +36,7 @@ LAYERS = (
 )
 # scc's own modules above every layer (with scc's sub-packages other than scc.schemes: the SIL
 # plumbing, the reproduction): a model module never imports them.
-ABOVE_THE_MODELS = ("scc.cli", "scc.warmup", "scc.node")
+ABOVE_THE_MODELS = ("scc.cli", "scc.warmup", "scc.node", "scc.check", "scc.testing")
 
 
 def modules(root: Path = ROOT) -> dict[str, Path]:

@@ -70,7 +70,7 @@ def test_vehicle_steps_round_trip_and_malformed_shapes_refused():
 def test_each_vehicle_gets_its_ticks_and_the_datagrams_that_crossed_its_link_in_order():
     judged = []
 
-    def crossed(j, att):
+    def crossed(j, att, sub):
         judged.append((j, att))
         return not (j == 1 and len(judged) == 4)       # the 4th datagram (vehicle 1's C) is lost
 
@@ -89,7 +89,7 @@ def test_command_loss_draws_are_those_of_the_datagrams_sent_one_by_one():
         model.control({"command_loss_rate": 0.5})
     entries = [(j, bytes([0xFD, j, n]), None) for n in range(10) for j in (1, 2, 3)]
     steps = lockstep.SlotSteps(0, tuple((sub, tuple(entries[3 * sub:3 * sub + 3])) for sub in range(10)))
-    shares = vehicle_shares(steps, w.n_uav, lambda j, att: bundled.command(j - 1))
+    shares = vehicle_shares(steps, w.n_uav, lambda j, att, sub: bundled.command(j - 1))
     for j in (1, 2, 3):
         alone = [f for jj, f, _ in entries if jj == j and one_by_one.command(j - 1)]
         got = [item for item in shares[j].items if isinstance(item, bytes)]

@@ -13,6 +13,7 @@ from scc.models.blocklength import blocklength, success_probability
 from scc.cc_core import CcCore
 from scc.config import load_scenario
 from scc.models.positioning import expected_mse, projected_variance
+from scc.link_faults import SensingFaults
 from scc.world import World
 from tests.conftest import CONFIGS, ROOT
 
@@ -179,12 +180,14 @@ def test_blocking_windows_block_exactly_these_slots(slot_s, windows):
     """Slot t ends at (t+1) slot_s; a window [from, to] blocks the slots whose end lies in it:
     UAV_A 4 at 63-72 s, 6 at 98-103 s, 7 at 20-24 s (configs/link_blocking.yaml)."""
     sc = load_scenario(CONFIGS / "link_blocking.yaml", [f"dynamics.slot_s={slot_s}"])
-    w = World.build(sc)
+    faults = SensingFaults(World.build(sc))
     n = int(round(130 / slot_s))
-    mask = w.blocked_mask(0, n)
-    for j in range(w.n_uav):
+    mask = faults.blocked(0, n)
+    for j in range(mask.shape[1]):
         assert np.flatnonzero(mask[:, j]).tolist() == list(windows.get(j, [])), j
-    np.testing.assert_array_equal(w.blocked_mask(50, 30), mask[50:80])      # any chunk start
+    np.testing.assert_array_equal(faults.blocked(50, 30), mask[50:80])      # any chunk start
+    keep = faults.keep(0, n)
+    assert (keep[mask] == 0).all() and (keep[~mask] == 1.0).all()
 
 
 def test_sensing_success_meets_p_req_up_to_cap_effects(paper, paper_world):

@@ -21,6 +21,7 @@ import yaml
 
 from .. import atomic
 from ..config import Scenario, scenario_to_dict
+from ..events import lockstep_refusal
 from ..world import World
 from scc.bus import access
 from scc.sil import secrets as run_secrets
@@ -142,6 +143,9 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
         if v.mavlink and v.clock == "wall" and not opts.realtime:
             raise SilError(f"sil: sil.vehicles[{i}] (UAV_A {v.uav}) is an autopilot on its own clock "
                            f"(clock: wall): it runs only with --realtime", exit_code=2)
+    refused = None if opts.realtime else lockstep_refusal(sc.events)
+    if refused is not None:
+        raise SilError(f"sil: {refused}", exit_code=2)
     out_dir = Path(opts.out or f"runs/sil-{sc.name}")
     lock = lock_out(out_dir)
     try:
