@@ -231,6 +231,7 @@ class LinkModel:
         if uav is not None and self.command_faults.latency:
             lat = self.command_faults.latency_s(uav, self.time_s, float(self.jitter[uav - 1].next()[0]))
             if lat is not None:
+                self.counts["command_delayed_event"] += 1
                 return lat
         v = self.faults.latency_ms
         return (self.world.scenario.faults.added_latency_ms if v is None else v) / 1000.0

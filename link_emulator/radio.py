@@ -79,7 +79,7 @@ class Radio:
     def deliver(self, j: int, data: bytes, to_vehicle: bool) -> None:
         """A datagram that crossed vehicle j's link, after the link's latency (real time)."""
         k, bus = self.ctx.keys, self.ctx.bus
-        lat = self.model.latency_s(j) if self.realtime else 0.0
+        lat = self.model.latency_s(j if to_vehicle else None) if self.realtime else 0.0
         if lat <= 0:
             if to_vehicle:
                 bus.put(k.uav_rx(j), data)

@@ -1,6 +1,7 @@
 """`scc check SCENARIO... [--junit FILE] [--out DIR] [--set k=v] [--realtime] [--jobs N]`
 
-Runs every scenario file (lockstep SIL by default, each as its own ``scc sil`` process tree,
+Runs every scenario file (lockstep SIL by default; a scenario with an event only real time can
+honour, a ``command_latency``, runs in real time; each as its own ``scc sil`` process tree,
 several side by side up to the cores available), then judges its ``expect:`` block
 (:mod:`scc.expectations`) and prints one line per expectation, PASS or FAIL, the measured value
 against its bound. Exit 0 when every expectation of every scenario holds, 1 when one fails (or a
@@ -37,6 +38,7 @@ class Planned:
     path: Path
     scenario: Scenario
     out: Path
+    realtime: bool = False
 
 
 @dataclass
@@ -63,23 +65,21 @@ def plan(paths: list[str], overrides: list[str], out: Path, realtime: bool) -> l
         sc = load_scenario(path, overrides)
         if sc.expect is None:
             raise ConfigError(f"{path}: expect: a scenario to check needs expectations")
-        refused = None if realtime else lockstep_refusal(sc.events)
-        if refused is not None:
-            raise ConfigError(f"{path}: {refused}")
         if sc.expect.sil_equals_batch and batch_refusal(sc.events) is not None:
             raise ConfigError(f"{path}: expect.sil_equals_batch: {batch_refusal(sc.events)}")
         if sc.name in names:
             raise ConfigError(f"{path}: name: another scenario of this check is named {sc.name!r}")
         names.add(sc.name)
-        planned.append(Planned(path.resolve(), sc, (out / sc.name).resolve()))
+        needs_realtime = lockstep_refusal(sc.events) is not None    # e.g. a latency event
+        planned.append(Planned(path.resolve(), sc, (out / sc.name).resolve(), realtime or needs_realtime))
     return planned
 
 
-def _command(p: Planned, overrides: list[str], realtime: bool) -> list[str]:
+def _command(p: Planned, overrides: list[str]) -> list[str]:
     cmd = [sys.executable, "-m", "scc.cli", "sil", str(p.path), "--out", str(p.out), "--force", "--json"]
     for item in overrides:
         cmd += ["--set", item]
-    return cmd + (["--realtime"] if realtime else [])
+    return cmd + (["--realtime"] if p.realtime else [])
 
 
 def _load_traces(run: Path) -> dict | None:
@@ -113,8 +113,7 @@ def judge(p: Planned, exit_code: int, seconds: float, stderr: str) -> Outcome:
     return outcome
 
 
-def run_all(planned: list[Planned], overrides: list[str], realtime: bool, jobs: int,
-            report=print) -> list[Outcome]:
+def run_all(planned: list[Planned], overrides: list[str], jobs: int, report=print) -> list[Outcome]:
     """Run the scenarios, ``jobs`` at a time; report each as it finishes."""
     waiting, running, done = list(planned), {}, []
     while waiting or running:
@@ -122,7 +121,7 @@ def run_all(planned: list[Planned], overrides: list[str], realtime: bool, jobs: 
             p = waiting.pop(0)
             p.out.parent.mkdir(parents=True, exist_ok=True)
             err = open(p.out.parent / f"{p.scenario.name}.stderr", "w+")
-            proc = subprocess.Popen(_command(p, overrides, realtime), cwd=_ROOT, stdout=subprocess.DEVNULL,
+            proc = subprocess.Popen(_command(p, overrides), cwd=_ROOT, stdout=subprocess.DEVNULL,
                                     stderr=err, stdin=subprocess.DEVNULL)
             running[proc] = (p, err, time.monotonic())
         for proc in [q for q in running if q.poll() is not None]:
@@ -139,7 +138,8 @@ def run_all(planned: list[Planned], overrides: list[str], realtime: bool, jobs: 
 
 def print_outcome(o: Outcome, stream=sys.stdout) -> None:
     verdict = "PASS" if o.passed else "FAIL"
-    print(f"{verdict} {o.planned.scenario.name} ({o.planned.path}, {o.seconds:.0f} s, {o.planned.out})",
+    mode = "real time" if o.planned.realtime else "lockstep"
+    print(f"{verdict} {o.planned.scenario.name} ({o.planned.path}, {mode}, {o.seconds:.0f} s, {o.planned.out})",
           file=stream, flush=True)
     if o.error:
         print(f"  FAIL  {o.error}", file=stream, flush=True)
@@ -173,7 +173,7 @@ def main(args) -> int:
         print(f"scc: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     jobs = args.jobs or max(1, min(len(planned), os.cpu_count() or 1))
-    outcomes = run_all(planned, args.set, args.realtime, jobs, report=print_outcome)
+    outcomes = run_all(planned, args.set, jobs, report=print_outcome)
     failed = [o for o in outcomes if not o.passed]
     if args.junit:
         junit(outcomes, Path(args.junit))

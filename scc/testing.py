@@ -40,5 +40,5 @@ def check_scenario(path: str | Path, out: str | Path, overrides: list[str] | tup
     """Run scenario file ``path`` into ``out``/<name> and judge its ``expect:`` block."""
     overrides = list(overrides)
     planned = plan([str(path)], overrides, Path(out), realtime)
-    outcome: Outcome = run_all(planned, overrides, realtime, jobs=1, report=lambda o: None)[0]
+    outcome: Outcome = run_all(planned, overrides, jobs=1, report=lambda o: None)[0]
     return Result(outcome.passed, outcome.verdicts, outcome.metrics, outcome.planned.out, outcome.error)

@@ -2,7 +2,7 @@
 # links of UAV_A 4, 6 and 7 are blocked during 63-72 s, 98-103 s and 20-24 s. The proposed
 # scheme keeps sensing the blocked UAV_A and catches up as soon as the links return, and the
 # SIL reproduces the batch engine exactly.
-base: ../configs/link_blocking.yaml
+base: base/link_blocking.yaml
 name: paper_link_blocking
 faults: {blocked_links: []}
 events:

@@ -1,0 +1,141 @@
+"""`scc check`: bad scenarios refused in one line, expectations judged, JUnit written, and the
+scenario library run as CI runs it."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from scc.config import load_scenario
+from scc.expectations import Bound, Expect, equal_traces, evaluate, reengaged_within
+from scc.events import Event
+from scc.testing import check_scenario
+from tests.conftest import CONFIGS, ROOT
+
+SCENARIOS = ROOT / "scenarios"
+
+
+def scc(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "scc.cli", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=600)
+
+
+def write(tmp_path: Path, name: str, body: dict) -> Path:
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump({"base": str(CONFIGS / "paper.yaml"), "name": name, **body}))
+    return path
+
+
+# --- judging, without processes ------------------------------------------------------------------
+def test_bounds_hold_inclusively_and_name_what_failed():
+    b = Bound(min=1, max=2)
+    assert b.holds(1) and b.holds(2) and not b.holds(2.0001) and not b.holds(0.99)
+    sc = load_scenario(CONFIGS / "paper.yaml", ["expect={service_failure_rate: {max: 0.01}, "
+                                                "sil: {fleet: {failsafes: {min: 1}}}}"])
+    verdicts = evaluate(sc.expect, sc, {"slots": 60, "service_failure_rate": 0.02,
+                                        "sil": {"fleet": {"failsafes": 1}}}, None)
+    assert [(v.name, v.passed) for v in verdicts] == [("service_failure_rate", False),
+                                                       ("sil.fleet.failsafes", True)]
+    assert verdicts[0].line() == "FAIL  service_failure_rate = 0.02  (expected <= 0.01)"
+    missing = evaluate(sc.expect, sc, {"slots": 60, "service_failure_rate": 0.0}, None)[1]
+    assert not missing.passed and missing.measured == "not measured"
+
+
+def test_per_ue_bounds_read_the_trace():
+    sc = load_scenario(CONFIGS / "paper.yaml", ["expect={ue: {2: {max_expected_mse: {max: 50}, "
+                                                "service_failure_rate: {max: 0.25}}}}"])
+    mse = np.full((4, 15), 10.0)
+    mse[1, 1] = 120.0                                   # UE 2 over MSE_req (100) in 1 of 4 slots
+    traces = {"exp_mse": mse, "ils_err": np.zeros((4, 15))}
+    v = evaluate(sc.expect, sc, {"slots": 4}, traces)
+    assert [(x.name, x.passed, x.measured) for x in v] == [
+        ("ue 2 max_expected_mse", False, "120"), ("ue 2 service_failure_rate", True, "0.25")]
+
+
+def test_reengaged_within_counts_from_the_events_end():
+    ev = Event.model_validate({"at_s": 20, "duration_s": 6, "command_outage": {"uav": 3}})
+    assert reengaged_within([[23.0, 29.0]], [ev], 60, 3.0) == (True, "3 s after the event's end")
+    assert not reengaged_within([[23.0, 29.5]], [ev], 60, 3.0)[0]          # 3.5 s after 26 s
+    assert not reengaged_within([[23.0, None]], [ev], 60, 3.0)[0]          # never re-engaged
+    assert reengaged_within([[40.0, 55.0]], [ev], 60, 3.0)[0]              # another story
+
+
+def test_equal_traces_names_the_first_difference():
+    a = {"phi": np.zeros((5, 2), bool), "u": np.zeros((5, 2))}
+    b = {"phi": a["phi"].copy(), "u": a["u"].copy()}
+    assert equal_traces(a, b).passed
+    b["u"][3, 1] = 1e-12
+    v = equal_traces(a, b)
+    assert not v.passed and v.measured == "u differs from slot 3"
+
+
+# --- bad input: exit 2, one line ------------------------------------------------------------------
+@pytest.mark.parametrize("body, message", [
+    ({"events": [{"at_s": 5, "command_outge": {"uav": 1}}], "expect": {"slots": {"min": 1}}},
+     "events[0].command_outge: unknown field"),
+    ({"events": [{"at_s": 500, "command_outage": {"uav": 1}}], "expect": {"slots": {"min": 1}}},
+     "events[0].at_s: 500 s is outside the run (60 s)"),
+    ({"events": [{"at_s": 5, "command_outage": {"uav": 12}}], "expect": {"slots": {"min": 1}}},
+     "events[0].command_outage.uav: UAV_A 12 does not exist (N_A = 8)"),
+    ({"events": [{"at_s": 5, "duration_s": 2, "command_outage": {"uav": 1}}],
+      "expect": {"sil_equals_batch": True}}, "expect.sil_equals_batch: events[0] command_outage"),
+    ({"expect": {"servce_failure_rate": {"max": 1}}}, "servce_failure_rate: not a key of metrics.json"),
+    ({}, "expect: a scenario to check needs expectations"),
+])
+def test_bad_scenarios_exit_2_with_one_line_naming_file_and_field(tmp_path, body, message):
+    path = write(tmp_path, "bad", body)
+    r = scc("check", str(path), "--out", str(tmp_path / "runs"))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and message in lines[0], r.stderr
+    assert not (tmp_path / "runs").exists()                        # nothing ran
+
+
+def test_scc_sim_refuses_events_it_does_not_model(tmp_path):
+    path = write(tmp_path, "outage", {"events": [{"at_s": 5, "duration_s": 2, "command_outage": {"uav": 1}}]})
+    r = scc("sim", str(path))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "events[0] command_outage: the batch engine models sensing-link events only" in r.stderr
+
+
+# --- runs ----------------------------------------------------------------------------------------
+def test_a_violated_expectation_fails_with_exit_1_and_names_it_in_junit(tmp_path):
+    """Two scenarios side by side: one holds, one bounds E[MSE] below anything a run reaches."""
+    ok = write(tmp_path, "holds", {"slots": 8, "expect": {"slots": {"min": 8, "max": 8}}})
+    bad = write(tmp_path, "fails", {"slots": 8, "expect": {"max_expected_mse": {"max": 0.001},
+                                                           "slots": {"min": 8}}})
+    junit = tmp_path / "junit.xml"
+    r = scc("check", str(ok), str(bad), "--out", str(tmp_path / "runs"), "--junit", str(junit))
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "FAIL  max_expected_mse = " in r.stdout and "(expected <= 0.001)" in r.stdout
+    assert "PASS holds" in r.stdout and "FAIL fails" in r.stdout and "1 of 2 scenarios passed" in r.stdout
+    suite = ET.parse(junit).getroot()
+    assert suite.get("tests") == "2" and suite.get("failures") == "1"
+    cases = {c.get("name"): c for c in suite.iter("testcase")}
+    assert cases["holds"].find("failure") is None
+    assert "max_expected_mse" in cases["fails"].find("failure").get("message")
+    assert (tmp_path / "runs" / "fails" / "metrics.json").exists()
+
+
+def test_set_changes_a_bound_like_any_field_and_the_helper_reports_it(tmp_path):
+    path = write(tmp_path, "tight", {"slots": 8, "expect": {"slots": {"min": 8}}})
+    result = check_scenario(path, tmp_path / "runs", ["expect.slots.min=9"])
+    assert not result.passed and "FAIL  slots = 8  (expected >= 9)" in result.report()
+    assert result.metrics["slots"] == 8 and (result.run_dir / "traces.npz").exists()
+
+
+def test_the_scenario_library_holds(tmp_path):
+    """What CI runs: every scenario of scenarios/ through scc check (lockstep; latency in real
+    time), each expectation holding."""
+    files = sorted(str(p) for p in SCENARIOS.glob("*.yaml"))
+    assert len(files) >= 8
+    junit = tmp_path / "library.xml"
+    r = scc("check", *files, "--out", str(tmp_path / "runs"), "--junit", str(junit))
+    assert r.returncode == 0, r.stdout + r.stderr
+    suite = ET.parse(junit).getroot()
+    assert suite.get("tests") == str(len(files)) and suite.get("failures") == "0"
