@@ -2,6 +2,7 @@
 scenario library run as CI runs it."""
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -139,3 +140,39 @@ def test_the_scenario_library_holds(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     suite = ET.parse(junit).getroot()
     assert suite.get("tests") == str(len(files)) and suite.get("failures") == "0"
+    runs = tmp_path / "runs"
+    blackout_blocks_its_window_only(runs / "radio_blackout")
+    outage_fails_safe_in_time_and_is_reengaged(runs / "command_outage")
+
+
+def blackout_blocks_its_window_only(run: Path) -> None:
+    """2 s at 30 s: the slots at 30 and 31 s (t = 29, 30) lose every scheduled report part, on
+    every UAV_A, and no part of any other slot is counted blocked."""
+    tr = np.load(run / "traces.npz")
+    metrics = json.loads((run / "metrics.json").read_text())
+    phi, success = tr["phi"], tr["success"]
+    assert tr["blocked"][29:31].all() and not tr["blocked"][:29].any() and not tr["blocked"][31:].any()
+    assert not success[29:31].any() and phi[29:31].any()           # something was scheduled then
+    assert metrics["sil"]["link"].get("sense_dropped_blocked", 0) == 3 * int(phi[29:31].sum())
+    assert metrics["sil"]["link"].get("telemetry_dropped_blackout", 0) > 0
+
+
+def outage_fails_safe_in_time_and_is_reengaged(run: Path) -> None:
+    """A 6 s outage from 20 s of UAV_A 3 with the 3 s setpoint timeout: cc.tlog shows its
+    autopilot leave GUIDED for BRAKE with a CRITICAL status and come back to GUIDED, once; the
+    CC counted the time out of control from within one slot of 20 + 3 s to within 4 s of the
+    outage's end (26 s)."""
+    from pymavlink import mavutil
+    log = mavutil.mavlink_connection(str(run / "cc.tlog"))
+    modes = []
+    while (msg := log.recv_match(type="HEARTBEAT")) is not None:
+        if msg.get_srcSystem() == 3 and msg.get_srcComponent() == 1 and msg.type != 6:
+            state = (msg.custom_mode, msg.system_status)
+            if not modes or modes[-1] != state:
+                modes.append(state)
+    guided, brake, critical = 4, 17, 5                       # ArduCopter's modes, MAV_STATE_CRITICAL
+    mission = [m for m, _ in modes[modes.index((guided, 4)):]]
+    assert mission[:3] == [guided, brake, guided] and (brake, critical) in modes
+    fleet = json.loads((run / "metrics.json").read_text())["sil"]["fleet"]["per_vehicle"]["3"]
+    (start, stop), = fleet["out_of_control"]
+    assert 23.0 <= start <= 24.0 + 1e-9 and 26.0 < stop <= 30.0
