@@ -74,12 +74,17 @@ def cmd_sim(args) -> int:
     finally:
         close()
     m = res.metrics.data
-    if args.out:
-        write_run(Path(args.out), sc, m, res.traces)
     if args.json:
         print(json.dumps(m))
     else:
         print_summary(m)
+    if args.out:
+        try:
+            write_run(Path(args.out), sc, m, res.traces)
+        except OSError as err:           # read-only, full, not a directory: the results are above
+            print(f"scc: error: --out {args.out}: cannot write the run ({err.strerror or err})",
+                  file=sys.stderr)
+            return EXIT_CONFIG
     return 0
 
 

@@ -90,3 +90,41 @@ def test_warmup_runs_as_the_set_up_runs_it_and_names_a_bad_config(tmp_path):
     out = subprocess.run([sys.executable, "-m", "scc.warmup", str(bad)], cwd=ROOT, text=True,
                          capture_output=True, timeout=120)
     assert out.returncode == 2 and "bad.yaml" in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.fixture
+def mounted(tmp_path):
+    """A tmpfs of our own at tmp_path/mnt with the given options (skip where mounting is not
+    permitted); unmounted after the test."""
+    made = []
+
+    def mount(options: str):
+        point = tmp_path / f"mnt{len(made)}"
+        point.mkdir()
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(point)],
+                           capture_output=True, text=True)
+        if r.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
+        made.append(point)
+        return point
+    yield mount
+    for point in made:
+        subprocess.run(["umount", str(point)], capture_output=True)
+
+
+@pytest.mark.parametrize("options, reason", [("ro,size=1m", "Read-only file system"),
+                                             ("size=16k", "No space left on device")])
+def test_a_read_only_or_full_out_is_exit_2_in_one_line_and_the_results_still_print(mounted, options, reason):
+    out = mounted(options) / "run"
+    if "ro" not in options.split(","):
+        out.mkdir()
+    r = scc("sim", str(CONFIGS / "paper.yaml"), "--slots", "400", "--json", "--out", str(out))
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and reason in r.stderr and "Traceback" not in r.stderr
+    assert json.loads(r.stdout)["slots"] == 400                       # the results are not lost
+
+
+def test_scc_sil_refuses_a_read_only_out_before_starting_anything(mounted):
+    point = mounted("ro,size=1m")
+    r = scc("sil", str(CONFIGS / "paper.yaml"), "--slots", "2", "--out", str(point))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Read-only file system" in r.stderr

@@ -122,6 +122,9 @@ def prepare_out(out_dir: Path, opts: RunOptions) -> None:
         raise SilError(f"sil: --out {out_dir} holds a run ({held[0]}); give --force to start it "
                        f"afresh", exit_code=2)
     out_dir.mkdir(parents=True, exist_ok=True)
+    probe = out_dir / ".scc-write-probe"
+    probe.write_bytes(b"\0" * 4096)           # read-only or full: refused before any process starts
+    probe.unlink()
     if opts.force:
         for name in RUN_FILES:
             (out_dir / name).unlink(missing_ok=True)
@@ -161,7 +164,11 @@ def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path) -> dic
     except OSError as err:
         raise SilError(f"sil: --out {out_dir}: {err.strerror or err}", exit_code=2) from None
     resolved = out_dir / "config.yaml"                 # every process reads the same config
-    resolved.write_text(yaml.safe_dump(scenario_to_dict(sc), sort_keys=False))
+    try:
+        resolved.write_text(yaml.safe_dump(scenario_to_dict(sc), sort_keys=False))
+    except OSError as err:
+        raise SilError(f"sil: --out {out_dir}: cannot write config.yaml ({err.strerror or err})",
+                       exit_code=2) from None
     locator = router_locator(sc, opts.router)
     endpoints = endpoints_of(sc)                       # real endpoints: not ours to start
     external = {uav for uav, _, _ in endpoints}
