@@ -113,7 +113,32 @@ def judge(p: Planned, exit_code: int, seconds: float, stderr: str) -> Outcome:
     return outcome
 
 
-def run_all(planned: list[Planned], overrides: list[str], jobs: int, report=print) -> list[Outcome]:
+class StatusLine:
+    """One self-updating line on a terminal (nothing elsewhere): what runs, how far, how long."""
+
+    def __init__(self, stream, total: int) -> None:
+        self.stream, self.total = stream, total
+        self.on = stream.isatty()
+        self.started = time.monotonic()
+        self.shown = 0.0
+
+    def show(self, running: list[str], done: int) -> None:
+        now = time.monotonic()
+        if self.on and now - self.shown >= 1.0:
+            self.shown = now
+            self.stream.write(f"\r\033[K{done} of {self.total} done, {now - self.started:.0f} s; "
+                              f"running {', '.join(running)}")
+            self.stream.flush()
+
+    def clear(self) -> None:
+        if self.on:
+            self.stream.write("\r\033[K")
+            self.stream.flush()
+            self.shown = 0.0
+
+
+def run_all(planned: list[Planned], overrides: list[str], jobs: int, report=print,
+            status: StatusLine | None = None) -> list[Outcome]:
     """Run the scenarios, ``jobs`` at a time; report each as it finishes."""
     waiting, running, done = list(planned), {}, []
     while waiting or running:
@@ -130,7 +155,11 @@ def run_all(planned: list[Planned], overrides: list[str], jobs: int, report=prin
             outcome = judge(p, proc.returncode, time.monotonic() - started, err.read())
             err.close()
             done.append(outcome)
+            if status is not None:
+                status.clear()
             report(outcome)
+        if status is not None and running:
+            status.show([p.scenario.name for p, _, _ in running.values()], len(done))
         time.sleep(0.1)
     order = {p.scenario.name: i for i, p in enumerate(planned)}
     return sorted(done, key=lambda o: order[o.planned.scenario.name])
@@ -173,7 +202,8 @@ def main(args) -> int:
         print(f"scc: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     jobs = args.jobs or max(1, min(len(planned), os.cpu_count() or 1))
-    outcomes = run_all(planned, args.set, jobs, report=print_outcome)
+    outcomes = run_all(planned, args.set, jobs, report=print_outcome,
+                       status=StatusLine(sys.stderr, len(planned)))
     failed = [o for o in outcomes if not o.passed]
     if args.junit:
         junit(outcomes, Path(args.junit))

@@ -176,3 +176,19 @@ def outage_fails_safe_in_time_and_is_reengaged(run: Path) -> None:
     fleet = json.loads((run / "metrics.json").read_text())["sil"]["fleet"]["per_vehicle"]["3"]
     (start, stop), = fleet["out_of_control"]
     assert 23.0 <= start <= 24.0 + 1e-9 and 26.0 < stop <= 30.0
+
+
+def test_the_status_line_shows_on_a_terminal_only():
+    import io
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+    from scc.check import StatusLine
+    quiet, tty = io.StringIO(), Tty()
+    for stream in (quiet, tty):
+        line = StatusLine(stream, 3)
+        line.show(["burst_loss", "silent_beacon"], 1)
+        line.clear()
+    assert quiet.getvalue() == ""
+    assert "1 of 3 done" in tty.getvalue() and "running burst_loss, silent_beacon" in tty.getvalue()
