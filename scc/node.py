@@ -59,6 +59,9 @@ def parser(prog: str, *, uav: bool = False, out: bool = False, slots: bool = Fal
         ap.add_argument("--uav", required=True, help="1-based UAV_A id(s), comma separated")
         ap.add_argument("--mavlink", default=None,
                         help="also serve the vehicle on this MAVLink connection (e.g. udpout:127.0.0.1:14560)")
+        ap.add_argument("--restarted", action="store_true",
+                        help="started again after a crash (the supervisor adds it): the scenario's "
+                             "vehicle events at or before its first tick are not fired again")
     if out:
         ap.add_argument("--out", required=True, help="run output directory")
     if slots:

@@ -42,7 +42,7 @@ def serve(args) -> Context:
             ring = KeyRing.read(args.key_file, ids)
         except KeyFileError as err:
             raise ProcessError(str(err)) from None
-    host = VehicleHost(ctx, HostOptions(ids, args.mavlink, args.realtime, ring))
+    host = VehicleHost(ctx, HostOptions(ids, args.mavlink, args.realtime, ring, args.restarted))
     freeze_heap()
     print(f"uav_sim {ids} ready", file=sys.stderr, flush=True)
     host.run()

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 
 from scc.flavours import Flavour
@@ -89,6 +89,7 @@ class Autopilot:
     """
 
     def __init__(self, setup: AutopilotSetup, boot_wall_s: float, boot_now_s: float) -> None:
+        self.setup = setup
         self.flavour, self.sysid = setup.flavour, setup.sysid
         self.node = Node(self.sysid, AUTOPILOT_COMPONENT_ID)
         mav = self.node.mav
@@ -155,6 +156,26 @@ class Autopilot:
         return self.modes.in_mission_mode
 
     # --- vehicle-facing API ------------------------------------------------------------------------
+    def rebooted(self, boot_wall_s: float, boot_now_s: float) -> "Autopilot":
+        """This autopilot booted again, as after MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: what lives
+        in its storage is kept (the parameter values, the signing key and a signing clock that
+        never goes back), everything else is afresh: a new boot time, disarmed, the flavour's
+        boot mode, no targets, the streams of its parameters (message intervals set by a ground
+        station are gone), no counters."""
+        setup = replace(self.setup, params=self.core.params.values())
+        fresh = Autopilot(setup, boot_wall_s=boot_wall_s, boot_now_s=boot_now_s)
+        old = self.node.mav.signing
+        if old.sign_outgoing:
+            fresh.node.sign(old.secret_key, old.link_id)
+            fresh.node.mav.signing.timestamp = max(fresh.node.mav.signing.timestamp, old.timestamp)
+        return fresh
+
+    def start(self, state: VehicleState, now: float) -> None:
+        """The airframe as the autopilot finds it when it boots (in the air after an in-flight
+        reboot), and the guidance that follows (disarmed in the air: it falls)."""
+        self.modes.observe(state, now)
+        self.modes.update_guidance(now)
+
     def observe(self, state: VehicleState, now: float) -> None:
         """The vehicle's state after its latest physics step (take-off, landing, RTL progress)."""
         self.modes.observe(state, now)

@@ -62,13 +62,19 @@ def _landing(params: ParamTable) -> dict:
     return {"up_mps": 0.0, "down_mps": land, "climb": -land}
 
 
+def motors_off(altitude_m: float) -> Guidance:
+    """Motors stopped (disarmed, or an autopilot that is down): in the air the vehicle falls
+    at FALL_MPS to the ground; on the ground nothing moves."""
+    if altitude_m > 0:
+        return Guidance("idle", climb=-FALL_MPS, up_mps=0.0, down_mps=FALL_MPS)
+    return Guidance("idle")
+
+
 def compute_guidance(armed: bool, behaviour: Behaviour, t: FlightTargets, state: VehicleState,
                      params: ParamTable) -> Guidance:
     """The guidance of the autopilot's current situation."""
     if not armed:
-        if state.altitude > 0:
-            return Guidance("idle", climb=-FALL_MPS, up_mps=0.0, down_mps=FALL_MPS)
-        return Guidance("idle")
+        return motors_off(state.altitude)
     if t.takeoff is not None and behaviour in ("mission", "takeoff"):
         north, east, height = t.takeoff
         return Guidance("position", (north, east), **_vertical(params, alt=height))

@@ -27,6 +27,7 @@ from scc.mavlink.mavconn import read_frames, socket_of, write_frames
 from scc.mavlink.signing import KeyRing
 from scc.node import Context, ProcessError, timed_out
 
+from .events import OtherGcs, Timeline, VehicleEvents
 from .payload import RangingPayload
 from .setpoint_hold import SetpointHold
 from .vehicle import SimVehicle
@@ -87,6 +88,7 @@ class HostOptions:
     mavlink: str | None = None       # the autopilot's link is this MAVLink URL, not Zenoh
     realtime: bool = False
     ring: KeyRing | None = None      # MAVLink 2 signing keys, per vehicle
+    restarted: bool = False          # started again after a crash (scenario events: uav_sim.events)
 
 
 class VehicleHost:
@@ -116,14 +118,21 @@ class VehicleHost:
         self.slot_s = ctx.scenario.dynamics.slot_s
         self.subs = protocol.subticks(ctx.scenario.sil.command_rate_hz, self.slot_s)
         self.deferred: list[tuple[protocol.Tick, float]] = []   # ticks waiting for a setpoint
+        sc = ctx.scenario
+        run_end_s = sc.slots * self.slot_s
+        self.events = {j: VehicleEvents(
+            Timeline(sc.events, j, self.slot_s, self.subs, restarted=opts.restarted),
+            self.vehicles[j], OtherGcs(opts.ring.key(j) if opts.ring else None, link_id=j),
+            run_end_s) for j in opts.ids}
         self.done = False
 
     # ---- the SIL clock ----------------------------------------------------------------------
     def tick_vehicle(self, j: int, tick: protocol.Tick) -> list[bytes]:
         """Vehicle j at a tick: a slot tick sends its frames, truth and report itself; a
         sub-tick returns its frames (the autopilot's timers ran) for the caller to send."""
-        k, bus = self.ctx.keys, self.ctx.bus
+        k, bus, events = self.ctx.keys, self.ctx.bus, self.events[j]
         v, sim_s = self.vehicles[j], protocol.tick_time_s(tick, self.slot_s, self.subs)
+        events.before(tick, time.monotonic())           # a scenario's vehicle_crash ends here
         if (tick.sub == 0 or tick.final) and tick.slot >= 0:   # slot < 0: the flight phase
             moved = tick.slot > v.slot
             self.links[j].send(v.tick(tick.slot, sim_s))
@@ -131,8 +140,9 @@ class VehicleHost:
                 bus.put(k.truth(j), protocol.Truth(v.slot, v.x).encode())
                 self.payloads[j].measure(v.slot, v.x)
             self.payloads[j].publish_report(bus, k)
+            self.links[j].send(events.after(time.monotonic()))
             return []
-        return v.tick(tick.slot, sim_s)
+        return v.tick(tick.slot, sim_s) + events.after(time.monotonic())
 
     def play_steps(self, j: int, data: bytes, where: str) -> None:
         """Lockstep: vehicle j's share of the rest of a slot (see lockstep.VehicleSteps), in
@@ -158,7 +168,7 @@ class VehicleHost:
         if tick.final:
             k, bus = self.ctx.keys, self.ctx.bus
             for j, v in self.vehicles.items():
-                counters = {**v.autopilot.counters, **self.payloads[j].counts}
+                counters = {**v.counters, **self.payloads[j].counts}
                 bus.put(k.uav_stats(j), protocol.encode_counters(counters))
             self.done = True
 

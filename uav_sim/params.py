@@ -179,3 +179,8 @@ class ParamTable:
     def set_key(self, key: str, value_si: float) -> None:
         """Set a parameter by key, in SI units (no range check: the code's own defaults)."""
         self._si[_BY_KEY[key].key] = float(value_si)
+
+    def values(self) -> dict[str, float]:
+        """Every parameter's value by key, in SI units (what a reboot keeps: the autopilot's
+        parameter storage)."""
+        return dict(self._si)

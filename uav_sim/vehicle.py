@@ -33,6 +33,7 @@ from scc.world import World
 
 from .autopilot import Autopilot, AutopilotSetup
 from .flight import SUBSTEP_S, FlightModel, Guidance
+from .guidance import motors_off
 from .telemetry import VehicleState
 
 M = mavlink2
@@ -76,7 +77,7 @@ class SimVehicle:
         x: the truth in the paper's state order, relative to the hovering point.
         altitude_m: truth height above home (the HP), 0 on the ground.
         slot: last slot the truth moved to (-1 before the first tick).
-        autopilot: the MAVLink autopilot (``.counters``, ``.node``).
+        autopilot: the MAVLink autopilot (``.node``; a new one after each reboot).
     """
 
     def __init__(self, world: World, uav: int, seed: int, *, sysid: int | None = None,
@@ -106,6 +107,9 @@ class SimVehicle:
         self._phys_s = wall                      # flight-clock time the physics reached
         self._noise_next = wall + self._slot_s   # free run: next slot boundary for noise
         self._guidance = self.autopilot.guidance
+        self._down = False                       # the autopilot is down (a reboot's window)
+        self._log: list[tuple[float, Guidance]] = []   # changes not in the autopilot's log
+        self._earlier_counters: dict[str, int] = {}    # of the autopilot before its reboots
         self.autopilot.take_guidance_log()
         self._observe(wall)
 
@@ -113,6 +117,47 @@ class SimVehicle:
         """MAVLink 2 signing on the autopilot's link: what it sends is signed, only validly
         signed frames are accepted (one pymavlink object for both)."""
         self.autopilot.node.sign(key)
+
+    # --- the autopilot's power (a scenario's autopilot_reboot: uav_sim.events) -----------------
+    @property
+    def autopilot_down(self) -> bool:
+        return self._down
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """Everything the autopilot rejected or dropped, by reason, over all its boots."""
+        now, before = self.autopilot.counters, self._earlier_counters
+        return {k: now.get(k, 0) + before.get(k, 0) for k in (*now, *(k for k in before if k not in now))}
+
+    def shut_down(self) -> None:
+        """The autopilot stops, from the flight clock's now: it sends nothing, takes no frame
+        and runs no timer. Its motors stop with it: the airframe falls as a vehicle disarmed
+        in the air does (:func:`uav_sim.guidance.motors_off`) and lies on the ground once down."""
+        if self._down:
+            return
+        now = self._catch_up(self._wall)
+        self._log += self.autopilot.take_guidance_log()
+        self._log.append((now, motors_off(self.altitude_m)))
+        self._down = True
+
+    def boot(self, wall_s: float, sim_s: float | None = None) -> None:
+        """The autopilot boots afresh where the airframe is (:meth:`Autopilot.rebooted`):
+        disarmed, in its flavour's boot mode, with a new boot time; in the air it goes on
+        falling until something arms it. ``sim_s``: the SIL tick it boots at, about to be
+        played (its flight clock starts there)."""
+        if not self._down:
+            return
+        self._wall = max(self._wall, wall_s)
+        now = self._catch_up(self._wall)
+        if sim_s is not None and (self._ticked or self._prelude):
+            now = max(now, sim_s)
+        self._earlier_counters = self.counters
+        self.autopilot = self.autopilot.rebooted(boot_wall_s=self._wall, boot_now_s=now)
+        self._down = False
+        self.autopilot.start(self._state(), now)
+        self.autopilot.take_guidance_log()
+        self._log.append((now, self.autopilot.guidance))
+        self._sync_params()
 
     # --- truth -------------------------------------------------------------------------------
     @property
@@ -136,6 +181,8 @@ class SimVehicle:
     def handle(self, data: bytes, wall_s: float) -> list[bytes]:
         """MAVLink bytes from the CC/GCS link -> immediate replies of the autopilot."""
         now = self._catch_up(wall_s)
+        if self._down:
+            return []                            # nobody takes it
         replies = self.autopilot.handle(data, now, wall_s)
         self._sync_params()
         return replies
@@ -143,7 +190,7 @@ class SimVehicle:
     def poll(self, wall_s: float) -> list[bytes]:
         """Frames due now (HEARTBEAT, streams, queued notices); free-run physics."""
         now = self._catch_up(wall_s)
-        return self.autopilot.poll(now, wall_s)
+        return [] if self._down else self.autopilot.poll(now, wall_s)
 
     def tick(self, t: int, sim_s: float) -> list[bytes]:
         """SIL clock: sim time ``sim_s`` in slot ``t``; a new ``t`` moves the truth to slot t.
@@ -156,7 +203,7 @@ class SimVehicle:
         if t < 0:
             if not self._ticked:
                 self._prelude_tick(sim_s)
-            return self.autopilot.poll(self._sim_s, self._wall)
+            return [] if self._down else self.autopilot.poll(self._sim_s, self._wall)
         if not self._ticked:
             self._first_tick(t, sim_s)
         elif t > self.slot:
@@ -165,7 +212,7 @@ class SimVehicle:
                 self._move_to_slot(s)
         else:
             self._sim_s = max(self._sim_s, sim_s)
-        return self.autopilot.poll(self._sim_s, self._wall)
+        return [] if self._down else self.autopilot.poll(self._sim_s, self._wall)
 
     def awaits_setpoint(self, t: int, sub: int = 0) -> bool:
         """Lockstep: armed in GUIDED/OFFBOARD and the acceleration target the CC sent before
@@ -175,7 +222,7 @@ class SimVehicle:
         not from the slot's start, and the truth would leave the batch engine's."""
         ap = self.autopilot
         need = t - 1 if sub == 0 else t
-        if need < 0 or not ap.in_mission_mode or ap.in_failsafe:
+        if need < 0 or self._down or not ap.in_mission_mode or ap.in_failsafe:
             return False
         last = ap.last_accel_slot_ms
         return last is None or last < self.slot_ms(need)
@@ -197,10 +244,10 @@ class SimVehicle:
         """A flight-phase tick: the first switches the flight clock to the SIL's."""
         if not self._prelude:
             self._catch_up(self._wall)
-            self._apply_log(self.autopilot.take_guidance_log())
+            self._apply_log(self._take_log())
             self._prelude = True
             self._sim_s = self._phys_s = sim_s
-            self.autopilot.rebase(sim_s)
+            self._rebase(sim_s)
             return
         self._sim_s = max(self._sim_s, sim_s)
         self._catch_up(self._wall)
@@ -208,7 +255,7 @@ class SimVehicle:
     def _free_run(self, steps: int) -> None:
         """``steps`` physics steps of SUBSTEP_S on the guidance in force (changes take effect
         at the next step), noise at each wall-clock slot boundary while airborne."""
-        self._apply_log(self.autopilot.take_guidance_log())
+        self._apply_log(self._take_log())
         idle = self._guidance.law == "idle" and self.flight.on_ground
         end = self._phys_s + steps * SUBSTEP_S
         if not idle:
@@ -228,10 +275,10 @@ class SimVehicle:
         """Switch to the SIL slots: noise draws of slots before ``t`` skipped, timers rebased
         (the slot clock may restart below the flight phase's)."""
         self._catch_up(self._wall)
-        self._apply_log(self.autopilot.take_guidance_log())
+        self._apply_log(self._take_log())
         self._ticked = True
         self._sim_s = sim_s
-        self.autopilot.rebase(sim_s)
+        self._rebase(sim_s)
         if t > 0:
             self.process.take(t)
         self.slot = t
@@ -239,8 +286,9 @@ class SimVehicle:
     def _move_to_slot(self, s: int) -> None:
         """Truth from slot s-1 to slot s: piecewise guidance, then the slot's noise."""
         start, end = (s - 1) * self._slot_s, s * self._slot_s
-        self.autopilot.check_failsafe(end, self._wall)
-        segments = self._segments(start, end, self.autopilot.take_guidance_log())
+        if not self._down:
+            self.autopilot.check_failsafe(end, self._wall)
+        segments = self._segments(start, end, self._take_log())
         z = self.process.next()
         p = self.world.plant
         g = segments[0][1]
@@ -288,10 +336,25 @@ class SimVehicle:
             return M.MAV_LANDED_STATE_LANDING
         return M.MAV_LANDED_STATE_IN_AIR
 
-    def _observe(self, now: float) -> None:
+    def _state(self) -> VehicleState:
         f = self.flight
-        state = VehicleState(f.x.copy(), f.altitude, f.climb_rate, self._landed_state())
-        self.autopilot.observe(state, now)
+        return VehicleState(f.x.copy(), f.altitude, f.climb_rate, self._landed_state())
+
+    def _observe(self, now: float) -> None:
+        if not self._down:
+            self.autopilot.observe(self._state(), now)
+
+    def _rebase(self, now: float) -> None:
+        if not self._down:                       # a booting autopilot starts on the new clock
+            self.autopilot.rebase(now)
+
+    def _take_log(self) -> list[tuple[float, Guidance]]:
+        """Guidance changes since the last call: the vehicle's own (an autopilot going down or
+        booting), then the autopilot's."""
+        log, self._log = self._log, []
+        if not self._down:
+            log += self.autopilot.take_guidance_log()
+        return log
 
     def _sync_params(self) -> None:
         """Parameters the flight model reads (a PARAM_SET may have changed them)."""

@@ -150,6 +150,12 @@ class Flavour(ABC):
     def name_of_custom_mode(self, custom_mode: int) -> str | None:
         """The mode of a SET_MODE ``custom_mode``."""
 
+    def mode_named(self, name: str) -> str | None:
+        """The mode a ground-station user means by ``name`` (a scenario's ``gcs_mode``), in this
+        flavour's spelling; None if it is none of the modes the simulated vehicle flies
+        (:attr:`modes`)."""
+        return name if name in self.modes else None
+
     def base_mode(self, name: str, armed: bool) -> int:
         """The HEARTBEAT ``base_mode`` of mode ``name`` as the autopilot sets it."""
         flags = self.mode_flags(name)

@@ -35,6 +35,7 @@ from .base import Flavour, ModeCommand, mode_table
 
 M = mavlink2
 MAIN_SHIFT, SUB_SHIFT = 16, 24
+AUTO_PREFIX = "AUTO."                     # MAVROS's spelling of an AUTO sub mode
 #: PX4 refuses OFFBOARD unless setpoints arrive at > 2 Hz; a ground station streams this long first.
 STREAM_BEFORE_OFFBOARD_S = 1.0
 
@@ -100,6 +101,16 @@ class PX4Flavour(Flavour):
         main = (custom_mode >> MAIN_SHIFT) & 0xFF
         sub = (custom_mode >> SUB_SHIFT) & 0xFF
         return self.decode_command(M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
+
+    def mode_named(self, name: str) -> str | None:
+        """Also the AUTO sub modes as MAVROS and PX4's documentation write them: AUTO.LOITER is
+        LOITER ("Hold"), AUTO.TAKEOFF, AUTO.LAND, AUTO.RTL likewise."""
+        if name.startswith(AUTO_PREFIX):
+            entry = mavutil.px4_map.get(name[len(AUTO_PREFIX):])
+            if entry is None or entry[1] != mavutil.PX4_CUSTOM_MAIN_MODE_AUTO:
+                return None
+            name = name[len(AUTO_PREFIX):]
+        return super().mode_named(name)
 
     # --- mode changes, arming, take-off ----------------------------------------------------------
     def mode_change_refusal(self, name: str, stream_alive: bool) -> str | None:

@@ -23,6 +23,9 @@ CC_COMPONENT_ID = mavlink2.MAV_COMP_ID_MISSIONPLANNER  # 190
 AUTOPILOT_COMPONENT_ID = mavlink2.MAV_COMP_ID_AUTOPILOT1  # 1
 SENSING_COMPONENT_ID = mavlink2.MAV_COMP_ID_PERIPHERAL  # 158
 BROADCAST_ID = 0
+OTHER_GCS_COMPONENT_ID = 230
+"""A second ground station on a vehicle's link (a scenario's ``gcs_mode`` event): MAVProxy's
+default ``--source-component``; its system id is the CC's, 255, as MAVProxy's default is."""
 
 # --- custom modes (ArduCopter numbering) ---------------------------------------------------
 MODE_HOLD = mavlink2.COPTER_MODE_ALT_HOLD  # 2

@@ -19,8 +19,9 @@ from pathlib import Path
 
 import yaml
 
-from .. import atomic
+from .. import atomic, flavours
 from ..config import Scenario, scenario_to_dict
+from ..events import VEHICLE_KINDS
 from ..world import World
 from scc.bus import access
 from scc.sil import secrets as run_secrets
@@ -133,6 +134,30 @@ def router_locator(sc: Scenario, router: str | None) -> str:
     return router or sc.sil.router_listen or f"tcp/127.0.0.1:{free_port()}"
 
 
+def vehicle_event_refusal(sc: Scenario, realtime: bool) -> str | None:
+    """Why the vehicle processes cannot play the scenario's vehicle events (uav_sim.events),
+    or None: a gcs_mode to a mode the simulated vehicles' flavour does not fly, an event of an
+    external autopilot (no SIL process hosts it), a flight-phase event in real time (the flight
+    phase has no ticks there, and its time counts ticks)."""
+    fl = flavours.flavour(sc.sil.autopilot)
+    external = {v.uav: i for i, v in enumerate(sc.sil.vehicles) if v.mavlink and v.clock == "wall"}
+    for i, ev in enumerate(sc.events):
+        if ev.kind not in VEHICLE_KINDS:
+            continue
+        where = f"events[{i}].{ev.kind}"
+        if ev.body.uav in external:
+            return (f"{where}.uav: UAV_A {ev.body.uav} is an external autopilot "
+                    f"(sil.vehicles[{external[ev.body.uav]}], clock: wall); vehicle events act on "
+                    f"simulated vehicles only")
+        if ev.during == "takeoff" and realtime:
+            return (f"events[{i}].during: takeoff counts the flight phase's lockstep ticks, which a "
+                    f"--realtime run does not have; run it in lockstep or give during: mission")
+        if ev.kind == "gcs_mode" and fl.mode_named(ev.gcs_mode.mode) is None:
+            return (f"{where}.mode: {ev.gcs_mode.mode!r} is not a mode of the {fl.name} vehicles "
+                    f"(sil.autopilot); they fly {', '.join(fl.modes)}")
+    return None
+
+
 def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int | None = None,
             realtime: bool = False, out: str | None = None, overrides: list[str] | None = None,
             timeout_s: float | None = None, router: str | None = None, **options) -> dict:
@@ -142,6 +167,9 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
         if v.mavlink and v.clock == "wall" and not opts.realtime:
             raise SilError(f"sil: sil.vehicles[{i}] (UAV_A {v.uav}) is an autopilot on its own clock "
                            f"(clock: wall): it runs only with --realtime", exit_code=2)
+    why = vehicle_event_refusal(sc, opts.realtime)
+    if why is not None:
+        raise SilError(f"sil: {why}", exit_code=2)
     out_dir = Path(opts.out or f"runs/sil-{sc.name}")
     lock = lock_out(out_dir)
     try:
@@ -226,11 +254,12 @@ def record_restarts(metrics_path: Path, restarts: list[dict]) -> None:
 
 
 def _restartable(service):
-    """sil.restart: on-failure: the CC restarts with --resume, vehicle processes as they are."""
+    """sil.restart: on-failure: the CC restarts with --resume, vehicle processes with
+    --restarted (they fire no scenario event that lay before their first tick)."""
     if service.name == CC:
         return replace(service, restart_args=("--resume",))
     if service.name.startswith("uav-"):
-        return replace(service, restart_args=())
+        return replace(service, restart_args=("--restarted",))
     return service
 
 
