@@ -140,7 +140,13 @@ class SilClock(ABC):
 
     @abstractmethod
     def now(self) -> float:
-        """The mission clock: sim time in lockstep, wall time since start in real time."""
+        """The CC's clock: sim time in lockstep (the flight phase's included), wall time since
+        start in real time."""
+
+    @abstractmethod
+    def mission_zero(self) -> float:
+        """Where slot 0 starts on :meth:`now` (known once the mission started): ``now() -
+        mission_zero()`` is sim seconds from slot 0, the time base of a scenario's events."""
 
     def slot_ms(self, t: int, sub: int = 0) -> int:
         return slot_ms(t, sub, self.subs, self.slot_s)
@@ -232,6 +238,9 @@ class LockstepClock(SilClock):
 
     def now(self) -> float:
         return self.sim_s
+
+    def mission_zero(self) -> float:
+        return self.prelude_s
 
     def fly(self, budget_s: float) -> None:
         node, n = self.node, 0
@@ -325,6 +334,9 @@ class RealtimeClock(SilClock):
 
     def now(self) -> float:
         return self.wall() - self.start_wall
+
+    def mission_zero(self) -> float:
+        return self.mission_t0 - self.start_wall         # a resumed run: its slot clock's
 
     def fly(self, budget_s: float) -> None:
         self.node.start_streamer()

@@ -20,7 +20,16 @@ Mission watch (:meth:`Fleet.watch`)
     re-engaged: the mode is set again (setpoints keep streaming, so PX4 accepts OFFBOARD), and
     a vehicle found disarmed flies the flight phase again. A vehicle that is not back in
     control, or silent, for ``sil.vehicle_lost_s`` is reported lost. Failsafes,
-    re-engagements, losses and the time out of control are counted per vehicle.
+    re-engagements, losses and the time out of control are counted per vehicle, with the
+    intervals it was out of control on the mission clock (:meth:`Fleet.start_mission`).
+
+Clocks
+    ``now`` is the CC's clock (:meth:`cc.clock.SilClock.now`: sim time since the flight phase
+    began in lockstep, wall time since the CC started in real time); the intervals out of
+    control are on the mission clock, seconds from slot 0's start (the time base of a
+    scenario's mission events): ``now`` minus where slot 0 starts on it, which the watch learns
+    only when the mission starts. What it stamps before (a vehicle taken over in the flight
+    phase, or while a resumed CC settles) is moved onto the mission clock then.
 """
 from __future__ import annotations
 
@@ -42,6 +51,8 @@ RETRY_S = 1.0
 """How often an unanswered command of the flight phase or of a re-engagement is sent again."""
 
 ALTITUDE_TOLERANCE_M = 1.0
+AIRBORNE_M = 0.1
+"""Above this height (GLOBAL_POSITION_INT relative_alt) a vehicle is off the ground."""
 SPEED_TOLERANCE_MPS = 0.5
 
 #: SET_POSITION_TARGET_GLOBAL_INT type_mask: position only (velocity, acceleration, yaw ignored).
@@ -92,6 +103,7 @@ class VehicleView:
     last_try: float = -math.inf
     acks: dict[int, int] = field(default_factory=dict)   # command -> latest MAV_RESULT
     refusals: list[str] = field(default_factory=list)     # STATUSTEXTs while being refused
+    takeoff_seen: bool = False             # in the take-off's mode since the phase began
     # mission bookkeeping
     failsafes: int = 0
     takeovers: int = 0
@@ -100,14 +112,18 @@ class VehicleView:
     lost: bool = False
     out_since: float | None = None
     out_of_control_s: float = 0.0
+    out_of_control: list[list] = field(default_factory=list)
+    """[[from_s, to_s], ...] on the mission clock; the interval still open has to_s None."""
 
     MISSION_COUNTERS = ("failsafes", "takeovers", "reengagements", "losses", "lost", "out_of_control_s")
 
     def mission_record(self, now: float) -> dict:
         """The mission bookkeeping as a checkpoint keeps it (time out of control so far as
-        ``out_for_s``: clocks do not survive a restart)."""
+        ``out_for_s``: the CC's clock does not survive a restart; the intervals are on the
+        mission clock, which does)."""
         rec = {name: getattr(self, name) for name in self.MISSION_COUNTERS}
         rec["out_for_s"] = None if self.out_since is None else now - self.out_since
+        rec["out_of_control"] = [list(span) for span in self.out_of_control]
         return rec
 
     def restore_mission(self, rec: dict, now: float) -> None:
@@ -116,6 +132,7 @@ class VehicleView:
             setattr(self, name, rec.get(name, getattr(self, name)))
         if rec.get("out_for_s") is not None:
             self.out_since = now - rec["out_for_s"]
+        self.out_of_control = [list(span) for span in rec.get("out_of_control", [])]
 
     @property
     def in_control(self) -> bool:
@@ -127,7 +144,9 @@ class VehicleView:
                 "mode": self.mode, "armed": self.armed, "phase": self.phase.value,
                 "failsafes": self.failsafes, "takeovers": self.takeovers,
                 "reengagements": self.reengagements, "losses": self.losses,
-                "out_of_control_s": round(self.out_of_control_s, 3)}
+                "out_of_control_s": round(self.out_of_control_s, 3),
+                "out_of_control": [[round(a, 3), None if b is None else round(b, 3)]
+                                   for a, b in self.out_of_control]}
 
 
 class FlightPlan:
@@ -151,6 +170,12 @@ class FlightPlan:
 
     def at_altitude(self, pos: Message | None) -> bool:
         return pos is not None and pos.relative_alt / 1000.0 >= self.altitude_m - ALTITUDE_TOLERANCE_M
+
+    def airborne(self, pos: Message | None) -> bool:
+        """Off the ground (its take-off cut short by another ground station, or its autopilot
+        rebooted in flight and armed again before it came down): an autopilot takes off only
+        from the ground, its position targets bring it up."""
+        return pos is not None and pos.relative_alt / 1000.0 > AIRBORNE_M
 
     def position_target(self, uav: int, sysid: int, time_ms: int) -> FrameBuilder:
         """SET_POSITION_TARGET_GLOBAL_INT to the hovering point at the scenario altitude."""
@@ -200,6 +225,49 @@ class Fleet:
                  expected_sysids: dict[int, int] | None = None) -> None:
         self.plan, self.lost_s = plan, lost_s
         self.views = {j: VehicleView(j, (expected_sysids or {}).get(j)) for j in range(1, n_uav + 1)}
+        self.mission_zero: float | None = None
+        """Where slot 0 starts on the clock ``now`` (None until the mission starts)."""
+        self._unplaced: list[tuple[list, int]] = []   # stamps still on the clock ``now``
+
+    def rejoin(self, j: int, rec: dict, now: float) -> None:
+        """A resumed CC takes vehicle j back with what its checkpoint kept (``rec``, of
+        :meth:`VehicleView.mission_record`): ready, or still being re-engaged if it was out of
+        control then (so that its getting back closes that interval, and its leaving is not
+        counted twice)."""
+        view = self.views[j]
+        view.restore_mission(rec, now)
+        self._enter(view, Phase.READY if view.out_since is None else Phase.REENGAGING, now)
+
+    # --- the mission clock -------------------------------------------------------------------
+    def start_mission(self, zero: float) -> None:
+        """Slot 0 starts at ``zero`` on the clock ``now``: the intervals' stamps taken before
+        move onto the mission clock, later ones are taken on it."""
+        for span, k in self._unplaced:
+            span[k] -= zero
+        self._unplaced.clear()
+        self.mission_zero = zero
+
+    def _stamp(self, span: list, k: int, now: float) -> None:
+        """Interval ``span``'s start (k = 0) or end (k = 1) at ``now``, on the mission clock."""
+        if self.mission_zero is None:
+            span[k] = now
+            self._unplaced.append((span, k))
+        else:
+            span[k] = now - self.mission_zero
+
+    def _out(self, view: VehicleView, now: float) -> None:
+        """The vehicle leaves the CC's control at ``now``."""
+        view.out_since = now
+        span: list = [None, None]
+        view.out_of_control.append(span)
+        self._stamp(span, 0, now)
+
+    def _back(self, view: VehicleView, now: float) -> None:
+        """The vehicle's time out of control ends at ``now``."""
+        view.out_of_control_s += now - view.out_since
+        view.out_since = None
+        if view.out_of_control and view.out_of_control[-1][1] is None:
+            self._stamp(view.out_of_control[-1], 1, now)
 
     # --- what the vehicles say -------------------------------------------------------------
     def on_message(self, j: int, msg: Message, now: float) -> None:
@@ -238,6 +306,7 @@ class Fleet:
     @staticmethod
     def _enter(view: VehicleView, phase: Phase, now: float) -> None:
         view.phase, view.phase_since, view.last_try = phase, now, -math.inf
+        view.takeoff_seen = False
 
     def _due(self, view: VehicleView, now: float) -> bool:
         if now - view.last_try < RETRY_S:
@@ -255,12 +324,18 @@ class Fleet:
                 return [set_mode(view, f.mission_mode)]
         if view.phase is Phase.ARMING:
             if view.armed:
-                self._enter(view, Phase.TRANSIT if plan.at_altitude(view.position) else Phase.TAKEOFF, now)
+                up = plan.at_altitude(view.position) or plan.airborne(view.position)
+                self._enter(view, Phase.TRANSIT if up else Phase.TAKEOFF, now)
+            elif not f.arms_before_mission_mode and view.mode != f.mission_mode:
+                self._enter(view, Phase.MODE, now)        # another ground station changed it
             elif self._due(view, now):
                 return [arm(view)]
         if view.phase is Phase.TAKEOFF:
             if plan.at_altitude(view.position):
                 self._enter(view, Phase.TRANSIT, now)
+            elif self._takeoff_interrupted(view):       # start the phase again (no take-off
+                view.acks.pop(mavlink2.MAV_CMD_NAV_TAKEOFF, None)    # once it is in the air)
+                self._enter(view, Phase.ARMING if f.arms_before_mission_mode else Phase.MODE, now)
             elif self._due(view, now) and view.acks.get(mavlink2.MAV_CMD_NAV_TAKEOFF) != 0:
                 return [plan.takeoff(view)]
         if view.phase is Phase.TRANSIT:
@@ -271,6 +346,17 @@ class Fleet:
                 if view.mode != f.mission_mode and f.mission_mode_ready(now - view.phase_since):
                     return [set_mode(view, f.mission_mode)]
         return []
+
+    @staticmethod
+    def _takeoff_interrupted(view: VehicleView) -> bool:
+        """The take-off cannot go on: the vehicle is not in the mode it runs in (ArduCopter's
+        runs in GUIDED only, PX4's AUTO.TAKEOFF was entered and left before the height):
+        another ground station or a pilot changed the mode."""
+        f = view.flavour
+        if view.mode == f.takeoff_mode:
+            view.takeoff_seen = True
+            return False
+        return view.takeoff_seen or not f.takeoff_switches_mode
 
     def step(self, view: VehicleView, now: float, wall: float) -> list[FrameBuilder]:
         """The commands to send now: the flight phase, or the mission watch once ready."""
@@ -283,6 +369,14 @@ class Fleet:
     def streams_position(self, view: VehicleView) -> bool:
         """Does the vehicle need position targets now (transit, or re-flying the phase)?"""
         return view.phase is Phase.TRANSIT
+
+    def streams_accel(self, view: VehicleView) -> bool:
+        """May the vehicle be streamed the mission's acceleration targets: it is the mission's
+        (ready, or being put back into the mission mode), not flying the flight phase again. A
+        target would end ArduCopter's GUIDED take-off at once (a new target ends it), so a
+        vehicle re-flown during the mission is streamed nothing until its transit, as in the
+        flight phase."""
+        return view.phase in (Phase.READY, Phase.REENGAGING)
 
     def all_ready(self) -> bool:
         return all(v.phase is Phase.READY for v in self.views.values())
@@ -305,7 +399,7 @@ class Fleet:
                 view.failsafes += 1
             else:
                 view.takeovers += 1
-            view.out_since = now
+            self._out(view, now)
             self._enter(view, Phase.REENGAGING, now)
         if view.phase is Phase.REENGAGING and view.in_control:
             self._enter(view, Phase.READY, now)
@@ -324,20 +418,19 @@ class Fleet:
                 return [set_mode(view, view.flavour.mission_mode)]
         return []
 
-    @staticmethod
-    def _back_in_control(view: VehicleView, now: float) -> None:
+    def _back_in_control(self, view: VehicleView, now: float) -> None:
         if view.out_since is None:
             return
         view.reengagements += 1
-        view.out_of_control_s += now - view.out_since
-        view.out_since, view.lost = None, False
+        self._back(view, now)
+        view.lost = False
 
     def close_mission(self, now: float) -> None:
-        """End of the run: count the time still out of control."""
+        """End of the run (``now``: its end on the CC's clock): count the time still out of
+        control and close its interval there."""
         for view in self.views.values():
             if view.out_since is not None:
-                view.out_of_control_s += now - view.out_since
-                view.out_since = None
+                self._back(view, now)
 
     def summary(self) -> dict:
         views = self.views.values()

@@ -29,7 +29,7 @@ from scc.cc_core import CcCore
 from scc.mavlink.geodesy import Origin
 from scc.mavlink.heartbeat import send_gcs_heartbeat
 from scc.mavlink.signing import KeyRing
-from scc.node import Context, ProcessError, freeze_heap
+from scc.node import Context, ProcessError, freeze_heap, timed_out
 
 from .clock import HOUSEKEEPING_PERIOD_S, TimeSource, clock_for, next_sample
 from .counters import SilCounters
@@ -60,6 +60,10 @@ GROUND_TRUTH_INTERVAL_S = 0.1
 """How often the CC asks an external SITL for its ground truth (the flavour's truth_msg_id)."""
 
 END_MISSION_WAIT_S = 5.0
+
+REFRESH_WAIT_S = 1.0
+"""Lockstep flight phase: how long a round of ticks waits for a vehicle's answers (see
+:meth:`ControlCentre.refresh_views`)."""
 
 EXIT_VEHICLE_LOST = 3
 """Exit code of the CC (and of ``scc sil``) when a vehicle was lost, unless allowed."""
@@ -104,6 +108,7 @@ class ControlCentre:
         self.in_mission = self.mission_over = False
         self.resumes = 0
         self.fleet_restore: dict = {}
+        self.unanswered: dict[int, float] = {}   # flight phase: since when (wall) a vehicle is silent
         self.clock.attach(self)
         if self.resumed:
             self._restore()
@@ -138,6 +143,7 @@ class ControlCentre:
         self.in_mission = True
         freeze_heap()                     # the flight phase's state: never scanned in a slot
         self.clock.start_mission(self.start_slot, self.resumed)
+        self.fleet.start_mission(self.clock.mission_zero())
         try:
             for t in range(self.start_slot, slots):
                 self.clock.begin_slot(t)
@@ -147,7 +153,7 @@ class ControlCentre:
         finally:
             self.setpoints.stop()
         self.clock.end_mission()
-        self.fleet.close_mission(self.clock.now())
+        self.fleet.close_mission(self.clock.mission_zero() + slots * self.clock.slot_s)  # the run's end
         self.mission_over = True                        # no re-engagement from here on
         self.clock.tick(slots)                          # the last move, on u of the last slot
         self.end_mission()
@@ -238,9 +244,8 @@ class ControlCentre:
         """Resume: the vehicles are flying the mission; take them back as ready, with their
         counters (the watch re-engages any that left the CC's mode while the CC was down)."""
         now = self.clock.now()
-        for j, view in self.fleet.views.items():
-            view.restore_mission(self.fleet_restore.get(str(j), {}), now)
-            view.phase, view.phase_since = Phase.READY, now
+        for j in self.fleet.views:
+            self.fleet.rejoin(j, self.fleet_restore.get(str(j), {}), now)
         self.clock.rejoin()
 
     # ---- connect and fly ------------------------------------------------------------------
@@ -314,7 +319,10 @@ class ControlCentre:
                     self.links.send(j, build)
 
     def refresh_views(self) -> None:
-        """Lockstep: ask every vehicle not ready for its HEARTBEAT and position, wait for both."""
+        """Lockstep: ask every vehicle not ready for its HEARTBEAT and position, wait for both,
+        at most REFRESH_WAIT_S: an autopilot that does not answer may be rebooting, and only
+        the ticks that go on without it move its sim time to the end of its reboot. One silent
+        for ``sil.lockstep_timeout_s`` of wall time ends the run, as a wait that long did."""
         want = {j: v for j, v in self.fleet.views.items() if v.phase is not Phase.READY}
         seen = {j: (v.last_heartbeat, id(v.position)) for j, v in want.items()}
         with self.links.bundle():
@@ -322,11 +330,19 @@ class ControlCentre:
                 self.links.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
                 self.links.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
 
-        def answered() -> bool:
-            return all(v.last_heartbeat != seen[j][0] and id(v.position) != seen[j][1]
-                       for j, v in want.items())
-        self.clock.pump(self.sc.sil.lockstep_timeout_s, "HEARTBEAT and GLOBAL_POSITION_INT answers",
-                        answered)
+        def answered(j: int, v) -> bool:
+            return v.last_heartbeat != seen[j][0] and id(v.position) != seen[j][1]
+        what, timeout = "HEARTBEAT and GLOBAL_POSITION_INT answers", self.sc.sil.lockstep_timeout_s
+        try:
+            self.clock.pump(REFRESH_WAIT_S, what, lambda: all(answered(j, v) for j, v in want.items()))
+        except ProcessError:
+            pass
+        wall = self.clock.wall()
+        for j, view in want.items():
+            if answered(j, view):
+                self.unanswered.pop(j, None)
+            elif wall - self.unanswered.setdefault(j, wall - REFRESH_WAIT_S) >= timeout:
+                raise timed_out(timeout, what, self.ctx.bus)
 
     def poll_heartbeats(self) -> None:
         """Lockstep: ask every vehicle for its HEARTBEAT each slot, so the mission watch sees a

@@ -3,7 +3,8 @@
 What a vehicle is streamed: the position target to its hovering point while in transit (the
 flight phase, or flying it again), the acceleration target u of eq. (11) of "QoS-Oriented
 Sensing-Communication-Control Co-Design for UAV-Enabled Positioning" (Wang, Liu, Liu, Han)
-during the mission. In lockstep the clock calls :meth:`SetpointStream.stream` once per
+during the mission, and nothing while it arms and takes off (then, or flown again in the
+mission). In lockstep the clock calls :meth:`SetpointStream.stream` once per
 sub-slot tick (sim time); in real time a thread of its own does (:meth:`SetpointStream.start`),
 and a vehicle's 1 Hz HEARTBEAT rides in the same datagram (one message instead of two on the
 radio: a fleet of hundreds would otherwise double the radio's messages once a second).
@@ -72,7 +73,7 @@ class SetpointStream:
             return None
         if self.fleet.streams_position(view):
             build = self.fleet.plan.position_target(j, view.sysid, time_ms)
-        elif self.targets is not None:
+        elif self.targets is not None and self.fleet.streams_accel(view):
             build = accel_target(view.sysid, time_ms, float(self.targets[j - 1, 0]),
                                  float(self.targets[j - 1, 1]))
         else:
