@@ -150,6 +150,8 @@ KINDS: dict[str, type[Strict]] = {
     "vehicle_crash": VehicleCrash, "autopilot_reboot": AutopilotReboot, "gcs_mode": GcsMode,
 }
 VEHICLE_KINDS = ("vehicle_crash", "autopilot_reboot", "gcs_mode")
+INSTANT_KINDS = ("vehicle_crash", "gcs_mode")
+"""Events that happen at ``at_s`` and end there (expectations count from it)."""
 REBOOT_DEFAULT_S = 3.0
 """How long a rebooting autopilot stays silent when the event gives no duration."""
 
@@ -181,8 +183,9 @@ class Event(Strict):
         if self.during == "takeoff" and self.kind not in VEHICLE_KINDS:
             raise ValueError(f"during: takeoff is for vehicle events ({', '.join(VEHICLE_KINDS)}), "
                              f"not {self.kind}")
-        if self.kind == "vehicle_crash" and self.duration_s is not None:
-            raise ValueError("a vehicle_crash has no duration (sil.restart decides what follows)")
+        if self.kind in INSTANT_KINDS and self.duration_s is not None:
+            raise ValueError(f"a {self.kind} happens at at_s and has no duration (what follows is "
+                             f"the system's answer to it)")
         return self
 
     @model_serializer(mode="wrap")
@@ -201,7 +204,9 @@ class Event(Strict):
 
     def end_s(self, run_end_s: float) -> float:
         """Where the window ends (exclusive): at_s + duration_s, or the run's end; a reboot
-        without a duration lasts :data:`REBOOT_DEFAULT_S`."""
+        without a duration lasts :data:`REBOOT_DEFAULT_S`; an instant event ends at at_s."""
+        if self.kind in INSTANT_KINDS:
+            return self.at_s
         if self.duration_s is not None:
             return self.at_s + self.duration_s
         if self.kind == "autopilot_reboot":

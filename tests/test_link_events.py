@@ -192,7 +192,8 @@ def test_the_batch_engine_refuses_what_it_does_not_model():
     ({"at_s": 1, "burst_loss": {"uav": 1, "p": 0.0, "r": 0.1}}, "p"),
     ({"at_s": 1, "sensing_block": {"beacon": 9}}, "UAV_B 9 does not exist"),
     ({"at_s": 60, "sensing_block": {"uav": 1}}, "events[0].at_s: 60 s is outside the run (60 s)"),
-    ({"at_s": 1, "vehicle_crash": {"uav": 1}, "duration_s": 3}, "a vehicle_crash has no duration"),
+    ({"at_s": 1, "vehicle_crash": {"uav": 1}, "duration_s": 3}, "a vehicle_crash happens at at_s and has no duration"),
+    ({"at_s": 1, "gcs_mode": {"uav": 1, "mode": "LOITER"}, "duration_s": 3}, "a gcs_mode happens at at_s"),
 ])
 def test_bad_events_name_the_event_and_field(event, message):
     with pytest.raises(ConfigError, match="events") as err:
