@@ -8,11 +8,13 @@ run) and has exactly one kind, written as a key holding the kind's parameters::
       - {at_s: 20, duration_s: 40, burst_loss: {uav: 2, p: 0.1, r: 0.3}}
       - {at_s: 5, during: takeoff, gcs_mode: {uav: 1, mode: LOITER}}
 
-Time. ``during: mission`` (the default) counts from slot 0, the paper's time: an event's window
-[at_s, at_s + duration_s) holds the sensing links of slot t when the slot's time (t + 1) Δt is in
-it (the paper numbers slots 1, 2, ...; ``faults.blocked_links`` counts the same way), and a
-command datagram when the SIL tick it follows, (t + s/subs) Δt, is in it. ``during: takeoff``
-counts from the first tick of the flight phase before slot 0 (vehicle events only).
+Time is the SIL's sim time. ``during: mission`` (the default) counts from slot 0: an event's
+window [at_s, at_s + duration_s) holds the sensing reports of slot t when they cross, at t Δt
+(right after the slot's tick and request), and a command datagram when the SIL tick it follows,
+(t + s/subs) Δt, is in it, so one window means one time for every link. (The paper labels slot
+t by its end, (t + 1) Δt, as ``faults.blocked_links`` does: its "blocked during 63-72 s" is
+``at_s: 62, duration_s: 10``.) ``during: takeoff`` counts from the first tick of the flight phase
+before slot 0 (vehicle events only).
 
 Kinds, by who acts (docs/scenarios.md has the table):
 

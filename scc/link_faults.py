@@ -12,8 +12,8 @@ SIL tick at sim time tau crosses with probability keep(tau), the product of 0 fo
 ``command_outage`` or ``radio_blackout``, (1 - probability) for a ``command_loss``, k or h for a
 command-link ``burst_loss`` and (1 - ``faults.command_loss_rate``).
 
-Windows: see :mod:`scc.events` (a sensing link by the slot's time (t + 1) Δt, a command by the
-time of the tick it follows).
+Windows: see :mod:`scc.events` (a sensing link of slot t at the sim time t Δt its reports cross,
+a command at the time of the tick it follows).
 """
 from __future__ import annotations
 
@@ -35,12 +35,12 @@ def burst_stream(seed: int, index: int) -> streams.Stream:
 
 
 class _Window:
-    """One event's slots: those whose time (t + 1) Δt lies in [at_s, end)."""
+    """One event's slots: those whose reports cross at a sim time t Δt in [at_s, end)."""
 
     def __init__(self, ev: Event, slot_s: float) -> None:
-        self.first = max(0, math.ceil(ev.at_s / slot_s - 1 - 1e-9))
+        self.first = max(0, math.ceil(ev.at_s / slot_s - 1e-9))
         end = ev.end_s(math.inf)
-        self.stop = math.inf if math.isinf(end) else max(self.first, math.ceil(end / slot_s - 1 - 1e-9))
+        self.stop = math.inf if math.isinf(end) else max(self.first, math.ceil(end / slot_s - 1e-9))
 
     def mask(self, t0: int, n: int) -> np.ndarray:
         t = np.arange(t0, t0 + n)

@@ -146,14 +146,16 @@ def test_the_scenario_library_holds(tmp_path):
 
 
 def blackout_blocks_its_window_only(run: Path) -> None:
-    """2 s at 30 s: the slots at 30 and 31 s (t = 29, 30) lose every scheduled report part, on
-    every UAV_A, and no part of any other slot is counted blocked."""
+    """2 s at 30 s: slots 30 and 31 (reports at 30 and 31 s, their requests after the ticks at
+    30 and 31 s) lose every scheduled report part, on every UAV_A, and no other slot loses one
+    to it (the parts of a request the blackout drops are counted as such)."""
     tr = np.load(run / "traces.npz")
-    metrics = json.loads((run / "metrics.json").read_text())
+    link = json.loads((run / "metrics.json").read_text())["sil"]["link"]
     phi, success = tr["phi"], tr["success"]
-    assert tr["blocked"][29:31].all() and not tr["blocked"][:29].any() and not tr["blocked"][31:].any()
-    assert not success[29:31].any() and phi[29:31].any()           # something was scheduled then
-    assert metrics["sil"]["link"].get("sense_dropped_blocked", 0) == 3 * int(phi[29:31].sum())
+    assert tr["blocked"][30:32].all() and not tr["blocked"][:30].any() and not tr["blocked"][32:].any()
+    assert not success[30:32].any() and phi[30:32].any()           # something was scheduled then
+    lost = link.get("sense_dropped_blocked", 0) + link.get("sense_dropped_no_request", 0)
+    assert lost == 3 * int(phi[30:32].sum())
     assert metrics["sil"]["link"].get("telemetry_dropped_blackout", 0) > 0
 
 

@@ -28,11 +28,11 @@ def runs(mask: np.ndarray) -> list[int]:
 
 # --- windows ---------------------------------------------------------------------------------
 @pytest.mark.parametrize("slot_s, at, dur, first, stop", [
-    (1.0, 30, 8, 29, 37),          # slot times 30 .. 37 s: 8 slots, not 9 (half-open) nor 7
-    (0.5, 30, 8, 59, 75),          # (t + 1) 0.5 in [30, 38)
-    (1.0, 30.5, 2, 30, 32),        # 31 and 32 s are in [30.5, 32.5)
+    (1.0, 30, 8, 30, 38),          # reports at 30 .. 37 s: 8 slots, not 9 (half-open) nor 7
+    (0.5, 30, 8, 60, 76),          # t 0.5 in [30, 38)
+    (1.0, 30.5, 2, 31, 33),        # 31 and 32 s are in [30.5, 32.5)
 ])
-def test_a_sensing_event_covers_the_slots_whose_time_is_in_its_window(slot_s, at, dur, first, stop):
+def test_a_sensing_event_covers_the_slots_whose_reports_cross_in_its_window(slot_s, at, dur, first, stop):
     sc = scenario([{"at_s": at, "duration_s": dur, "sensing_block": {"uav": 2}}],
                   f"dynamics.slot_s={slot_s}", "slots=200")
     blocked = SensingFaults(World.build(sc)).blocked(0, 200)
@@ -43,7 +43,7 @@ def test_a_sensing_event_covers_the_slots_whose_time_is_in_its_window(slot_s, at
 def test_an_event_without_duration_lasts_to_the_end_of_the_run():
     sc = scenario([{"at_s": 10, "sensing_block": {"uav": 1}}])
     blocked = SensingFaults(World.build(sc)).blocked(0, 5000)   # even past the scenario's slots
-    assert np.flatnonzero(blocked[:, 0])[0] == 9 and blocked[9:, 0].all()
+    assert np.flatnonzero(blocked[:, 0])[0] == 10 and blocked[10:, 0].all()
 
 
 # --- what each sensing event does to keep ----------------------------------------------------
@@ -53,16 +53,16 @@ def test_a_beacon_event_acts_on_the_parts_ranging_to_that_beacon_only():
     keep = SensingFaults(w).keep(0, 10)
     hit = w.triples == 1                                       # UAV_B 2 is index 1
     assert hit.sum() == 4                                      # UAV_A 3, 5, 6, 7 range to it
-    assert (keep[0:5][:, hit] == 0).all() and (keep[0:5][:, ~hit] == 1).all()
-    assert (keep[5:] == 1).all()
+    assert (keep[1:6][:, hit] == 0).all() and (keep[1:6][:, ~hit] == 1).all()
+    assert (keep[0] == 1).all() and (keep[6:] == 1).all()
 
 
 def test_losses_multiply_with_the_forced_loss():
     sc = scenario([{"at_s": 1, "duration_s": 3, "sensing_loss": {"uav": 5, "probability": 0.3}}],
                   "faults.forced_loss_rate=0.1")
-    keep = SensingFaults(World.build(sc)).keep(0, 6)          # slot times 1, 2, 3 s: t = 0, 1, 2
-    assert keep[3, 4, 0] == 0.9 and keep[5, 4, 2] == 0.9            # outside: exactly 1 - forced
-    assert keep[0:3, 4] == pytest.approx(np.full((3, 3), 0.9 * 0.7)) and keep[1, 3, 0] == 0.9
+    keep = SensingFaults(World.build(sc)).keep(0, 6)          # reports at 1, 2, 3 s: t = 1, 2, 3
+    assert keep[0, 4, 0] == 0.9 and keep[4, 4, 2] == 0.9            # outside: exactly 1 - forced
+    assert keep[1:4, 4] == pytest.approx(np.full((3, 3), 0.9 * 0.7)) and keep[1, 3, 0] == 0.9
 
 
 def test_keep_is_the_same_whatever_the_chunks():
@@ -99,7 +99,7 @@ def test_measured_loss_of_a_burst_link_in_the_batch_engine_is_the_stationary_los
     ev = {"at_s": 1, "duration_s": 19_000, "burst_loss": {"uav": 3, "p": p, "r": r, "k": k, "h": h}}
     sc = scenario([ev], "slots=20000", "scheme.name=continuous")
     tr = engine.run(sc, traces=True).traces
-    inside, outside = tr["success"][:19_000, 2], tr["success"][19_000:, 2]
+    inside, outside = tr["success"][1:19_001, 2], tr["success"][19_001:, 2]
     pi_b = p / (p + r)
     ratio = inside.mean() / outside.mean()
     want = k ** 3 * (1 - pi_b) + h ** 3 * pi_b
@@ -147,7 +147,7 @@ def test_a_blackout_blocks_reports_commands_and_telemetry_in_its_window_only():
     sc = scenario([{"at_s": 30, "duration_s": 2, "radio_blackout": {}}])
     w = World.build(sc)
     blocked = SensingFaults(w).blocked(0, 60)
-    assert np.flatnonzero(blocked.all(axis=1)).tolist() == [29, 30] and blocked.sum() == 16
+    assert np.flatnonzero(blocked.all(axis=1)).tolist() == [30, 31] and blocked.sum() == 16
     model = LinkModel(w, 1)
     for time_s, crosses in ((29.9, True), (30.0, False), (31.9, False), (32.0, True)):
         model.time_s = time_s
