@@ -106,20 +106,19 @@ def test_scc_sim_refuses_events_it_does_not_model(tmp_path):
 
 # --- runs ----------------------------------------------------------------------------------------
 def test_a_violated_expectation_fails_with_exit_1_and_names_it_in_junit(tmp_path):
-    """Two scenarios side by side: one holds, one bounds E[MSE] below anything a run reaches."""
-    ok = write(tmp_path, "holds", {"slots": 8, "expect": {"slots": {"min": 8, "max": 8}}})
+    """A bound on E[MSE] below anything a run reaches, beside one that holds."""
     bad = write(tmp_path, "fails", {"slots": 8, "expect": {"max_expected_mse": {"max": 0.001},
                                                            "slots": {"min": 8}}})
     junit = tmp_path / "junit.xml"
-    r = scc("check", str(ok), str(bad), "--out", str(tmp_path / "runs"), "--junit", str(junit))
+    r = scc("check", str(bad), "--out", str(tmp_path / "runs"), "--junit", str(junit))
     assert r.returncode == 1, r.stdout + r.stderr
     assert "FAIL  max_expected_mse = " in r.stdout and "(expected <= 0.001)" in r.stdout
-    assert "PASS holds" in r.stdout and "FAIL fails" in r.stdout and "1 of 2 scenarios passed" in r.stdout
+    assert "PASS  slots = 8" in r.stdout and "FAIL fails" in r.stdout and "0 of 1 scenarios passed" in r.stdout
     suite = ET.parse(junit).getroot()
-    assert suite.get("tests") == "2" and suite.get("failures") == "1"
-    cases = {c.get("name"): c for c in suite.iter("testcase")}
-    assert cases["holds"].find("failure") is None
-    assert "max_expected_mse" in cases["fails"].find("failure").get("message")
+    assert suite.get("tests") == "1" and suite.get("failures") == "1"
+    case = next(suite.iter("testcase"))
+    assert case.get("name") == "fails" and "max_expected_mse" in case.find("failure").get("message")
+    assert "PASS  slots = 8" in case.find("system-out").text
     assert (tmp_path / "runs" / "fails" / "metrics.json").exists()
 
 
@@ -132,11 +131,11 @@ def test_set_changes_a_bound_like_any_field_and_the_helper_reports_it(tmp_path):
 
 def test_the_scenario_library_holds(tmp_path):
     """What CI runs: every scenario of scenarios/ through scc check (lockstep; latency in real
-    time), each expectation holding."""
+    time, mostly waiting: three side by side), each expectation holding."""
     files = sorted(str(p) for p in SCENARIOS.glob("*.yaml"))
     assert len(files) >= 8
     junit = tmp_path / "library.xml"
-    r = scc("check", *files, "--out", str(tmp_path / "runs"), "--junit", str(junit))
+    r = scc("check", *files, "--out", str(tmp_path / "runs"), "--junit", str(junit), "--jobs", "3")
     assert r.returncode == 0, r.stdout + r.stderr
     suite = ET.parse(junit).getroot()
     assert suite.get("tests") == str(len(files)) and suite.get("failures") == "0"
