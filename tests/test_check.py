@@ -155,7 +155,7 @@ def blackout_blocks_its_window_only(run: Path) -> None:
     assert not success[30:32].any() and phi[30:32].any()           # something was scheduled then
     lost = link.get("sense_dropped_blocked", 0) + link.get("sense_dropped_no_request", 0)
     assert lost == 3 * int(phi[30:32].sum())
-    assert metrics["sil"]["link"].get("telemetry_dropped_blackout", 0) > 0
+    assert link.get("telemetry_dropped_blackout", 0) > 0
 
 
 def outage_fails_safe_in_time_and_is_reengaged(run: Path) -> None:
