@@ -1,5 +1,5 @@
 """The `scc` command: `scc sim` (batch engine), `scc sil` (the SIL system), `scc check`
-(scenario tests), `scc reproduce`."""
+(scenario tests), `scc plot` (a run's figure), `scc reproduce`."""
 from __future__ import annotations
 
 import argparse
@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from . import atomic, schemes
+from . import atomic, run_figure, schemes
 from .config import ConfigError, Scenario, load_scenario, scenario_to_dict
 from .models.geometry import GeometryError
 
@@ -85,6 +85,7 @@ def cmd_sim(args) -> int:
             print(f"scc: error: --out {args.out}: cannot write the run ({err.strerror or err})",
                   file=sys.stderr)
             return EXIT_CONFIG
+        run_figure.draw_after_run(args.out, scenario=sc, traces=res.traces, metrics=m)
     return 0
 
 
@@ -95,7 +96,7 @@ def cmd_sil(args) -> int:
         m = run_sil(args.config, sc, slots=args.slots, seed=args.seed, realtime=args.realtime,
                     out=args.out, overrides=args.set, gcs=args.gcs, insecure=args.insecure,
                     allow_lost=args.allow_lost, secrets=args.secrets, force=args.force,
-                    resume=args.resume)
+                    resume=args.resume, figure=True)
     except SilError as err:
         if err.metrics is not None:
             print(json.dumps(err.metrics)) if args.json else print_summary(err.metrics)
@@ -111,6 +112,15 @@ def cmd_sil(args) -> int:
 def cmd_check(args) -> int:
     from .check import main as check_main
     return check_main(args)
+
+
+def cmd_plot(args) -> int:
+    try:
+        print(run_figure.draw(args.run_dir, args.out))
+    except run_figure.RunFigureError as err:
+        print(f"scc: error: {err}", file=sys.stderr)
+        return EXIT_CONFIG
+    return 0
 
 
 def cmd_reproduce(args) -> int:
@@ -163,6 +173,10 @@ def parser() -> argparse.ArgumentParser:
     chk.add_argument("--jobs", type=int, default=None, metavar="N",
                      help="scenarios run side by side (default: one per core)")
     chk.set_defaults(func=cmd_check)
+    plot = sub.add_parser("plot", help="draw a run's figure (run.png) from its directory")
+    plot.add_argument("run_dir", metavar="RUN_DIR", help="a run's --out directory")
+    plot.add_argument("--out", default=None, metavar="FILE", help="default: RUN_DIR/run.png")
+    plot.set_defaults(func=cmd_plot)
     rep = sub.add_parser("reproduce", help="rebuild the figures and tables of Sec. V")
     rep.add_argument("--out", default="reproduction", metavar="DIR")
     rep.add_argument("--quick", action="store_true", help="10^4-slot sweeps")

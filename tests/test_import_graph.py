@@ -36,7 +36,8 @@ LAYERS = (
 )
 # scc's own modules above every layer (with scc's sub-packages other than scc.schemes: the SIL
 # plumbing, the reproduction): a model module never imports them.
-ABOVE_THE_MODELS = ("scc.cli", "scc.warmup", "scc.node", "scc.check", "scc.testing")
+ABOVE_THE_MODELS = ("scc.cli", "scc.warmup", "scc.node", "scc.check", "scc.testing",
+                    "scc.run_figure")
 
 
 def modules(root: Path = ROOT) -> dict[str, Path]:

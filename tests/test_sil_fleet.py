@@ -58,6 +58,7 @@ def test_a_vehicle_left_out_of_control_is_lost_and_the_run_exits_3(tmp_path):
                        cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert p.returncode == 3, p.stderr
     assert "1 vehicle(s) lost" in p.stderr and "Traceback" not in p.stderr
+    assert "warning" not in p.stderr and (out / "run.png").stat().st_size > 0   # its picture too
     m = json.loads(p.stdout)
     assert m == json.loads((out / "metrics.json").read_text())
     v6 = m["sil"]["fleet"]["per_vehicle"]["6"]

@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import Callable
 
 import matplotlib
-import matplotlib.patches
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -21,6 +20,7 @@ from matplotlib.colors import LogNorm  # noqa: E402
 from . import analysis as an  # noqa: E402
 from .experiments import SWEEP_LAMBDA, SWEEP_P_REQ, SWEEP_RMSE_M, SWEEP_SCHEMES  # noqa: E402
 from .headline import UAV, UE, UE1_UAVS  # noqa: E402
+from ..run_figure import outcome_handles, outcome_markers, outcomes  # noqa: E402
 
 DPI = 130
 COLORS = {"proposed": "tab:blue", "continuous": "tab:green", "periodic": "tab:orange",
@@ -84,34 +84,12 @@ def plot_ue(ax: plt.Axes, res: dict, ue: int = UE, log: bool = False) -> None:
 def plot_schedule(ax: plt.Axes, res: dict, uavs: tuple[int, ...]) -> None:
     """Sensing scheduling and execution per slot (Fig. 7c/d, 9c/d, 10c/d, 11c/d): succeeded,
     failed (fading), failed because the link was blocked, and the blocked periods (grey)."""
-    phi = an.series(res, "phi").astype(bool)
-    succ = an.series(res, "success").astype(bool)
-    blk = an.series(res, "blocked").astype(bool)
-    t = an.slot_times(len(phi))
-    size = 22 if len(phi) <= 60 else 13
-    for row, uav in enumerate(uavs):
-        j = uav - 1
-        y = len(uavs) - 1 - row
-        spans = [(t[k] - 0.5, 1.0) for k in np.flatnonzero(blk[:, j])]
-        if spans:
-            ax.broken_barh(spans, (y - 0.3, 0.6), color="0.85", lw=0)
-        ok = phi[:, j] & succ[:, j]
-        lost = phi[:, j] & ~succ[:, j] & ~blk[:, j]
-        blocked = phi[:, j] & blk[:, j]
-        ax.scatter(t[ok], np.full(ok.sum(), y), marker="o", color="tab:green", s=size)
-        ax.scatter(t[lost], np.full(lost.sum(), y), marker="X", color="tab:red", s=1.6 * size)
-        ax.scatter(t[blocked], np.full(blocked.sum(), y), marker="s", color="k", s=size)
-    handles = [
-        plt.Line2D([], [], ls="", marker="o", color="tab:green", label="sensed"),
-        plt.Line2D([], [], ls="", marker="X", color="tab:red", label="failed (fading)"),
-        plt.Line2D([], [], ls="", marker="s", color="k", label="failed (blocked)"),
-        matplotlib.patches.Patch(color="0.85", label="link blocked"),
-    ]
-    ax.legend(handles=handles, fontsize=7, ncol=4, loc="upper left", framealpha=0.9,
+    cat = outcomes(*(an.series(res, k) for k in ("phi", "success", "blocked")))
+    outcome_markers(ax, an.slot_times(len(cat)), cat, uavs)
+    ax.legend(handles=outcome_handles(), fontsize=7, ncol=4, loc="upper left", framealpha=0.9,
               handletextpad=0.2, columnspacing=0.8)
-    ax.set_yticks(range(len(uavs)), [f"UAV_A {u}" for u in reversed(uavs)])
     ax.set_ylim(-0.6, len(uavs) - 0.4 + (0.6 if len(uavs) == 1 else 0.5))
-    ax.set_xlim(0, len(phi) + 1.5)
+    ax.set_xlim(0, len(cat) + 1.5)
     ax.set_xlabel("time (s)")
     ax.grid(axis="x", alpha=0.3)
 

@@ -22,6 +22,7 @@ import yaml
 from .. import atomic, flavours
 from ..config import Scenario, scenario_to_dict
 from ..events import VEHICLE_KINDS, lockstep_refusal
+from ..run_figure import draw_after_run
 from ..world import World
 from scc.bus import access
 from scc.sil import secrets as run_secrets
@@ -71,6 +72,8 @@ class RunOptions:
     secrets: str | None = None
     force: bool = False
     resume: bool = False
+    figure: bool = False
+    """Draw OUT/run.png once the run's records are final (:mod:`scc.run_figure`)."""
 
 
 RUN_FILES = ("metrics.json", "traces.npz", "slots.jsonl", "cc.tlog", "processes.json", "config.yaml",
@@ -221,6 +224,24 @@ def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path) -> dic
     budget = opts.timeout_s or (120 + sc.sil.flight_timeout_s
                                 + n * (sc.dynamics.slot_s * 1.5 if opts.realtime else 2.0))
     warm_up(World.build(sc))          # compile once here: the children then load the cache
+    rc = _supervise(sc, services, out_dir, budget)
+    metrics_path = out_dir / "metrics.json"
+    if opts.figure and rc in (0, EXIT_VEHICLE_LOST) and metrics_path.exists():
+        draw_after_run(out_dir)       # the records are final: restarts are in metrics.json
+    if rc == EXIT_VEHICLE_LOST and metrics_path.exists():
+        m = json.loads(metrics_path.read_text())
+        raise SilError(f"sil: {m['sil']['fleet']['vehicles_lost']} vehicle(s) lost during the run "
+                       f"(see {metrics_path}: sil.fleet)", EXIT_VEHICLE_LOST, m)
+    if rc != 0:
+        log = out_dir / "logs" / f"{CC}.log"
+        last = log.read_text().strip().splitlines()[-1:] if log.exists() else []
+        raise SilError(f"sil: the control centre exited with code {rc}: {' '.join(last)}")
+    return json.loads(metrics_path.read_text())
+
+
+def _supervise(sc: Scenario, services: list, out_dir: Path, budget: float) -> int:
+    """Start the process graph, wait for the CC (at most ``budget`` s), stop everything; the
+    CC's exit code, with the supervisor's restarts recorded in metrics.json."""
     restarts: list[dict] = []
 
     def restarted(name: str, code: int, n: int) -> None:
@@ -242,15 +263,7 @@ def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path) -> dic
     metrics_path = out_dir / "metrics.json"
     if restarts and metrics_path.exists():
         record_restarts(metrics_path, restarts)
-    if rc == EXIT_VEHICLE_LOST and metrics_path.exists():
-        m = json.loads(metrics_path.read_text())
-        raise SilError(f"sil: {m['sil']['fleet']['vehicles_lost']} vehicle(s) lost during the run "
-                       f"(see {metrics_path}: sil.fleet)", EXIT_VEHICLE_LOST, m)
-    if rc != 0:
-        log = out_dir / "logs" / f"{CC}.log"
-        last = log.read_text().strip().splitlines()[-1:] if log.exists() else []
-        raise SilError(f"sil: the control centre exited with code {rc}: {' '.join(last)}")
-    return json.loads(metrics_path.read_text())
+    return rc
 
 
 def record_restarts(metrics_path: Path, restarts: list[dict]) -> None:

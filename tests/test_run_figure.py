@@ -1,0 +1,216 @@
+"""The picture of a run (scc/run_figure.py, `scc plot`): where the event bands and the raster's
+markers are on the time axis (hand-derived), how long runs are binned, and that a figure never
+costs a run its data or exit code."""
+import struct
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from matplotlib.collections import PathCollection
+
+from scc import cli, engine, run_figure as rf
+from scc.config import load_scenario, scenario_from_dict, scenario_to_dict
+from scc.events import Event
+from scc.world import World
+from tests.conftest import CONFIGS, ROOT
+
+PNG = b"\x89PNG\r\n\x1a\n"
+EVENTS = [{"at_s": 30, "duration_s": 8, "command_outage": {"uav": 4}},
+          {"at_s": 45, "sensing_loss": {"beacon": 2, "probability": 0.5}},
+          {"at_s": 5, "during": "takeoff", "gcs_mode": {"uav": 1, "mode": "LOITER"}}]
+
+
+def with_events(sc, events=EVENTS, **top):
+    data = scenario_to_dict(sc)
+    data.update(events=events, **top)
+    return scenario_from_dict(data)
+
+
+def png_size(path) -> tuple[int, int]:
+    """Width and height from a PNG's IHDR chunk (which a valid PNG has first)."""
+    head = path.read_bytes()[:24]
+    assert head[:8] == PNG and head[12:16] == b"IHDR", "not a PNG"
+    return struct.unpack(">II", head[16:24])
+
+
+@pytest.fixture(scope="module")
+def periodic_run(tmp_path_factory):
+    """A 60-slot periodic run (senses slots 0, 7, 14, ...) in a run directory, with events."""
+    sc = with_events(load_scenario(CONFIGS / "paper.yaml", ["scheme.name=periodic"]))
+    res = engine.run(sc, slots=60, traces=True)
+    out = tmp_path_factory.mktemp("run")
+    cli.write_run(out, sc, res.metrics.data, res.traces)
+    return out, sc, res.traces
+
+
+# ---- the time axis --------------------------------------------------------------------------------
+def test_event_bands_are_the_events_windows_in_seconds():
+    """[at_s, at_s + duration_s), and to the run's end without a duration; takeoff events are
+    not on the slot axis. (A band from at_s to duration_s, or one slot late, fails.)"""
+    events = [Event.model_validate(e) for e in EVENTS]
+    assert rf.event_bands(events, slots=60, slot_s=1.0) == [
+        rf.Band(30.0, 38.0, "command_outage UAV_A 4"), rf.Band(45.0, 60.0, "sensing_loss UAV_B 2")]
+    assert rf.event_bands(events, slots=100, slot_s=0.5) == [      # seconds, whatever the slot
+        rf.Band(30.0, 38.0, "command_outage UAV_A 4"), rf.Band(45.0, 50.0, "sensing_loss UAV_B 2")]
+    assert rf.takeoff_notes(events) == ["gcs_mode UAV_A 1 at 5 s"]
+    burst = Event.model_validate({"at_s": 2, "duration_s": 3, "burst_loss": {
+        "uav": 2, "link": "command", "p": 0.1, "r": 0.5}})
+    assert rf.event_bands([burst], 10, 1.0) == [rf.Band(2.0, 5.0, "burst_loss UAV_A 2 (command)")]
+
+
+def test_the_slots_inside_a_band_are_the_slots_the_event_holds(paper_world):
+    """Slot t is drawn at (t + 1) dt, so the slots inside [30, 38) are t = 29 .. 36, exactly
+    those whose time the event covers (scc/events.py); the state x[t] is drawn at t dt.
+    (Drawing slot t at t dt puts slots 30 .. 37 in the band and fails.)"""
+    ev = Event.model_validate(EVENTS[0])
+    (band,) = rf.event_bands([ev], 60, 1.0)
+    times = rf.slot_times(60, 1.0)
+    inside = [t for t in range(60) if band.start_s <= times[t] < band.end_s]
+    assert inside == list(range(29, 37))
+    assert inside == [t for t in range(60) if ev.active(paper_world.slot_time_s(t), 60.0)]
+    assert rf.slot_times(3, 0.5).tolist() == [0.5, 1.0, 1.5]
+    assert rf.state_times(3, 0.5).tolist() == [0.0, 0.5, 1.0]
+
+
+def test_the_drawn_figure_puts_bands_and_markers_where_they_are(periodic_run):
+    """On every panel a band over [30, 38) and [45, 60) with its label; the takeoff event in the
+    title; the periodic scheme's sensings of slots 0, 7, 14, ... as markers at 1, 8, 15, ... s."""
+    out, sc, traces = periodic_run
+    fig = rf.figure(rf.load(out))
+    axes = fig.axes[:3]
+    for ax in axes:
+        spans = sorted((p.get_x(), p.get_x() + p.get_width()) for p in ax.patches)
+        assert spans == [(30.0, 38.0), (45.0, 60.0)], spans
+        labels = [t.get_text().strip() for t in ax.texts]
+        assert labels == ["command_outage UAV_A 4", "sensing_loss UAV_B 2"]
+    assert "gcs_mode UAV_A 1 at 5 s" in fig.get_suptitle()
+    sensed = np.concatenate([c.get_offsets()[:, 0] for c in axes[1].collections
+                             if isinstance(c, PathCollection)])
+    assert sorted(set(sensed.tolist())) == [1.0 + 7 * k for k in range(9)]
+    assert axes[2].get_ylabel() == "|Δq| (m)"                # the truth, in a batch run
+    (line,) = [ln for ln in axes[2].lines if ln.get_label().startswith("UAV_A 1 ")]
+    assert line.get_xdata()[:2].tolist() == [0.0, 1.0]       # x[t] at the slot's start
+
+
+# ---- sensing outcomes and binning -----------------------------------------------------------
+def test_outcomes_of_a_slot():
+    phi = np.array([[1, 1, 1, 0, 0, 1]], bool).T
+    success = np.array([[1, 0, 0, 0, 0, 0]], bool).T
+    blocked = np.array([[0, 0, 1, 1, 0, 0]], bool).T
+    assert rf.outcomes(phi, success, blocked)[:, 0].tolist() == [
+        rf.SENSED, rf.FADED, rf.FAILED_BLOCKED, rf.LINK_BLOCKED, rf.NOTHING, rf.FADED]
+
+
+def test_binning_keeps_the_largest_value_and_every_failure():
+    """A bin shows its maximum (never a mean that hides an exceedance) and, in the raster, a
+    failure while blocked over anything, a sensed bin with its share lost to fading."""
+    assert rf.bin_max(np.array([1.0, 5, 2, 7, 3]), 2).tolist() == [5, 7, 3]
+    assert rf.bin_mean(np.array([1.0, 2, 3, 4, 5]), 2).tolist() == [1.5, 3.5, 5.0]
+    S, F, B, L, N = rf.SENSED, rf.FADED, rf.FAILED_BLOCKED, rf.LINK_BLOCKED, rf.NOTHING
+    cat = np.array([[S, F, S, S, L, N, B, S, L, N, N, N, N]], np.int8).T
+    shows, share = rf.bin_outcomes(cat, 4)
+    assert shows[:, 0].tolist() == [S, B, L, N]
+    assert share[:, 0].tolist() == [0.25, 0.0, 0.0, 0.0]
+    assert rf.bin_size(rf.MAX_COLUMNS) == 1 and rf.bin_size(100_000) == 84
+
+
+def test_a_long_run_is_binned_and_drawn_in_seconds(paper, tmp_path):
+    """10^5 slots (synthetic traces): every line has at most MAX_COLUMNS points, a UE over
+    MSE_req in a single slot is still over in the figure, and drawing takes seconds."""
+    w = World.build(paper)
+    n, rng = 100_000, np.random.default_rng(1)
+    phi = rng.random((n, w.n_uav)) < 0.15
+    traces = {"phi": phi, "success": phi & (rng.random(phi.shape) < 0.95),
+              "blocked": np.zeros_like(phi), "exp_mse": rng.uniform(1, 60, (n, w.n_ue)),
+              "ils_err": rng.uniform(0, 9, (n, w.n_ue)), "x": rng.normal(0, 3, (n, w.n_uav, 6))}
+    traces["exp_mse"][77_777, 4] = 150.0                  # one UE-slot over MSE_req = 100
+    t0 = time.perf_counter()
+    path = rf.draw(tmp_path, scenario=with_events(paper), traces=traces)
+    took = time.perf_counter() - t0
+    assert png_size(path)[0] > 0
+    fig = rf.figure(rf.Run(paper, traces))
+    mse = fig.axes[0]
+    (ue5,) = [ln for ln in mse.lines if ln.get_label().startswith("UE 5 ")]
+    assert len(ue5.get_xdata()) <= rf.MAX_COLUMNS and ue5.get_ydata().max() == 150.0
+    assert all(len(ln.get_xdata()) <= rf.MAX_COLUMNS for ax in fig.axes for ln in ax.lines
+               if ln.get_label() and not ln.get_label().startswith("MSE_req"))
+    assert took < 15, f"{took:.1f} s"                     # about 1.5 s on the 2-core machine
+
+
+def test_a_sil_record_without_the_truth_shows_the_ues_ils_errors(periodic_run, tmp_path):
+    out, sc, traces = periodic_run
+    no_truth = {k: v for k, v in traces.items() if k != "x"}
+    fig = rf.figure(rf.Run(sc, no_truth, {"scheme": "periodic", "seed": 2,
+                                          "sil": {"mode": "lockstep"}}))
+    assert fig.axes[2].get_ylabel() == "ILS error (m)"
+    assert "[SIL, lockstep]" in fig.get_suptitle()
+
+
+# ---- the command line -----------------------------------------------------------------------
+def test_sim_out_writes_the_figure(tmp_path):
+    """`scc sim --out` leaves run.png, a PNG of the figure's size, and says nothing about it."""
+    r = subprocess.run([sys.executable, "-m", "scc.cli", "sim", "configs/link_blocking.yaml",
+                        "--slots", "40", "--out", str(tmp_path), "--json"], cwd=ROOT, text=True,
+                       capture_output=True, timeout=300)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    width, height = png_size(tmp_path / "run.png")
+    assert width > 1000 and height > 800 and (tmp_path / "run.png").stat().st_size > 20_000
+
+
+def test_a_figure_that_fails_keeps_the_run_and_its_exit_code(tmp_path, monkeypatch, capsys):
+    def broken(*_a, **_k):
+        raise RuntimeError("no room on the canvas")
+    monkeypatch.setattr(rf, "draw", broken)
+    rc = cli.main(["sim", "configs/paper.yaml", "--slots", "5", "--out", str(tmp_path), "--json"])
+    assert rc == 0
+    assert {"metrics.json", "traces.npz", "config.yaml"} <= {p.name for p in tmp_path.iterdir()}
+    assert not (tmp_path / "run.png").exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"scc: warning: {tmp_path / 'run.png'} not drawn: no room on the canvas"]
+
+
+def test_plot_redraws_a_run(periodic_run, tmp_path, capsys):
+    out, _, _ = periodic_run
+    assert cli.main(["plot", str(out), "--out", str(tmp_path / "again.png")]) == 0
+    assert capsys.readouterr().out.strip() == str(tmp_path / "again.png")
+    assert png_size(tmp_path / "again.png")[0] > 0
+
+
+@pytest.mark.parametrize("case,needle", [
+    ("missing", "no such run directory"),
+    ("empty", "config.yaml: no such file"),
+    ("no traces", "traces.npz: no such file"),
+    ("garbage traces", "traces.npz: not a NumPy .npz archive"),
+    ("foreign traces", "traces.npz: no trace 'success'"),
+    ("short traces", "traces.npz: trace 'exp_mse' has shape (60, 3)"),
+    ("bad config", "config.yaml: not valid YAML"),
+])
+def test_plot_of_a_non_run_exits_2_with_one_line(periodic_run, tmp_path, case, needle, capsys):
+    out, _, traces = periodic_run
+    run = tmp_path / "run"
+    if case != "missing":
+        run.mkdir()
+    if case not in ("missing", "empty"):
+        (run / "config.yaml").write_text((out / "config.yaml").read_text())
+    if case == "garbage traces":
+        (run / "traces.npz").write_bytes(b"not an archive")
+    if case == "foreign traces":
+        np.savez(run / "traces.npz", phi=traces["phi"])
+    if case == "short traces":
+        np.savez(run / "traces.npz", **{**traces, "exp_mse": traces["exp_mse"][:, :3]})
+    if case == "bad config":
+        (run / "config.yaml").write_text("geometry: [unclosed\n")
+    assert cli.main(["plot", str(run)]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], captured.err
+    assert captured.out == "" and not (run / "run.png").exists()
+
+
+def test_plot_on_the_console_names_the_file_without_a_traceback(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "scc.cli", "plot", str(tmp_path)], cwd=ROOT,
+                       text=True, capture_output=True, timeout=120)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr == f"scc: error: {tmp_path / 'config.yaml'}: no such file (not a run directory)\n"
