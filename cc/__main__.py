@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 from scc.mavlink.signing import KeyFileError, KeyRing
-from scc.node import ProcessError, freeze_heap, parser, run_main, setup
+from scc.node import CC_READY, ProcessError, freeze_heap, parser, run_main, setup
 
 from .gcs import GcsError
 from .service import EXIT_VEHICLE_LOST, ControlCentre
@@ -14,7 +14,7 @@ from .service import EXIT_VEHICLE_LOST, ControlCentre
 def serve(args):
     ctx = setup("cc", args)
     freeze_heap()
-    print("cc ready", file=sys.stderr, flush=True)
+    print(CC_READY, file=sys.stderr, flush=True)
     try:
         ring = (KeyRing.read(args.key_file, range(1, ctx.world.n_uav + 1))
                 if args.key_file else None)

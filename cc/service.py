@@ -29,7 +29,7 @@ from scc.cc_core import CcCore
 from scc.mavlink.geodesy import Origin
 from scc.mavlink.heartbeat import send_gcs_heartbeat
 from scc.mavlink.signing import KeyRing
-from scc.node import Context, ProcessError, freeze_heap, timed_out
+from scc.node import Context, ProcessError, flight_report, freeze_heap, timed_out
 
 from .clock import HOUSEKEEPING_PERIOD_S, TimeSource, clock_for, next_sample
 from .counters import SilCounters
@@ -43,7 +43,10 @@ from .streaming import HEARTBEAT_PERIOD_S, SetpointStream
 from .tlog import TlogWriter
 
 FLIGHT_REPORT_S = 10.0
-"""How often the CC says on stderr which vehicles the flight phase still waits for."""
+"""How often the CC says on stderr which vehicles the flight phase still waits for ..."""
+FLIGHT_PROGRESS_S = 0.5
+"""... and, at most this often, whenever the number of ready vehicles changed (the launcher's
+progress display reads these lines, :func:`scc.node.flight_report`)."""
 POSITION_STREAM_S = 0.2
 """Real time: the GLOBAL_POSITION_INT interval the CC asks for during the flight phase ..."""
 POSITION_REPORTS_PER_S = 500.0
@@ -105,6 +108,7 @@ class ControlCentre:
         self.last_housekeeping = -HOUSEKEEPING_PERIOD_S
         self.last_fleet_step = -FLEET_STEP_S
         self.last_report = self.clock.wall()
+        self.reported_ready: int | None = None        # ready vehicles in the last flight report
         self.in_mission = self.mission_over = False
         self.resumes = 0
         self.fleet_restore: dict = {}
@@ -136,6 +140,7 @@ class ControlCentre:
                 self.rejoin()
             else:
                 self.clock.fly(self.sc.sil.flight_timeout_s)
+                self.report_flight(self.clock.wall(), final=True)
                 self.setpoints.set_targets(self.clock.initial_targets(self.w.n_uav))
         except FleetError as err:
             raise ProcessError(str(err)) from None
@@ -390,8 +395,18 @@ class ControlCentre:
                 and wall - self.last_fleet_step >= FLEET_STEP_S):
             self.last_fleet_step = wall
             self.step_fleet()
-        if not self.in_mission and wall - self.last_report >= FLIGHT_REPORT_S:
-            self.last_report = wall
-            waiting = self.fleet.waiting_for()
-            if waiting:
-                print(f"cc: flight phase: waiting for {waiting}", file=sys.stderr, flush=True)
+        if not self.in_mission:
+            self.report_flight(wall)
+
+    def report_flight(self, wall: float, final: bool = False) -> None:
+        """The flight phase on stderr: every FLIGHT_REPORT_S, when the number of ready vehicles
+        changed (at most every FLIGHT_PROGRESS_S), and at its end (``final``)."""
+        views = self.fleet.views.values()
+        ready = sum(v.phase is Phase.READY for v in views)
+        since = wall - self.last_report
+        if not (final or since >= FLIGHT_REPORT_S
+                or (ready != self.reported_ready and since >= FLIGHT_PROGRESS_S)):
+            return
+        self.last_report, self.reported_ready = wall, ready
+        print(flight_report(ready, len(views), self.fleet.waiting_for()), file=sys.stderr,
+              flush=True)

@@ -96,7 +96,7 @@ def cmd_sil(args) -> int:
         m = run_sil(args.config, sc, slots=args.slots, seed=args.seed, realtime=args.realtime,
                     out=args.out, overrides=args.set, gcs=args.gcs, insecure=args.insecure,
                     allow_lost=args.allow_lost, secrets=args.secrets, force=args.force,
-                    resume=args.resume, figure=True)
+                    resume=args.resume, progress=not args.json, figure=True)
     except SilError as err:
         if err.metrics is not None:
             print(json.dumps(err.metrics)) if args.json else print_summary(err.metrics)

@@ -1,5 +1,6 @@
 """What every SIL process shares: its command line, the scenario and world it loads, the bus it
-opens, the one-line error it dies with, and the lockstep clock messages."""
+opens, the one-line error it dies with, the lockstep clock messages, and the CC's ready and
+flight-phase lines that the launcher's progress display reads from its log."""
 from __future__ import annotations
 
 import argparse
@@ -7,6 +8,7 @@ import faulthandler
 import gc
 import os
 import queue
+import re
 import signal
 import time
 import traceback
@@ -168,3 +170,20 @@ def timed_out(timeout: float, what: str, bus: Bus | None) -> ProcessError:
         return ProcessError(f"lost the Zenoh session to the router (lease expired or router gone) "
                             f"while waiting for {what}")
     return ProcessError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+CC_READY = "cc ready"
+"""The CC's first line: it has loaded its scenario and is about to connect to the vehicles."""
+_FLIGHT = "cc: flight phase: {ready} of {total} vehicles ready"
+_FLIGHT_LINE = re.compile(r"cc: flight phase: (\d+) of (\d+) vehicles ready(?:; waiting for (.*))?$")
+
+
+def flight_report(ready: int, total: int, waiting: str = "") -> str:
+    """The CC's flight-phase line: how many vehicles are ready, and which it waits for."""
+    return _FLIGHT.format(ready=ready, total=total) + (f"; waiting for {waiting}" if waiting else "")
+
+
+def read_flight_report(line: str) -> tuple[int, int, str] | None:
+    """(ready, total, waiting) of a :func:`flight_report` line; None for any other line."""
+    found = _FLIGHT_LINE.search(line.rstrip())
+    return (int(found[1]), int(found[2]), found[3] or "") if found else None

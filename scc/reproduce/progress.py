@@ -16,12 +16,7 @@ import time
 from dataclasses import dataclass, field
 from typing import TextIO
 
-
-def _clock(seconds: float) -> str:
-    seconds = max(0, int(round(seconds)))
-    m, s = divmod(seconds, 60)
-    h, m = divmod(m, 60)
-    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
+from ..sil.progress import hms
 
 
 @dataclass
@@ -98,8 +93,8 @@ class Progress:
         self.done_experiments += 1
         eta = self.eta_s()
         self._write(f"[{self.done_experiments}/{self.n_experiments}] {name}: {summary} "
-                    f"({wall_s:.1f} s; elapsed {_clock(time.monotonic() - self.t0)}, "
-                    f"ETA {_clock(eta)})")
+                    f"({wall_s:.1f} s; elapsed {hms(time.monotonic() - self.t0)}, "
+                    f"ETA {hms(eta)})")
 
     def close(self) -> None:
         if self._bar is not None:

@@ -14,6 +14,7 @@ import json
 import os
 import shutil
 import socket
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -27,6 +28,7 @@ from ..world import World
 from scc.bus import access
 from scc.sil import secrets as run_secrets
 from .graph import CC, endpoints_of, external_sil_vehicles, process_graph, with_executable
+from .progress import RunProgress
 from scc.bus.keys import Keys
 from scc.node import warm_up
 from scc.mavlink.signing import KeyFileError
@@ -72,6 +74,8 @@ class RunOptions:
     secrets: str | None = None
     force: bool = False
     resume: bool = False
+    progress: bool = False
+    """Show the progress line on stderr (only ever on a terminal: :mod:`scc.sil.progress`)."""
     figure: bool = False
     """Draw OUT/run.png once the run's records are final (:mod:`scc.run_figure`)."""
 
@@ -223,8 +227,11 @@ def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path) -> dic
     n = opts.slots or sc.slots
     budget = opts.timeout_s or (120 + sc.sil.flight_timeout_s
                                 + n * (sc.dynamics.slot_s * 1.5 if opts.realtime else 2.0))
-    warm_up(World.build(sc))          # compile once here: the children then load the cache
-    rc = _supervise(sc, services, out_dir, budget)
+    with RunProgress(out_dir, n, sc.name, tty=None if opts.progress else False) as progress:
+        progress.phase("loading the compiled kernels")
+        warm_up(World.build(sc))      # compile once here: the children then load the cache
+        progress.phase("starting the processes", len(services))
+        rc = _supervise(sc, services, out_dir, budget, on_spawn=progress.started)
     metrics_path = out_dir / "metrics.json"
     if opts.figure and rc in (0, EXIT_VEHICLE_LOST) and metrics_path.exists():
         draw_after_run(out_dir)       # the records are final: restarts are in metrics.json
@@ -239,9 +246,11 @@ def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path) -> dic
     return json.loads(metrics_path.read_text())
 
 
-def _supervise(sc: Scenario, services: list, out_dir: Path, budget: float) -> int:
+def _supervise(sc: Scenario, services: list, out_dir: Path, budget: float,
+               on_spawn: Callable[[], None]) -> int:
     """Start the process graph, wait for the CC (at most ``budget`` s), stop everything; the
-    CC's exit code, with the supervisor's restarts recorded in metrics.json."""
+    CC's exit code, with the supervisor's restarts recorded in metrics.json. ``on_spawn`` is
+    called as each service is started."""
     restarts: list[dict] = []
 
     def restarted(name: str, code: int, n: int) -> None:
@@ -251,8 +260,10 @@ def _supervise(sc: Scenario, services: list, out_dir: Path, budget: float) -> in
     sup = Supervisor(max_restarts=sc.sil.max_restarts if sc.sil.restart == "on-failure" else 0,
                      on_restart=restarted)
     try:
-        sup.start(services, log_dir=out_dir / "logs",
-                  on_spawn=lambda: write_pids(out_dir / "processes.json", sup))
+        def spawned() -> None:
+            write_pids(out_dir / "processes.json", sup)
+            on_spawn()
+        sup.start(services, log_dir=out_dir / "logs", on_spawn=spawned)
         rc = sup.wait(CC, timeout_s=budget)
     except ChildDied as err:
         raise SilError(str(err)) from None
