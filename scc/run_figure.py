@@ -6,7 +6,10 @@ One figure, panels stacked over one time axis, the paper's (README "Slots and ti
 (a) every UE's expected MSE for the next slot (eq. 38) against MSE_req (log scale when it
     spans decades): the UEs that exceed it in colour, the others grey;
 (b) the sensing schedule and its outcome per UAV_A, in the markers and colours of Fig. 10-11:
-    sensed, failed (fading), failed while its links were blocked, and the blocked slots grey;
+    sensed, failed (fading, or a loss), failed while its links were blocked, and the blocked
+    slots grey; in a SIL run also the intervals each vehicle was out of the CC's control
+    (``sil.fleet.per_vehicle[j].out_of_control`` of metrics.json, on the mission clock: the
+    events' time base), hatched on its row;
 (c) the vehicles' position error |dq| = hypot(x_0, x_1) from the true state (a batch-engine
     record; x[t] is the state at the start of slot t, drawn at t dt). A SIL record holds no
     truth (the CC never sees it), so there the panel shows the UEs' realised ILS errors, which
@@ -61,6 +64,8 @@ OUTCOME_STYLE = {SENSED: ("sensed", "o", "tab:green", 1.0),
                  FADED: ("failed (fading)", "X", "tab:red", 1.6),
                  FAILED_BLOCKED: ("failed (blocked)", "s", "k", 1.0)}
 """category: (legend label, marker, colour, marker size factor)."""
+OUT_OF_CONTROL = dict(facecolor="none", edgecolor="tab:orange", hatch="////", lw=0.8)
+"""How an interval out of the CC's control is drawn on a vehicle's row."""
 BAND_COLORS = ("tab:purple", "tab:orange", "tab:cyan", "tab:brown", "tab:pink", "tab:olive",
                "tab:blue")
 """Event bands: colours away from the outcomes' green, red and black."""
@@ -98,12 +103,13 @@ def bin_outcomes(cat: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     return shows.astype(np.int8), count[FADED] / np.maximum(sensed, 1)
 
 
-def outcome_handles() -> list:
-    """Legend entries of the outcomes."""
+def outcome_handles(failed: str | None = None) -> list:
+    """Legend entries of the outcomes (``failed``: another label for a failed sensing)."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
-    return [*(Line2D([], [], ls="", marker=m, color=c, label=label)
-              for label, m, c, _ in OUTCOME_STYLE.values()),
+    return [*(Line2D([], [], ls="", marker=m, color=c,
+                     label=failed if kind == FADED and failed else label)
+              for kind, (label, m, c, _) in OUTCOME_STYLE.items()),
             Patch(color=BLOCKED_COLOR, label="link blocked")]
 
 
@@ -146,21 +152,38 @@ class Band:
 
 
 def event_label(ev: Event) -> str:
-    """Kind and target: ``command_outage UAV_A 4``, ``beacon_silent UAV_B 2``."""
+    """Kind and target: ``command_outage UAV_A 4``, ``beacon_silent UAV_B 2``; a burst loss's
+    link and a ground station's mode in brackets."""
     body = ev.body
     uav, beacon = getattr(body, "uav", None), getattr(body, "beacon", None)
     target = f" UAV_A {uav}" if uav is not None else f" UAV_B {beacon}" if beacon is not None else ""
-    link = f" ({body.link})" if ev.kind == "burst_loss" else ""
-    return f"{ev.kind}{target}{link}"
+    detail = {"burst_loss": "link", "gcs_mode": "mode"}.get(ev.kind)
+    return f"{ev.kind}{target}" + (f" ({getattr(body, detail)})" if detail else "")
 
 
 def event_bands(events: list[Event], slots: int, slot_s: float) -> list[Band]:
     """The window of every mission event in a run of ``slots`` slots: [at_s, end) in seconds
-    of the time axis, the end from :meth:`Event.end_s` with the run's end ``slots * slot_s``.
-    Slot t is inside a band when its time (t + 1) slot_s is (the rule of scc/events.py)."""
+    of the time axis, the end from :meth:`Event.end_s` with the run's end ``slots * slot_s``
+    (an instant, a crash or a mode change, ends where it starts: drawn as a line). Slot t is
+    inside a band when its time (t + 1) slot_s is (the rule of scc/events.py)."""
     run_end_s = slots * slot_s
     return [Band(ev.at_s, ev.end_s(run_end_s), event_label(ev))
             for ev in events if ev.during == "mission"]
+
+
+def out_of_control(metrics: dict | None, run_end_s: float) -> dict[int, list[tuple[float, float]]]:
+    """UAV_A (1-based) -> its intervals out of the CC's control, [from_s, to_s) on the mission
+    clock, from a SIL run's metrics.json (an interval still open ends at ``run_end_s``; one of
+    the flight phase, before 0, is cut at 0). Empty for a batch run."""
+    fleet = ((metrics or {}).get("sil") or {}).get("fleet") or {}
+    out = {}
+    for uav, rec in (fleet.get("per_vehicle") or {}).items():
+        spans = [(max(0.0, float(a)), run_end_s if b is None else float(b))
+                 for a, b in rec.get("out_of_control") or ()]
+        spans = [(a, b) for a, b in spans if b > a]
+        if spans:
+            out[int(uav)] = spans
+    return out
 
 
 def takeoff_notes(events: list[Event]) -> list[str]:
@@ -288,13 +311,17 @@ def _legend(ax, **kw) -> None:
 
 
 def _bands(ax, bands: list[Band], x_max: float) -> None:
-    """Every event's window shaded, its label at the top (staggered so neighbours stay legible;
-    right-aligned to the window's end when it starts near the axis's end)."""
+    """Every event's window shaded (an instant: a line), its label at the top (staggered so
+    neighbours stay legible; right-aligned to the window's end when it starts near the axis's
+    end)."""
     from matplotlib.transforms import blended_transform_factory
     where = blended_transform_factory(ax.transData, ax.transAxes)
     for i, b in enumerate(bands):
         color = BAND_COLORS[i % len(BAND_COLORS)]
-        ax.axvspan(b.start_s, b.end_s, color=color, alpha=0.15, lw=0, zorder=0)
+        if b.end_s > b.start_s:
+            ax.axvspan(b.start_s, b.end_s, color=color, alpha=0.15, lw=0, zorder=0)
+        else:
+            ax.axvline(b.start_s, color=color, lw=1.4, alpha=0.8, zorder=0)
         late = b.start_s > 0.8 * x_max
         ax.text(min(b.end_s, x_max) if late else b.start_s, 0.97 - 0.13 * (i % 3),
                 f" {b.label} ", transform=where, fontsize=7, color=color, va="top",
@@ -349,10 +376,22 @@ def _schedule_panel(ax, run: Run, k: int) -> str:
                           n_uav - 0.5, -0.5))
         step = max(1, math.ceil(n_uav / 16))
         ax.set_yticks(range(0, n_uav, step), [f"UAV_A {j + 1}" for j in range(0, n_uav, step)])
-    _legend(ax, handles=outcome_handles())
+    handles = outcome_handles("failed (fading or loss)")
+    away = out_of_control(run.metrics, slots * slot_s)
+    for uav, spans in away.items():
+        row = n_uav - uav if markers else uav - 1            # markers: UAV_A 1 on top
+        ax.broken_barh([(a, b - a) for a, b in spans], (row - 0.4, 0.8), zorder=1,
+                       **OUT_OF_CONTROL)
+    if away:
+        from matplotlib.patches import Patch
+        handles.append(Patch(**OUT_OF_CONTROL, label="out of the CC's control"))
+    _legend(ax, handles=handles)
     by_kind = {kind: int((cat == kind).sum()) for kind in (SENSED, FADED, FAILED_BLOCKED)}
     what = (f"(b) sensing schedule and outcome per UAV_A: {sum(by_kind.values())} sensings, "
-            f"{by_kind[FADED]} failed by fading, {by_kind[FAILED_BLOCKED]} while blocked")
+            f"{by_kind[FADED]} failed (fading or loss), {by_kind[FAILED_BLOCKED]} while blocked")
+    if away:
+        what += "; out of control: " + ", ".join(
+            f"UAV_A {uav} {sum(b - a for a, b in spans):g} s" for uav, spans in sorted(away.items()))
     if k > 1:
         what += f"; a column is {k} slots, green to red by its share lost to fading"
     return what

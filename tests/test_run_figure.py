@@ -19,6 +19,7 @@ from tests.conftest import CONFIGS, ROOT
 PNG = b"\x89PNG\r\n\x1a\n"
 EVENTS = [{"at_s": 30, "duration_s": 8, "command_outage": {"uav": 4}},
           {"at_s": 45, "sensing_loss": {"beacon": 2, "probability": 0.5}},
+          {"at_s": 12, "gcs_mode": {"uav": 3, "mode": "LOITER"}},
           {"at_s": 5, "during": "takeoff", "gcs_mode": {"uav": 1, "mode": "LOITER"}}]
 
 
@@ -37,9 +38,12 @@ def png_size(path) -> tuple[int, int]:
 
 @pytest.fixture(scope="module")
 def periodic_run(tmp_path_factory):
-    """A 60-slot periodic run (senses slots 0, 7, 14, ...) in a run directory, with events."""
-    sc = with_events(load_scenario(CONFIGS / "paper.yaml", ["scheme.name=periodic"]))
-    res = engine.run(sc, slots=60, traces=True)
+    """A 60-slot periodic run (senses slots 0, 7, 14, ...) in a run directory whose config
+    holds the events (the batch engine runs only sensing-link events: the run is without them,
+    the figure only places them)."""
+    plain = load_scenario(CONFIGS / "paper.yaml", ["scheme.name=periodic"])
+    sc = with_events(plain)
+    res = engine.run(plain, slots=60, traces=True)
     out = tmp_path_factory.mktemp("run")
     cli.write_run(out, sc, res.metrics.data, res.traces)
     return out, sc, res.traces
@@ -47,14 +51,18 @@ def periodic_run(tmp_path_factory):
 
 # ---- the time axis --------------------------------------------------------------------------------
 def test_event_bands_are_the_events_windows_in_seconds():
-    """[at_s, at_s + duration_s), and to the run's end without a duration; takeoff events are
-    not on the slot axis. (A band from at_s to duration_s, or one slot late, fails.)"""
+    """[at_s, at_s + duration_s), to the run's end without a duration, an instant where it
+    starts; takeoff events are not on the slot axis. (A band from at_s to duration_s, or one
+    slot late, fails.)"""
     events = [Event.model_validate(e) for e in EVENTS]
+    mode = rf.Band(12.0, 12.0, "gcs_mode UAV_A 3 (LOITER)")
     assert rf.event_bands(events, slots=60, slot_s=1.0) == [
-        rf.Band(30.0, 38.0, "command_outage UAV_A 4"), rf.Band(45.0, 60.0, "sensing_loss UAV_B 2")]
+        rf.Band(30.0, 38.0, "command_outage UAV_A 4"), rf.Band(45.0, 60.0, "sensing_loss UAV_B 2"),
+        mode]
     assert rf.event_bands(events, slots=100, slot_s=0.5) == [      # seconds, whatever the slot
-        rf.Band(30.0, 38.0, "command_outage UAV_A 4"), rf.Band(45.0, 50.0, "sensing_loss UAV_B 2")]
-    assert rf.takeoff_notes(events) == ["gcs_mode UAV_A 1 at 5 s"]
+        rf.Band(30.0, 38.0, "command_outage UAV_A 4"), rf.Band(45.0, 50.0, "sensing_loss UAV_B 2"),
+        mode]
+    assert rf.takeoff_notes(events) == ["gcs_mode UAV_A 1 (LOITER) at 5 s"]
     burst = Event.model_validate({"at_s": 2, "duration_s": 3, "burst_loss": {
         "uav": 2, "link": "command", "p": 0.1, "r": 0.5}})
     assert rf.event_bands([burst], 10, 1.0) == [rf.Band(2.0, 5.0, "burst_loss UAV_A 2 (command)")]
@@ -75,17 +83,22 @@ def test_the_slots_inside_a_band_are_the_slots_the_event_holds(paper_world):
 
 
 def test_the_drawn_figure_puts_bands_and_markers_where_they_are(periodic_run):
-    """On every panel a band over [30, 38) and [45, 60) with its label; the takeoff event in the
-    title; the periodic scheme's sensings of slots 0, 7, 14, ... as markers at 1, 8, 15, ... s."""
+    """On every panel a band over [30, 38) and [45, 60) and a line at 12 s, each with its label;
+    the takeoff event in the title; the periodic scheme's sensings of slots 0, 7, 14, ... as
+    markers at 1, 8, 15, ... s."""
     out, sc, traces = periodic_run
     fig = rf.figure(rf.load(out))
     axes = fig.axes[:3]
     for ax in axes:
         spans = sorted((p.get_x(), p.get_x() + p.get_width()) for p in ax.patches)
         assert spans == [(30.0, 38.0), (45.0, 60.0)], spans
+        instants = [ln.get_xdata()[0] for ln in ax.lines if ln.get_label().startswith("_")
+                    and len(set(ln.get_xdata())) == 1]
+        assert instants == [12.0]
         labels = [t.get_text().strip() for t in ax.texts]
-        assert labels == ["command_outage UAV_A 4", "sensing_loss UAV_B 2"]
-    assert "gcs_mode UAV_A 1 at 5 s" in fig.get_suptitle()
+        assert labels == ["command_outage UAV_A 4", "sensing_loss UAV_B 2",
+                          "gcs_mode UAV_A 3 (LOITER)"]
+    assert "gcs_mode UAV_A 1 (LOITER) at 5 s" in fig.get_suptitle()
     sensed = np.concatenate([c.get_offsets()[:, 0] for c in axes[1].collections
                              if isinstance(c, PathCollection)])
     assert sorted(set(sensed.tolist())) == [1.0 + 7 * k for k in range(9)]
@@ -140,12 +153,26 @@ def test_a_long_run_is_binned_and_drawn_in_seconds(paper, tmp_path):
 
 
 def test_a_sil_record_without_the_truth_shows_the_ues_ils_errors(periodic_run, tmp_path):
+    """And the CC's intervals out of control, on the mission clock like the events, hatched on
+    the vehicle's row: [23, 25) for UAV_A 6 (row 2 from the bottom of 8), an open one to the
+    run's end, one of the flight phase cut at 0."""
     out, sc, traces = periodic_run
     no_truth = {k: v for k, v in traces.items() if k != "x"}
-    fig = rf.figure(rf.Run(sc, no_truth, {"scheme": "periodic", "seed": 2,
-                                          "sil": {"mode": "lockstep"}}))
+    fleet = {"per_vehicle": {"6": {"out_of_control": [[23.0, 25.0]]},
+                             "2": {"out_of_control": [[-3.0, 1.5], [50.0, None]]},
+                             "1": {"out_of_control": []}}}
+    metrics = {"scheme": "periodic", "seed": 2, "sil": {"mode": "lockstep", "fleet": fleet}}
+    assert rf.out_of_control(metrics, 60.0) == {6: [(23.0, 25.0)], 2: [(0.0, 1.5), (50.0, 60.0)]}
+    assert rf.out_of_control({"scheme": "proposed"}, 60.0) == {}
+    fig = rf.figure(rf.Run(sc, no_truth, metrics))
     assert fig.axes[2].get_ylabel() == "ILS error (m)"
     assert "[SIL, lockstep]" in fig.get_suptitle()
+    hatched = [c for c in fig.axes[1].collections if c.get_hatch()]
+    boxes = sorted((float(p.vertices[:, 0].min()), float(p.vertices[:, 0].max()),
+                    float(p.vertices[:, 1].min() + p.vertices[:, 1].max()) / 2)
+                   for c in hatched for p in c.get_paths())
+    assert boxes == [(0.0, 1.5, 6.0), (23.0, 25.0, 2.0), (50.0, 60.0, 6.0)]
+    assert "out of control: UAV_A 2 11.5 s, UAV_A 6 2 s" in fig.axes[1].get_title(loc="left")
 
 
 # ---- the command line -----------------------------------------------------------------------
