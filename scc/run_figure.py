@@ -1,7 +1,12 @@
 """The picture of a run: ``run.png`` in a run directory (``scc sim|sil --out``, ``scc plot``).
 
-One figure, panels stacked over one time axis, the paper's (README "Slots and time": slot t,
-0-based, is drawn at its end (t + 1) dt):
+One figure, panels stacked over one time axis: sim time from the start of slot 0, the time
+base of a scenario's mission events (:mod:`scc.events`) and of the paper's figures. Slot t
+(0-based) spans [t dt, (t + 1) dt): its reports cross at t dt, when an event window holds them
+(the radio's and the batch engine's rule, :mod:`scc.link_faults`); the paper labels it by its end
+(t + 1) dt (README "Slots and time"). What a slot leaves (E[MSE], the ILS error after it) is
+drawn at its end, the state x[t] at its start, a sensing in the middle of its slot's cell, so a
+band [at_s, end) covers exactly the cells of the slots the event holds:
 
 (a) every UE's expected MSE for the next slot (eq. 38) against MSE_req (log scale when it
     spans decades): the UEs that exceed it in colour, the others grey;
@@ -11,7 +16,7 @@ One figure, panels stacked over one time axis, the paper's (README "Slots and ti
     (``sil.fleet.per_vehicle[j].out_of_control`` of metrics.json, on the mission clock: the
     events' time base), hatched on its row;
 (c) the vehicles' position error |dq| = hypot(x_0, x_1) from the true state (a batch-engine
-    record; x[t] is the state at the start of slot t, drawn at t dt). A SIL record holds no
+    record; x[t] is the state at the start of slot t). A SIL record holds no
     truth (the CC never sees it), so there the panel shows the UEs' realised ILS errors, which
     the evaluator computes on the truth;
 
@@ -133,8 +138,14 @@ def outcome_markers(ax, times: np.ndarray, cat: np.ndarray, uavs: tuple[int, ...
 
 # ---- time ---------------------------------------------------------------------------------------
 def slot_times(n: int, slot_s: float) -> np.ndarray:
-    """Where slot t is drawn: its end, (t + 1) slot_s (:meth:`scc.world.World.slot_time_s`)."""
+    """Where what slot t leaves is drawn: its end, (t + 1) slot_s (the paper's label of the
+    slot, :meth:`scc.world.World.slot_time_s`)."""
     return (np.arange(n) + 1.0) * slot_s
+
+
+def slot_centres(n: int, slot_s: float) -> np.ndarray:
+    """Where slot t's sensing is drawn: the middle of its cell [t slot_s, (t + 1) slot_s)."""
+    return (np.arange(n) + 0.5) * slot_s
 
 
 def state_times(n: int, slot_s: float) -> np.ndarray:
@@ -164,8 +175,9 @@ def event_label(ev: Event) -> str:
 def event_bands(events: list[Event], slots: int, slot_s: float) -> list[Band]:
     """The window of every mission event in a run of ``slots`` slots: [at_s, end) in seconds
     of the time axis, the end from :meth:`Event.end_s` with the run's end ``slots * slot_s``
-    (an instant, a crash or a mode change, ends where it starts: drawn as a line). Slot t is
-    inside a band when its time (t + 1) slot_s is (the rule of scc/events.py)."""
+    (an instant, a crash or a mode change, ends where it starts: drawn as a line). The event
+    holds slot t when t slot_s lies in it (scc/events.py), so the band covers the cells
+    [t slot_s, (t + 1) slot_s) of exactly those slots."""
     run_end_s = slots * slot_s
     return [Band(ev.at_s, ev.end_s(run_end_s), event_label(ev))
             for ev in events if ev.during == "mission"]
@@ -367,13 +379,12 @@ def _schedule_panel(ax, run: Run, k: int) -> str:
     uavs = tuple(range(1, n_uav + 1))
     markers = slots <= MARKER_CELLS[0] and n_uav <= MARKER_CELLS[1]
     if markers:
-        outcome_markers(ax, slot_times(slots, slot_s), cat, uavs, slot_s)
+        outcome_markers(ax, slot_centres(slots, slot_s), cat, uavs, slot_s)
         ax.set_ylim(-0.6, n_uav - 0.4)
     else:
         ax.imshow(_cell_colors(*bin_outcomes(cat, k)).transpose(1, 0, 2), aspect="auto",
-                  interpolation="nearest", origin="upper",   # slot t's cell centred on its time
-                  extent=(slot_s / 2, slot_s / 2 + math.ceil(slots / k) * k * slot_s,
-                          n_uav - 0.5, -0.5))
+                  interpolation="nearest", origin="upper",   # slot t: [t dt, (t + 1) dt)
+                  extent=(0, math.ceil(slots / k) * k * slot_s, n_uav - 0.5, -0.5))
         step = max(1, math.ceil(n_uav / 16))
         ax.set_yticks(range(0, n_uav, step), [f"UAV_A {j + 1}" for j in range(0, n_uav, step)])
     handles = outcome_handles("failed (fading or loss)")
@@ -449,7 +460,7 @@ def figure(run: Run):
     raster = min(3.2, max(0.9, 0.22 * n_uav))
     ratios = [1.3, raster, 1.0]
     bands = event_bands(sc.events, slots, slot_s)
-    drawn = [b for b in bands if b.start_s <= slots * slot_s]    # the last slot's time
+    drawn = [b for b in bands if b.start_s < slots * slot_s]     # starts before the run's end
     title = _title(run, k, [b for b in bands if b not in drawn])
     head_in = 0.35 + 0.17 * title.count("\n")          # fixed margins: a layout engine costs
     width, height = 13.0, 2.3 * sum(ratios) + 0.8 + head_in   # half the drawing time
@@ -466,7 +477,8 @@ def figure(run: Run):
         _bands(ax, drawn, x_max)
     axes[1].grid(False)
     axes[0].set_xlim(0, x_max)
-    axes[-1].set_xlabel("time (s): slot t at (t + 1) Δt" + ("" if k == 1 else f", {k} slots per point"))
+    axes[-1].set_xlabel("sim time from slot 0 (s): slot t spans [t Δt, (t + 1) Δt), E[MSE] and "
+                        "errors at its end" + ("" if k == 1 else f"; {k} slots per point"))
     fig.suptitle(title, fontsize=10, y=1 - 0.12 / height, va="top")
     return fig
 

@@ -13,6 +13,7 @@ from matplotlib.collections import PathCollection
 from scc import cli, engine, run_figure as rf
 from scc.config import load_scenario, scenario_from_dict, scenario_to_dict
 from scc.events import Event
+from scc.link_faults import SensingFaults
 from scc.world import World
 from tests.conftest import CONFIGS, ROOT
 
@@ -68,24 +69,32 @@ def test_event_bands_are_the_events_windows_in_seconds():
     assert rf.event_bands([burst], 10, 1.0) == [rf.Band(2.0, 5.0, "burst_loss UAV_A 2 (command)")]
 
 
-def test_the_slots_inside_a_band_are_the_slots_the_event_holds(paper_world):
-    """Slot t is drawn at (t + 1) dt, so the slots inside [30, 38) are t = 29 .. 36, exactly
-    those whose time the event covers (scc/events.py); the state x[t] is drawn at t dt.
-    (Drawing slot t at t dt puts slots 30 .. 37 in the band and fails.)"""
-    ev = Event.model_validate(EVENTS[0])
-    (band,) = rf.event_bands([ev], 60, 1.0)
-    times = rf.slot_times(60, 1.0)
-    inside = [t for t in range(60) if band.start_s <= times[t] < band.end_s]
-    assert inside == list(range(29, 37))
-    assert inside == [t for t in range(60) if ev.active(paper_world.slot_time_s(t), 60.0)]
-    assert rf.slot_times(3, 0.5).tolist() == [0.5, 1.0, 1.5]
-    assert rf.state_times(3, 0.5).tolist() == [0.0, 0.5, 1.0]
+@pytest.mark.parametrize("slot_s", [1.0, 0.5])
+def test_the_slots_inside_a_band_are_the_slots_the_event_holds(paper, slot_s):
+    """A sensing block over [30, 38) holds slots 30 .. 37 at 1 s slots (60 .. 75 at 0.5 s),
+    as the radio and the batch engine apply it (scc.link_faults); the raster draws them at
+    t + 1/2 slot, inside the band, and the band covers their cells [t dt, (t + 1) dt) and no
+    other. (A sensing drawn at its slot's end, (t + 1) dt, would put slot 37 on the band's edge
+    and none at 30: it fails.)"""
+    sc = with_events(paper, [{"at_s": 30, "duration_s": 8, "sensing_block": {"uav": 4}}],
+                     dynamics={**scenario_to_dict(paper)["dynamics"], "slot_s": slot_s},
+                     slots=int(60 / slot_s))
+    held = np.flatnonzero(SensingFaults(World.build(sc)).blocked(0, sc.slots)[:, 3]).tolist()
+    assert held == list(range(int(30 / slot_s), int(38 / slot_s)))
+    (band,) = rf.event_bands(sc.events, sc.slots, slot_s)
+    centres = rf.slot_centres(sc.slots, slot_s)
+    assert [t for t in range(sc.slots) if band.start_s <= centres[t] < band.end_s] == held
+    cells = [t for t in range(sc.slots)
+             if band.start_s <= t * slot_s and (t + 1) * slot_s <= band.end_s]
+    assert cells == held
+    assert rf.slot_times(3, 0.5).tolist() == [0.5, 1.0, 1.5]        # what a slot leaves
+    assert rf.state_times(3, 0.5).tolist() == [0.0, 0.5, 1.0]       # the state at its start
 
 
 def test_the_drawn_figure_puts_bands_and_markers_where_they_are(periodic_run):
     """On every panel a band over [30, 38) and [45, 60) and a line at 12 s, each with its label;
     the takeoff event in the title; the periodic scheme's sensings of slots 0, 7, 14, ... as
-    markers at 1, 8, 15, ... s."""
+    markers in the middle of their slots, 0.5, 7.5, 14.5, ... s; E[MSE] after slot 0 at 1 s."""
     out, sc, traces = periodic_run
     fig = rf.figure(rf.load(out))
     axes = fig.axes[:3]
@@ -101,7 +110,10 @@ def test_the_drawn_figure_puts_bands_and_markers_where_they_are(periodic_run):
     assert "gcs_mode UAV_A 1 (LOITER) at 5 s" in fig.get_suptitle()
     sensed = np.concatenate([c.get_offsets()[:, 0] for c in axes[1].collections
                              if isinstance(c, PathCollection)])
-    assert sorted(set(sensed.tolist())) == [1.0 + 7 * k for k in range(9)]
+    assert sorted(set(sensed.tolist())) == [0.5 + 7 * k for k in range(9)]
+    starts = [seg[0, 0] for c in axes[0].collections for seg in c.get_segments()] + \
+        [ln.get_xdata()[0] for ln in axes[0].lines if ln.get_label().startswith("UE ")]
+    assert len(starts) == 15 and set(starts) == {1.0}     # every UE's E[MSE] from 1 s on
     assert axes[2].get_ylabel() == "|Δq| (m)"                # the truth, in a batch run
     (line,) = [ln for ln in axes[2].lines if ln.get_label().startswith("UAV_A 1 ")]
     assert line.get_xdata()[:2].tolist() == [0.0, 1.0]       # x[t] at the slot's start
@@ -149,6 +161,8 @@ def test_a_long_run_is_binned_and_drawn_in_seconds(paper, tmp_path):
     assert len(ue5.get_xdata()) <= rf.MAX_COLUMNS and ue5.get_ydata().max() == 150.0
     assert all(len(ln.get_xdata()) <= rf.MAX_COLUMNS for ax in fig.axes for ln in ax.lines
                if ln.get_label() and not ln.get_label().startswith("MSE_req"))
+    (cells,) = fig.axes[1].images                         # 1191 columns of 84 slots from 0 s
+    assert list(cells.get_extent()[:2]) == [0.0, 1191 * 84.0] and cells.get_array().shape[1] == 1191
     assert took < 15, f"{took:.1f} s"                     # about 1.5 s on the 2-core machine
 
 
