@@ -14,6 +14,7 @@ import json
 import os
 import shutil
 import socket
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -22,10 +23,12 @@ import yaml
 from .. import atomic, flavours
 from ..config import Scenario, scenario_to_dict
 from ..events import VEHICLE_KINDS, lockstep_refusal
+from ..run_figure import draw_after_run
 from ..world import World
 from scc.bus import access
 from scc.sil import secrets as run_secrets
 from .graph import CC, endpoints_of, external_sil_vehicles, process_graph, with_executable
+from .progress import RunProgress
 from scc.bus.keys import Keys
 from scc.node import warm_up
 from scc.mavlink.signing import KeyFileError
@@ -71,6 +74,10 @@ class RunOptions:
     secrets: str | None = None
     force: bool = False
     resume: bool = False
+    progress: bool = False
+    """Show the progress line on stderr (only ever on a terminal: :mod:`scc.sil.progress`)."""
+    figure: bool = False
+    """Draw OUT/run.png once the run's records are final (:mod:`scc.run_figure`)."""
 
 
 RUN_FILES = ("metrics.json", "traces.npz", "slots.jsonl", "cc.tlog", "processes.json", "config.yaml",
@@ -220,7 +227,30 @@ def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path) -> dic
     n = opts.slots or sc.slots
     budget = opts.timeout_s or (120 + sc.sil.flight_timeout_s
                                 + n * (sc.dynamics.slot_s * 1.5 if opts.realtime else 2.0))
-    warm_up(World.build(sc))          # compile once here: the children then load the cache
+    with RunProgress(out_dir, n, sc.name, tty=None if opts.progress else False) as progress:
+        progress.phase("loading the compiled kernels")
+        warm_up(World.build(sc))      # compile once here: the children then load the cache
+        progress.phase("starting the processes", len(services))
+        rc = _supervise(sc, services, out_dir, budget, on_spawn=progress.started)
+    metrics_path = out_dir / "metrics.json"
+    if opts.figure and rc in (0, EXIT_VEHICLE_LOST) and metrics_path.exists():
+        draw_after_run(out_dir)       # the records are final: restarts are in metrics.json
+    if rc == EXIT_VEHICLE_LOST and metrics_path.exists():
+        m = json.loads(metrics_path.read_text())
+        raise SilError(f"sil: {m['sil']['fleet']['vehicles_lost']} vehicle(s) lost during the run "
+                       f"(see {metrics_path}: sil.fleet)", EXIT_VEHICLE_LOST, m)
+    if rc != 0:
+        log = out_dir / "logs" / f"{CC}.log"
+        last = log.read_text().strip().splitlines()[-1:] if log.exists() else []
+        raise SilError(f"sil: the control centre exited with code {rc}: {' '.join(last)}")
+    return json.loads(metrics_path.read_text())
+
+
+def _supervise(sc: Scenario, services: list, out_dir: Path, budget: float,
+               on_spawn: Callable[[], None]) -> int:
+    """Start the process graph, wait for the CC (at most ``budget`` s), stop everything; the
+    CC's exit code, with the supervisor's restarts recorded in metrics.json. ``on_spawn`` is
+    called as each service is started."""
     restarts: list[dict] = []
 
     def restarted(name: str, code: int, n: int) -> None:
@@ -230,8 +260,10 @@ def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path) -> dic
     sup = Supervisor(max_restarts=sc.sil.max_restarts if sc.sil.restart == "on-failure" else 0,
                      on_restart=restarted)
     try:
-        sup.start(services, log_dir=out_dir / "logs",
-                  on_spawn=lambda: write_pids(out_dir / "processes.json", sup))
+        def spawned() -> None:
+            write_pids(out_dir / "processes.json", sup)
+            on_spawn()
+        sup.start(services, log_dir=out_dir / "logs", on_spawn=spawned)
         rc = sup.wait(CC, timeout_s=budget)
     except ChildDied as err:
         raise SilError(str(err)) from None
@@ -242,15 +274,7 @@ def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path) -> dic
     metrics_path = out_dir / "metrics.json"
     if restarts and metrics_path.exists():
         record_restarts(metrics_path, restarts)
-    if rc == EXIT_VEHICLE_LOST and metrics_path.exists():
-        m = json.loads(metrics_path.read_text())
-        raise SilError(f"sil: {m['sil']['fleet']['vehicles_lost']} vehicle(s) lost during the run "
-                       f"(see {metrics_path}: sil.fleet)", EXIT_VEHICLE_LOST, m)
-    if rc != 0:
-        log = out_dir / "logs" / f"{CC}.log"
-        last = log.read_text().strip().splitlines()[-1:] if log.exists() else []
-        raise SilError(f"sil: the control centre exited with code {rc}: {' '.join(last)}")
-    return json.loads(metrics_path.read_text())
+    return rc
 
 
 def record_restarts(metrics_path: Path, restarts: list[dict]) -> None:
