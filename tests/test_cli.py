@@ -9,6 +9,7 @@ import yaml
 
 from scc.config import load_scenario
 from tests.conftest import CONFIGS, ROOT
+from tests.test_run_figure import png_size
 
 KEYS = {"scheme", "slots", "seed", "scheduling_rate", "symbols_rate", "sensing_success_rate",
         "service_failure_rate", "service_failure_rate_per_ue", "max_expected_mse",
@@ -36,6 +37,8 @@ def test_sim_json_and_out(tmp_path):
     tr = np.load(tmp_path / "traces.npz")
     assert tr["phi"].shape == (90, 8) and tr["exp_mse"].shape == (90, 15)
     assert r.stderr == ""                                          # no progress bar off a TTY
+    width, height = png_size(tmp_path / "run.png")                 # and the run's picture
+    assert width > 1000 and height > 800 and (tmp_path / "run.png").stat().st_size > 20_000
 
 
 @pytest.mark.parametrize("args,needle", [

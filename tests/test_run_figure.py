@@ -1,6 +1,7 @@
 """The picture of a run (scc/run_figure.py, `scc plot`): where the event bands and the raster's
 markers are on the time axis (hand-derived), how long runs are binned, and that a figure never
-costs a run its data or exit code."""
+costs a run its data or exit code. (That `scc sim --out` writes run.png, a PNG of the figure's
+size, is checked by tests/test_cli.py's run of it.)"""
 import struct
 import subprocess
 import sys
@@ -190,16 +191,6 @@ def test_a_sil_record_without_the_truth_shows_the_ues_ils_errors(periodic_run, t
 
 
 # ---- the command line -----------------------------------------------------------------------
-def test_sim_out_writes_the_figure(tmp_path):
-    """`scc sim --out` leaves run.png, a PNG of the figure's size, and says nothing about it."""
-    r = subprocess.run([sys.executable, "-m", "scc.cli", "sim", "configs/link_blocking.yaml",
-                        "--slots", "40", "--out", str(tmp_path), "--json"], cwd=ROOT, text=True,
-                       capture_output=True, timeout=300)
-    assert r.returncode == 0 and r.stderr == "", r.stderr
-    width, height = png_size(tmp_path / "run.png")
-    assert width > 1000 and height > 800 and (tmp_path / "run.png").stat().st_size > 20_000
-
-
 def test_a_figure_that_fails_keeps_the_run_and_its_exit_code(tmp_path, monkeypatch, capsys):
     def broken(*_a, **_k):
         raise RuntimeError("no room on the canvas")
