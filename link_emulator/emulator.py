@@ -145,12 +145,13 @@ class LinkModel:
         gamma = snr(self.world.mean_snr[b], self.gain[b])
         ps = np.array([success_probability(theta, gamma, self.data_bits)])
         out = np.zeros(1, np.bool_)
-        keep = 0.0 if self.blocked_at_run_time(j) else self.link_keep(j, k)
+        blocked = self.blocked_at_run_time(j) or self.keep[j, k] == 0.0
+        keep = 0.0 if blocked else self.link_keep(j, k)
         link_delivery(ps, self.uniforms[j, k:k + 1], np.array([keep]), out)
         if out[0]:
             self.counts["sense_delivered"] += 1
             return True
-        reason = "blocked" if keep == 0.0 else ("fading" if self.uniforms[j, k] >= ps[0] else "forced_loss")
+        reason = "blocked" if blocked else ("fading" if self.uniforms[j, k] >= ps[0] else "forced_loss")
         self.counts[f"sense_dropped_{reason}"] += 1
         return False
 

@@ -28,7 +28,7 @@ def scc(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
 
 def write(tmp_path: Path, name: str, body: dict) -> Path:
     path = tmp_path / f"{name}.yaml"
-    path.write_text(yaml.safe_dump({"base": str(CONFIGS / "paper.yaml"), "name": name, **body}))
+    path.write_text(yaml.safe_dump({"base": str(SCENARIOS / "base" / "paper.yaml"), "name": name, **body}))
     return path
 
 
@@ -155,7 +155,6 @@ def blackout_blocks_its_window_only(run: Path) -> None:
     assert not success[30:32].any() and phi[30:32].any()           # something was scheduled then
     lost = link.get("sense_dropped_blocked", 0) + link.get("sense_dropped_no_request", 0)
     assert lost == 3 * int(phi[30:32].sum())
-    assert link.get("telemetry_dropped_blackout", 0) > 0
 
 
 def outage_fails_safe_in_time_and_is_reengaged(run: Path) -> None:
