@@ -177,7 +177,7 @@ class LinkModel:
             base = self.command_faults.base
             keep = 0.0 if base == 0 else keep / base * (1.0 - rate)
         if keep == 0.0:
-            self.counts["command_dropped_event" if self.command_faults.keep(j + 1, None) > 0
+            self.counts["command_dropped_event" if self.command_faults.base > 0
                         else "command_dropped_loss"] += 1
             return False
         if keep < 1.0 and self.command_loss[j].next()[0] < 1.0 - keep:
@@ -229,10 +229,9 @@ class LinkModel:
         """The real-time delivery delay of a datagram of UAV_A ``uav`` (1-based): a timed
         latency event's (with its jitter: one uniform of the vehicle's jitter stream), else
         the run-time fault's, else faults.added_latency_ms."""
-        if uav is not None and self.command_faults.latency:
-            lat = self.command_faults.latency_s(uav, self.time_s, float(self.jitter[uav - 1].next()[0]))
-            if lat is not None:
-                self.counts["command_delayed_event"] += 1
-                return lat
+        lat = None if uav is None else self.command_faults.latency_on(uav, self.time_s)
+        if lat is not None:
+            self.counts["command_delayed_event"] += 1
+            return lat.delay_s(float(self.jitter[uav - 1].next()[0]))
         v = self.faults.latency_ms
         return (self.world.scenario.faults.added_latency_ms if v is None else v) / 1000.0

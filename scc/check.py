@@ -97,13 +97,11 @@ def judge(p: Planned, exit_code: int, seconds: float, stderr: str) -> Outcome:
         outcome.metrics = json.loads((p.out / "metrics.json").read_text())
     except (OSError, ValueError):
         outcome.metrics = None
+    if outcome.metrics is None or exit_code not in (0, 3):    # 3: a vehicle lost, metrics written
+        last = stderr.strip().splitlines()[-1] if stderr.strip() else "no message"
+        outcome.error = f"the run failed (exit {exit_code}): {last}"
     if outcome.metrics is None:
-        last = stderr.strip().splitlines()[-1] if stderr.strip() else f"exit code {exit_code}"
-        outcome.error = f"the run failed (exit {exit_code}): {last}"
         return outcome
-    if exit_code not in (0, 3):                 # 3: a vehicle lost, metrics written
-        last = stderr.strip().splitlines()[-1] if stderr.strip() else ""
-        outcome.error = f"the run failed (exit {exit_code}): {last}"
     batch = None
     if p.scenario.expect.sil_equals_batch:
         from . import engine

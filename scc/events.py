@@ -119,6 +119,10 @@ class CommandLatency(_Uav):
     latency_ms: float = Field(ge=0, le=60_000)
     jitter_ms: float = Field(0.0, ge=0, le=60_000)
 
+    def delay_s(self, u: float) -> float:
+        """The delay of one datagram, in s, from a uniform ``u`` in [0, 1)."""
+        return max(0.0, self.latency_ms + (2.0 * u - 1.0) * self.jitter_ms) / 1000.0
+
 
 class RadioBlackout(Strict):
     """Every link of the radio carries nothing: reports, commands, telemetry."""

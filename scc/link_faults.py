@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from . import streams
-from .events import Event
+from .events import CommandLatency, Event
 from .models.burst import GilbertElliott
 from .world import World
 
@@ -80,7 +80,6 @@ class SensingFaults:
         self.chains = {i: GilbertElliott(ev.burst_loss.p, ev.burst_loss.r, burst_stream(seed, i))
                        for i, ev, _, _ in self.events
                        if ev.kind == "burst_loss" and seed is not None}
-        self.random = any(ev.kind == "burst_loss" for _, ev, _, _ in self.events)
 
     def blocked(self, t0: int, n: int) -> np.ndarray:
         """(n, N_A): some sensing link of UAV_A j is blocked in slot t0 + s by a fault or an
@@ -168,13 +167,9 @@ class CommandFaults:
         return time_s is not None and any(
             ev.kind == "radio_blackout" and ev.active(time_s, math.inf) for _, ev in self.events)
 
-    def latency_s(self, uav: int, time_s: float | None, jitter_u: float) -> float | None:
-        """The event latency of a datagram to UAV_A ``uav`` at ``time_s`` with a uniform
-        ``jitter_u`` in [0, 1); None when no latency event is on."""
+    def latency_on(self, uav: int, time_s: float | None) -> CommandLatency | None:
+        """The latency event on UAV_A ``uav``'s command link at ``time_s``, None if none."""
         if time_s is None:
             return None
-        for ev in self.latency:
-            if ev.body.uav == uav and ev.active(time_s, math.inf):
-                lat = ev.command_latency
-                return max(0.0, lat.latency_ms + (2.0 * jitter_u - 1.0) * lat.jitter_ms) / 1000.0
-        return None
+        return next((ev.command_latency for ev in self.latency
+                     if ev.body.uav == uav and ev.active(time_s, math.inf)), None)
