@@ -123,6 +123,36 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_limit(args) -> int:
+    from .records import CcModel
+    from .schemes.limit import limits
+    from .world import World
+    sc = _load(args)
+    world = World.build(sc)
+    seed = sc.seed if args.seed is None else args.seed
+    lim = limits(world, CcModel.build(world, True), sc.scheme.success_rate, seed, args.samples)
+    slot_s = sc.dynamics.slot_s
+    rows = [{"uav": x.uav, "window_slots": x.window, "causal_symbols_per_s": x.causal / slot_s,
+             "oracle_symbols_per_s": x.oracle / slot_s,
+             "thresholds_symbols": [float(v) for v in x.thresholds]} for x in lim]
+    causal = sum(r["causal_symbols_per_s"] for r in rows) / len(rows)
+    oracle = sum(r["oracle_symbols_per_s"] for r in rows) / len(rows)
+    if args.json:
+        print(json.dumps({"scenario": sc.name, "success_rate": sc.scheme.success_rate,
+                          "causal_symbols_per_uav_s": causal,
+                          "oracle_symbols_per_uav_s": oracle, "per_uav": rows}))
+        return 0
+    print(f"{sc.name}: P_req {sc.scheme.success_rate}, MSE_req "
+          f"{sc.positioning.mse_req_m2:g} m^2, {args.samples:,} sampled slots per UAV_A")
+    for r in rows:
+        tau = " ".join(f"{v:.0f}" for v in r["thresholds_symbols"][:4])
+        print(f"  UAV_A {r['uav']}: window {r['window_slots']} slots, causal "
+              f"{r['causal_symbols_per_s']:.2f}, oracle {r['oracle_symbols_per_s']:.2f} "
+              f"symbols/s; sense when free at price <= {tau or '-'} (n = 1, 2, ...)")
+    print(f"causal limit {causal:.2f} symbols / UAV_A / s, oracle {oracle:.2f}")
+    return 0
+
+
 def cmd_reproduce(args) -> int:
     from .reproduce.runner import main as reproduce_main
     return reproduce_main(args)
@@ -177,6 +207,16 @@ def parser() -> argparse.ArgumentParser:
     plot.add_argument("run_dir", metavar="RUN_DIR", help="a run's --out directory")
     plot.add_argument("--out", default=None, metavar="FILE", help="default: RUN_DIR/run.png")
     plot.set_defaults(func=cmd_plot)
+    lim = sub.add_parser("limit", help="the fewest symbols any causal scheme needs (the causal "
+                         "limit) and the oracle's, per UAV_A")
+    lim.add_argument("config", help="scenario YAML (e.g. configs/paper.yaml)")
+    lim.add_argument("--seed", type=int, default=None, help="seed of the channel draws "
+                     "(default: scenario)")
+    lim.add_argument("--samples", type=int, default=200_000, help="sampled slots per UAV_A")
+    lim.add_argument("--set", action="append", default=[], metavar="dotted.key=value",
+                     help="override a scenario field, e.g. scheme.success_rate=0.8")
+    lim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    lim.set_defaults(func=cmd_limit)
     rep = sub.add_parser("reproduce", help="rebuild the figures and tables of Sec. V")
     rep.add_argument("--out", default="reproduction", metavar="DIR")
     rep.add_argument("--quick", action="store_true", help="10^4-slot sweeps")
@@ -196,6 +236,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     if getattr(args, "sweep_slots", None) is not None and args.sweep_slots < 1:
         print(f"scc: error: --sweep-slots must be >= 1 (got {args.sweep_slots})", file=sys.stderr)
+        return EXIT_CONFIG
+    if getattr(args, "samples", None) is not None and args.samples < 1:
+        print(f"scc: error: --samples must be >= 1 (got {args.samples})", file=sys.stderr)
         return EXIT_CONFIG
     if getattr(args, "jobs", None) is not None and args.jobs < 1:
         print(f"scc: error: --jobs must be >= 1 (got {args.jobs})", file=sys.stderr)

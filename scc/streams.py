@@ -130,3 +130,9 @@ def command_jitter(seed: int, uav: int) -> Stream:
 def command_loss(seed: int, uav: int) -> Stream:
     """One uniform per slot for a lossy CC -> UAV_A command link (SIL faults)."""
     return Stream(seed, f"command_loss/uav{uav}", "uniform", 1)
+
+
+def limit_fading(seed: int, uav: int) -> Stream:
+    """The causal limit's Monte-Carlo channel draws (:mod:`scc.schemes.limit`): |h|^2 ~ Exp(1)
+    of UAV_A uav's three UAV_B links per sampled slot (not a run's fading)."""
+    return Stream(seed, f"causal_limit/uav{uav}", "exponential", 3)

@@ -20,14 +20,18 @@ DEFAULT_CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
 
 def warm(config: Path) -> None:
-    """Compile what a batch run and every SIL process of ``config`` call."""
+    """Compile what a batch run, every SIL process of ``config`` and the causal limit call."""
     from . import engine
     from .node import warm_up
+    from .records import CcModel
+    from .schemes.limit import limits
     from .world import World
 
     sc = load_scenario(config)
     engine.run(sc, slots=2)
-    warm_up(World.build(sc))
+    world = World.build(sc)
+    warm_up(world)
+    limits(world, CcModel.build(world, True), sc.scheme.success_rate, sc.seed, samples=8)
 
 
 def main(argv: list[str] | None = None) -> int:

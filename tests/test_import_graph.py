@@ -28,7 +28,7 @@ LAYERS = (
     ("scc.world",),
     ("scc.records", "scc.tally", "scc.trace", "scc.link_faults"),
     ("scc.schemes.allocation", "scc.schemes.proposed", "scc.schemes.continuous",
-     "scc.schemes.periodic", "scc.schemes.none", "scc.schemes.optimized",
+     "scc.schemes.periodic", "scc.schemes.none", "scc.schemes.optimized", "scc.schemes.limit",
      "scc.schemes.dispatch", "scc.schemes.params"),
     ("scc.slot",),
     ("scc.cc_core",),

@@ -20,6 +20,7 @@ from scc.reproduce.runner import DEFAULT_CONFIGS, RunOptions, main, run
 from scc.reproduce.store import Store
 from scc.reproduce.variants import side_by_side
 
+ROOT = Path(__file__).resolve().parents[1]
 FIGURES = [f"fig{n:02d}.png" for n in range(5, 15)]
 CLUSTER_SIZE = 20   # UE-slot failures come in episodes (one excursion, several slots and UEs)
 
@@ -293,3 +294,28 @@ def test_default_budget_is_the_papers():
               and e.scheme != "optimized"]
     assert len(sweeps) == 11 * 3 + 36
     assert all(e.slots == 10**6 for e in sweeps)
+
+
+def _limit_table(report: str) -> dict[str, list[str]]:
+    section = report.split("## Distance to the causal limit")[1].split("\n## ")[0]
+    rows = [ln.strip("|").split("|") for ln in section.splitlines() if ln.startswith("| fig")]
+    return {r[0].strip(): [c.strip() for c in r[1:]] for r in rows}
+
+
+def test_report_puts_each_scheme_above_the_causal_limit(quick):
+    """The report's distance to the causal limit (docs/schemes.md): every scheme's measured
+    symbols above the causal limit (within the Monte Carlo noise of a 10^4-slot point where the
+    window is empty and sensing every slot is the limit), the limit at or above the oracle's,
+    the distance column the ratio of the two, the measured column the run's own metric, and a
+    tighter MSE_req a higher limit."""
+    rows = _limit_table((quick["out"] / "report.md").read_text())
+    assert {"fig08_long_proposed", "fig08_long_optimized"} <= set(rows)
+    for name, (mse, p_req, sym, causal, above, oracle) in rows.items():
+        sym, causal, oracle = float(sym), float(causal), float(oracle)
+        assert oracle <= causal < sym / 0.98, name
+        if name.startswith("fig08_long"):
+            assert oracle < causal < sym, name
+        assert float(above.rstrip(" %")) == pytest.approx(100 * (sym / causal - 1), abs=0.1)
+        assert sym == pytest.approx(_metric(quick["results"], name, "symbols_rate"), abs=0.006)
+    assert float(rows[mse_name("proposed", 2)][3]) > float(rows[mse_name("proposed", 12)][3])
+

@@ -7,6 +7,7 @@ from pathlib import Path
 from . import analysis as an
 from .experiments import (SIL, SWEEP_LAMBDA, SWEEP_P_REQ, SWEEP_RMSE_M, SWEEP_SCHEMES,
                           Experiment, lp_name, mse_name)
+from .limit_table import limit_rows
 from .variants import SideBySide, inconsistencies, model_choices, side_by_side
 from .store import atomic_write_text
 
@@ -78,7 +79,17 @@ def figures_section(results: dict[str, dict], figures: dict[str, Path | None],
             + table(["figure", "file", "produced by", "from experiments"], rows) + "\n")
 
 
-def sil_section(results: dict[str, dict]) -> str:
+def _shown_path(path: str, root: Path) -> str:
+    """A run directory as the report shows it: relative to the report's own directory when it
+    lies inside it, else its name only (the report names nothing of the machine it ran on)."""
+    p = Path(path)
+    try:
+        return str(p.resolve().relative_to(root.resolve()))
+    except ValueError:
+        return p.name
+
+
+def sil_section(results: dict[str, dict], root: Path) -> str:
     lines = ["## SIL and batch engine (Fig. 11)\n"]
     for scheme in ("periodic", "proposed"):
         b, s = results.get(f"fig11_{scheme}_batch"), results.get(f"fig11_{scheme}_sil")
@@ -91,7 +102,7 @@ def sil_section(results: dict[str, dict]) -> str:
                      f": same schedule {ag.same_schedule}, same sensing outcomes "
                      f"{ag.same_outcomes}, max |ΔE[MSE]| {ag.max_abs_exp_mse_diff:.2e} m², "
                      f"max |Δ failure rate| over UEs {ag.max_abs_failure_rate_diff:.2e}. SIL "
-                     f"output (traces, logs, .tlog): `{s.get('sil_out', '')}`.")
+                     f"output (traces, logs, .tlog): `{_shown_path(s.get('sil_out', ''), root)}`.")
     return "\n".join(lines) + "\n"
 
 
@@ -108,6 +119,20 @@ def mse_sweep_section(results: dict[str, dict]) -> str:
     header = ["MSE_req (m²)"] + [f"{k} {s}" for k in ("failure", "sched/s", "symbols/s")
                                  for s in SWEEP_SCHEMES]
     return "## Fig. 12a-14a: MSE_req sweep\n\n" + table(header, rows) + "\n"
+
+
+def limit_section(results: dict[str, dict]) -> str:
+    rows = limit_rows(results)
+    return ("## Distance to the causal limit\n\n"
+            "The fewest symbols per UAV_A per second any causal scheme can spend on the same "
+            "scenario while sensing at its success target and keeping the per-UAV condition (46) "
+            "(the window after a sensing taken at zero predicted mean, so a lower bound), and the "
+            "same for an oracle that knows every future slot's channels "
+            "(docs/schemes.md, \"The causal limit\"; Monte Carlo over 10^5 slots of channel "
+            "draws per UAV_A).\n\n"
+            + (table(["experiment", "MSE_req", "P_req", "symbols / UAV_A / s", "causal limit",
+                      "above the limit", "oracle limit"], rows) if rows else "(not run)")
+            + "\n")
 
 
 def lambda_p_section(results: dict[str, dict]) -> str:
@@ -226,8 +251,9 @@ def write_report(path: Path, results: dict[str, dict], experiments: list[Experim
             "quoted from its Sec. V. Differences are reported as they are.\n")
     parts = [head, headline_section(side_by_side(results)), consistency_section(results),
              figures_section(results, figures,
-             root), sil_section(results), mse_sweep_section(results),
-             lambda_p_section(results), seeds_section(results, experiments),
+             root), sil_section(results, root), mse_sweep_section(results),
+             limit_section(results), lambda_p_section(results),
+             seeds_section(results, experiments),
              notes_section(results), invocations_section(history)]
     atomic_write_text(Path(path), "\n".join(parts))
     return Path(path)
