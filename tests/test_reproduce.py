@@ -275,14 +275,16 @@ def test_variants_and_seed_spread_are_what_they_claim(quick):
     assert f"the median is {med:.2f}² m²" in (quick["out"] / "report.md").read_text()
 
 
-def test_optimized_column_spends_less_at_no_worse_service(quick):
-    """The beyond-paper scheme's long run: fewer symbols than the proposed scheme's (the
-    headline claim of docs/schemes.md) and a failure rate within the noise of it."""
+def test_optimized_column_is_the_optimized_schemes_own_run(quick):
+    """The report's optimized column comes from runs of the optimized scheme on the proposed
+    scheme's seeds (how much less it spends and fails is tested over 2 x 10^5 slots in
+    tests/test_optimized.py, where a 10^4-slot run's noise cannot hide a threefold failure)."""
     r = quick["results"]
-    opt, prop = r["fig08_long_optimized"]["metrics"], r["fig08_long_proposed"]["metrics"]
-    assert opt["symbols_rate"] < 0.85 * prop["symbols_rate"]
-    a, b = opt["service_failure_rate"], prop["service_failure_rate"]
-    assert a <= b + _slack(a, b, opt["slots"])
+    opt, prop = r["fig08_long_optimized"], r["fig08_long_proposed"]
+    assert opt["scheme"] == opt["config"]["scheme"]["name"] == "optimized"
+    assert prop["scheme"] == prop["config"]["scheme"]["name"] == "proposed"
+    assert opt["seeds"] == prop["seeds"]
+    assert opt["metrics"]["symbols_rate"] < 0.85 * prop["metrics"]["symbols_rate"]
 
 
 def test_default_budget_is_the_papers():

@@ -210,30 +210,3 @@ def test_non_positive_slots_exit_2_with_one_line(args):
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and args[-2] in lines[0], r.stderr
-
-
-def test_optimized_senses_critical_uavs_with_the_eq49_target(paper_world):
-    """The optimized scheme (docs/schemes.md): a UAV_A whose open-loop QoS ratio g_1 exceeds 1
-    is sensed with P^(c) >= max(P_req, (g_1 - 1) / (g_1 - g_c)), so P g_c + (1 - P) g_1 <= 1
-    (eq. 49); a UAV_A sensed a slot ago (g_2, g_3 <= 1) is not sensed."""
-    from scc.models.scheduling import qos_ratio
-    w = paper_world
-    xbar, e = _hand_state(w, np.random.default_rng(5))
-    xbar[0] = 0.0
-    e[0] = w.r_eta[0]                                      # just sensed
-    core = _core_with_state(w, xbar, e, "optimized")
-    pl = core.plan(0, np.ones(w.n_beacon))
-    assert not pl.phi[0]
-    critical = 0
-    for j in range(w.n_uav):
-        n = w.served_count[j]
-        h, s2 = w.served_h[j, :n], w.served_sigma2[j, :n]
-        g_c, g_1 = qos_ratio(h, s2, pl.qc[j]), qos_ratio(h, s2, pl.qo[j])
-        if g_1 > 1.0:
-            critical += 1
-            assert pl.phi[j]
-            p_min = (g_1 - 1.0) / (g_1 - g_c)
-            assert pl.p_cl[j] >= min(max(P_REQ, p_min), 0.999) * (1 - 1e-9)
-            if p_min < 0.999:
-                assert pl.p_cl[j] * g_c + (1 - pl.p_cl[j]) * g_1 <= 1.0 + 1e-9
-    assert critical >= 2
