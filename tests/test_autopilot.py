@@ -296,7 +296,13 @@ def test_autopilot_version_on_request(paper_world, gcs, name):
         (version,) = of_type(v.handle(frame, BOOT), "AUTOPILOT_VERSION")
         bytewise = bool(version.capabilities & M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
         assert bytewise == (name == "px4")
-        assert version.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        encoding = "PARAM_ENCODE_BYTEWISE" if name == "px4" else "PARAM_ENCODE_C_CAST"
+        announced = {n for n, e in M.enums["MAV_PROTOCOL_CAPABILITY"].items()
+                     if e.name != "MAV_PROTOCOL_CAPABILITY_ENUM_END" and version.capabilities & n}
+        assert {M.enums["MAV_PROTOCOL_CAPABILITY"][n].name[len("MAV_PROTOCOL_CAPABILITY_"):]
+                for n in announced} == {           # what the vehicle does, nothing it does not
+            "MAVLINK2", "COMMAND_INT", "SET_POSITION_TARGET_LOCAL_NED",
+            "SET_POSITION_TARGET_GLOBAL_INT", "MISSION_INT", "MISSION_FLOAT", "PARAM_FLOAT", encoding}
         assert version.flight_sw_version & 0xFF == M.FIRMWARE_VERSION_TYPE_OFFICIAL
 
 
@@ -430,20 +436,69 @@ def test_inner_loops_are_stable_from_a_large_step(quiet_world, gcs):
     assert err < 1.5 and math.hypot(v.x[2], v.x[3]) < 0.5
 
 
-@pytest.mark.parametrize(("mask", "frame", "reason"), [
-    (0b0000_1111_1111_1111, M.MAV_FRAME_LOCAL_NED, "unsupported_type_mask"),
-    (0b0000_1100_0011_1000, M.MAV_FRAME_LOCAL_NED, "unsupported_type_mask"),     # position + accel
-    (ACC_MASK | M.POSITION_TARGET_TYPEMASK_FORCE_SET, M.MAV_FRAME_LOCAL_NED, "unsupported_type_mask"),
-    (ACC_MASK, M.MAV_FRAME_GLOBAL, "unsupported_frame")])
-def test_unflyable_targets_refused_with_a_rate_limited_statustext(paper_world, gcs, mask, frame, reason):
-    v, wall = flying(paper_world, gcs, "ardupilot")
+@pytest.mark.parametrize(("name", "mask", "frame", "reason"), [
+    ("ardupilot", 0b0000_1111_1111_1111, M.MAV_FRAME_LOCAL_NED, "unsupported_type_mask"),
+    ("ardupilot", 0b0000_1100_0011_1000, M.MAV_FRAME_LOCAL_NED, "unsupported_type_mask"),  # pos + acc
+    ("ardupilot", ACC_MASK | M.POSITION_TARGET_TYPEMASK_FORCE_SET, M.MAV_FRAME_LOCAL_NED, "unsupported_type_mask"),
+    ("ardupilot", ACC_MASK, M.MAV_FRAME_GLOBAL, "unsupported_frame"),
+    ("px4", 0b0000_1111_1111_1111, M.MAV_FRAME_LOCAL_NED, "unsupported_type_mask"),
+    ("px4", ACC_MASK | M.POSITION_TARGET_TYPEMASK_FORCE_SET, M.MAV_FRAME_LOCAL_NED, "unsupported_type_mask"),
+    ("px4", 0b0000_1101_1111_1110, M.MAV_FRAME_LOCAL_NED, "unsupported_type_mask")])   # x without y
+def test_unflyable_targets_refused_with_a_rate_limited_statustext(paper_world, gcs, name, mask, frame, reason):
+    """ArduCopter stops in GUIDED ("input is not valid so stop"), PX4 keeps the held target."""
+    v, wall = flying(paper_world, gcs, name)
+    v.handle(target(gcs, POS_MASK, pos=(5.0, 0.0, -10.0)), wall)
+    if name == "px4":
+        assert set_mode(v, gcs, "OFFBOARD", wall) == 0
     held = v.autopilot.guidance
+    assert held.law == "position"
     frames = []
     for i in range(40):
-        frames += v.handle(target(gcs, mask, acc=(1.0, 0.0, 0.0), frame=frame), wall + i * 0.025)
+        frames += v.handle(target(gcs, mask, acc=(1.0, 0.0, 0.0), frame=frame), wall + 1 + i * 0.025)
     assert len(of_type(frames, "STATUSTEXT")) == 3                  # a burst of 3, then quiet
     assert v.autopilot.counters[reason] == 40 and v.autopilot.counters["statustext_suppressed"] == 37
-    assert v.autopilot.guidance == held
+    if name == "ardupilot":
+        assert v.autopilot.guidance.law == "stop" and v.autopilot.setpoint is None
+        assert v.autopilot.mode == "GUIDED"
+    else:
+        assert v.autopilot.guidance == held
+
+
+# Every ignore bit as each autopilot reads it: (mask, ArduCopter flies it, PX4 flies it).
+MASKS = [
+    (0x0FC7, True, True),            # MAVProxy's `velocity`: FORCE_SET, acceleration ignored
+    (0x0DC7, True, True),            # velocity (FORCE_SET clear)
+    (0x0DF8, True, True),            # position
+    (0x0C38, False, True),           # position + acceleration: PX4 feed-forward, ArduCopter invalid
+    (0x0FC3, True, True),            # velocity, z bit clear: ArduCopter velocity, PX4 velocity at z
+    (0x0C3F, True, True),            # acceleration (the CC's), yaw and yaw rate ignored
+    (0x0E3F, False, False),          # acceleration + FORCE_SET: a force, refused by both
+    (0x0FFF, False, False),          # nothing
+    (0xFDC7, True, True),            # the unused high bits ignored
+]
+
+
+@pytest.mark.parametrize(("mask", "ardupilot", "px4"), MASKS)
+@pytest.mark.parametrize("name", FLAVOURS)
+def test_type_mask_bits_read_as_each_autopilot_reads_them(paper_world, gcs, name, mask, ardupilot, px4):
+    v = vehicle(paper_world, name)
+    v.handle(target(gcs, mask, pos=(1.0, 2.0, -3.0), vel=(1.0, 0.0, 0.0), acc=(0.5, 0.0, 0.0)), BOOT)
+    flies = {"ardupilot": ardupilot, "px4": px4}[name]
+    assert v.autopilot.counters["unsupported_type_mask"] == (0 if flies else 1)
+
+
+def test_mavproxy_velocity_flies_north_and_px4_flies_a_velocity_at_a_held_height(quiet_world, gcs):
+    v, wall = flying(quiet_world, gcs, "ardupilot", height=5.0)
+    v.handle(target(gcs, 0x0FC7, vel=(1.0, 0.0, 0.0), frame=M.MAV_FRAME_BODY_NED), wall)
+    run(v, wall, 2.5)
+    assert v.x[2] == pytest.approx(1.0, abs=0.1) and v.altitude_m == pytest.approx(5.0, abs=0.05)
+    p, wall = flying(quiet_world, gcs, "px4", height=5.0)
+    p.autopilot.params.set_key("failsafe_timeout_s", 60.0)
+    xy_velocity_z_position = 0x0DC3 | M.POSITION_TARGET_TYPEMASK_X_IGNORE | M.POSITION_TARGET_TYPEMASK_Y_IGNORE
+    p.handle(target(gcs, xy_velocity_z_position, pos=(0.0, 0.0, -8.0), vel=(0.0, 1.5, 0.0)), wall)
+    assert set_mode(p, gcs, "OFFBOARD", wall) == 0
+    run(p, wall, 6.0)
+    assert p.x[3] == pytest.approx(1.5, abs=0.1) and p.altitude_m == pytest.approx(8.0, abs=0.2)
 
 
 def test_over_limit_and_non_finite_accelerations_refused(paper_world, gcs):

@@ -14,7 +14,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from scc import flavours
 from scc.flavours import flavour
 from scc.flavours.ardupilot import ARDUPILOT
-from scc.flavours.base import ModeCommand
+from scc.flavours.base import ModeCommand, TargetAxes, TargetRefusal
 from scc.flavours.px4 import PX4
 from uav_sim.params import SPECS, ParamTable
 
@@ -259,3 +259,27 @@ def test_parameter_names_units_and_encoding():
     assert px4.set(i, 2) is not None and px4.set(i, 3) is None          # 2 is no PX4 action
     j = ardu.index_of("SCC_FS_ACT")
     assert ardu.set(j, 4) is not None and ardu.set(j, 3) is None
+
+
+def test_type_masks_read_bit_by_bit_as_each_autopilot_documents():
+    """ArduCopter: a group is ignored if any of its bits is set; FORCE_SET refused only with the
+    acceleration used; position + acceleration is no GUIDED mix. PX4: per axis, x/y in pairs,
+    every axis needs something (PositionControl::_inputValid)."""
+    velocity = TargetAxes(False, False, True, True, False)
+    assert ARDUPILOT.target_axes(0x0FC7) == PX4.target_axes(0x0FC7) == velocity   # MAVProxy
+    assert isinstance(ARDUPILOT.target_axes(0x0C38), TargetRefusal)
+    assert PX4.target_axes(0x0C38) == TargetAxes(True, True, False, False, True)
+    assert ARDUPILOT.target_axes(0x0FC3) == velocity                  # z bit alone: no position
+    assert PX4.target_axes(0x0FC3) == TargetAxes(False, True, True, True, False)
+    for mask in (0x0E3F, 0x0FFF):                                     # a force; nothing
+        assert isinstance(ARDUPILOT.target_axes(mask), TargetRefusal)
+        assert isinstance(PX4.target_axes(mask), TargetRefusal)
+    assert isinstance(PX4.target_axes(0x0DFE), TargetRefusal)         # x without y
+    assert isinstance(PX4.target_axes(0x0DC7 | 0x0004 | 0x0020 | 0x0100), TargetRefusal)  # no z
+    assert ARDUPILOT.refused_target_stops and not PX4.refused_target_stops
+
+
+def test_mission_rules():
+    assert ARDUPILOT.mission.home_is_item_0 and not PX4.mission.home_is_item_0
+    assert PX4.mission.clears_all_types and not ARDUPILOT.mission.clears_all_types
+    assert (ARDUPILOT.mission.retry_s, ARDUPILOT.mission.timeout_s) == (1.0, 8.0)   # upload_timeout_ms

@@ -1,7 +1,9 @@
 """MAVProxy, driven through its command line (stdin) as a user types, connects to a standalone
 vehicle process: it fetches the whole parameter list, reads the version, sets a parameter,
-sets the mode and arms, loads its system_time module (SYSTEM_TIME + TIMESYNC: the vehicle
-keeps going), and its ``link`` shows 0 % loss. Both flavours."""
+sets the mode and arms, (ArduCopter) takes off and flies ``velocity 1 0 0`` (type_mask 0x0FC7:
+FORCE_SET with the acceleration ignored, which ArduCopter flies), loads its system_time module
+(SYSTEM_TIME + TIMESYNC: the vehicle keeps going), and its ``link`` shows 0 % loss. Both
+flavours."""
 from __future__ import annotations
 
 import queue
@@ -72,6 +74,19 @@ class MavProxy:
 MODE_COMMANDS = {"ardupilot": "mode GUIDED", "px4": "long DO_SET_MODE 1 3 0"}
 
 
+def fly_velocity_command(mp: MavProxy) -> None:
+    """``takeoff 3``, then ``velocity 1 0 0`` in the air: the vehicle flies north at 1 m/s."""
+    mp.send("takeoff 3")
+    mp.expect(r"NAV_TAKEOFF: ACCEPTED")
+    time.sleep(1.5)                                  # airborne (WPNAV_SPEED_UP 2.5 m/s)
+    mp.send("velocity 1 0 0")
+    time.sleep(2.0)                                  # the inner loop reaches 1 m/s
+    mp.send("status LOCAL_POSITION_NED")
+    lpn = mp.expect(r"LOCAL_POSITION_NED \{.*?z : (-?[\d.]+), vx : (-?[\d.]+), vy : (-?[\d.]+)")
+    assert float(lpn.group(1)) < -1.0, "not airborne"
+    assert float(lpn.group(2)) == pytest.approx(1.0, abs=0.2) and abs(float(lpn.group(3))) < 0.2
+
+
 @pytest.mark.parametrize(("flavour", "mode", "timeout_param"),
                          [("ardupilot", "GUIDED", "GUID_TIMEOUT"), ("px4", "POSCTL", "COM_OF_LOSS_T")])
 def test_mavproxy_drives_the_vehicle(tmp_path, flavour, mode, timeout_param):
@@ -100,6 +115,8 @@ def test_mavproxy_drives_the_vehicle(tmp_path, flavour, mode, timeout_param):
             mp.send("arm throttle")
             mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED")
             mp.expect(r"ARMED")
+            if flavour == "ardupilot":
+                fly_velocity_command(mp)
             mp.send("module load system_time")   # SYSTEM_TIME and TIMESYNC from the GCS
             time.sleep(2.0)
             mp.send("status HEARTBEAT")

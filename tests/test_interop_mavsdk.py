@@ -1,8 +1,10 @@
 """MAVSDK (the native C++ MAVSDK through ``mavsdk`` 4.x) drives a standalone vehicle process,
 as a new user would, for both autopilot flavours: discovery, mode names, armed state,
-position/velocity, health, params, arming, take-off, offboard acceleration and velocity
-setpoints, ``Offboard.stop()`` / ``Action.hold()``, and the setpoint-loss failsafe (landing
-and disarming are covered by tests/test_autopilot.py)."""
+position/velocity, health, params, the mission protocol (MissionRaw: mission, fence and rally
+downloads as QGroundControl makes them on connect, an upload read back, a clear), arming,
+take-off, offboard acceleration and velocity setpoints, ``Offboard.stop()`` / ``Action.hold()``
+(MAVSDK's FlightMode::Hold is ArduCopter LOITER: it shows as Hold, BRAKE would show as Unknown),
+and the setpoint-loss failsafe (landing and disarming are covered by tests/test_autopilot.py)."""
 from __future__ import annotations
 
 import time
@@ -12,6 +14,7 @@ import pytest
 mavsdk = pytest.importorskip("mavsdk")
 from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.plugins.action import Action  # noqa: E402
+from mavsdk.plugins.mission_raw import MissionItem, MissionRaw  # noqa: E402
 from mavsdk.plugins.offboard import AccelerationNed, Offboard, VelocityNedYaw  # noqa: E402
 from mavsdk.plugins.param import Param  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry  # noqa: E402
@@ -45,9 +48,26 @@ def test_mavsdk_flies_the_vehicle(flavour):
             assert sdk.add_any_connection(f"udpin://127.0.0.1:{port}") == mavsdk.ConnectionResult.SUCCESS
             system = sdk.first_autopilot(30.0)
             assert system is not None, "MAVSDK found no autopilot"
+            transfer_missions(flavour, MissionRaw(system))
             fly(flavour, Telemetry(system), Action(system), Offboard(system), Param(system))
         finally:
             sdk.destroy()
+
+
+def transfer_missions(flavour: str, mission: MissionRaw) -> None:
+    """Download, upload, read back, clear: ArduPilot's item 0 is home (its upload's item 0 is
+    a placeholder that reads back as home), PX4 has none."""
+    home = [(0, 16, 0, -353720645, 1491732057, 584.0)] if flavour == "ardupilot" else []
+    fields = lambda items: [(i.seq, i.command, i.frame, i.x, i.y, i.z) for i in items]  # noqa: E731
+    assert fields(mission.download_mission()) == home
+    assert mission.download_geofence() == [] and mission.download_rallypoints() == []
+    plan = [MissionItem(seq=i, frame=6, command=16, current=int(i == 0), autocontinue=1,
+                        x=-353600000 - 1000 * i, y=1491600000 + 1000 * i, z=10.0 + i) for i in range(3)]
+    mission.upload_mission(plan)
+    got = fields(mission.download_mission())
+    assert got == home + fields(plan)[len(home):]
+    mission.clear_mission()
+    assert fields(mission.download_mission()) == home
 
 
 def fly(flavour: str, tel: Telemetry, act: Action, off: Offboard, param: Param) -> None:
@@ -97,8 +117,13 @@ def fly(flavour: str, tel: Telemetry, act: Action, off: Offboard, param: Param) 
     off.stop()
     wait_for("hold after Offboard.stop()", lambda: tel.flight_mode() == FlightMode.HOLD, timeout=5)
     wait_for("stopped", lambda: abs(ned(tel).velocity.east_m_s) < 1.0, timeout=10)
+
+    # Action.hold() from OFFBOARD: MAVSDK's Hold is LOITER / AUTO.LOITER (BRAKE shows as Unknown)
+    off.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+    off.start()
+    wait_for("offboard before hold()", lambda: tel.flight_mode() == FlightMode.OFFBOARD, timeout=5)
     act.hold()
-    assert tel.flight_mode() == FlightMode.HOLD
+    wait_for("hold after Action.hold()", lambda: tel.flight_mode() == FlightMode.HOLD, timeout=5)
 
     # setpoints stop without a mode change: the failsafe takes the vehicle to Hold
     off.set_velocity_ned(VelocityNedYaw(1.0, 0.0, 0.0, 0.0))

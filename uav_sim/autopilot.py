@@ -14,6 +14,7 @@ ArduCopter's ``GCS_Mavlink.cpp`` / ``mode*.cpp`` and PX4's ``Commander.cpp`` /
 * :class:`~uav_sim.setpoints.SetpointIntake`: SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT;
 * :class:`~uav_sim.messaging.MessageScheduler`: HEARTBEAT, streams, message requests;
 * :class:`~uav_sim.param_protocol.ParamProtocol`: the parameter protocol;
+* :class:`~uav_sim.mission_protocol.MissionProtocol`: the mission protocol (its own store);
 * :mod:`uav_sim.services`: TIMESYNC, the MAVLink FTP NAK.
 
 Two clocks
@@ -54,6 +55,7 @@ from .component import REJECT_REASONS, Component
 from .flight import Guidance
 from .guidance import Setpoint
 from .messaging import MessageScheduler
+from .mission_protocol import MissionProtocol
 from .modes import ModeMachine
 from .param_protocol import ParamProtocol
 from .params import ParamTable
@@ -103,6 +105,9 @@ class Autopilot:
         self.commands = CommandHandler(self.core, self.modes, self.messages)
         self.setpoints = SetpointIntake(self.core, self.modes)
         self.param_protocol = ParamProtocol(self.core, self._params_changed)
+        self.missions = MissionProtocol(self.core, setup.origin.to_global_e7(*setup.home_ne),
+                                        setup.origin.alt_m)
+        mp = self.missions
         self._handlers: dict[str, Callable[[Message, float, float], None]] = {
             "COMMAND_LONG": self.commands.on_command,
             "COMMAND_INT": self.commands.on_command,
@@ -115,6 +120,10 @@ class Autopilot:
             "REQUEST_DATA_STREAM": self.messages.on_request_data_stream,
             "TIMESYNC": partial(services.on_timesync, self.core),
             "FILE_TRANSFER_PROTOCOL": partial(services.on_ftp, self.core),
+            "MISSION_REQUEST_LIST": mp.on_request_list, "MISSION_REQUEST_INT": mp.on_request,
+            "MISSION_REQUEST": mp.on_request, "MISSION_COUNT": mp.on_count,
+            "MISSION_ITEM_INT": mp.on_item, "MISSION_ITEM": mp.on_item,
+            "MISSION_CLEAR_ALL": mp.on_clear_all, "MISSION_ACK": mp.on_ack,
         }
 
     # --- the parts' state, as the vehicle and the tests read it ----------------------------------
@@ -206,12 +215,13 @@ class Autopilot:
         return self.node.take()
 
     def poll(self, now: float, wall: float) -> list[bytes]:
-        """Frames due at ``wall`` (HEARTBEAT, streams) after those sent since the last call
-        (failsafe notice).
+        """Frames due at ``wall`` (HEARTBEAT, streams, a mission upload's re-request) after those
+        sent since the last call (failsafe notice).
 
         O(1) when nothing is due: two comparisons and a length check.
         """
         self.modes.check_failsafe_if_due(now, wall)
+        self.missions.check_transfer(wall)
         if not self.node.outbox and self.messages.idle(wall):
             return []
         self.messages.send_due(wall)

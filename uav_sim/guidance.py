@@ -17,7 +17,9 @@ FALL_MPS = 10.0                          # a vehicle disarmed in the air falls
 
 @dataclass(frozen=True)
 class Setpoint:
-    """An accepted SET_POSITION_TARGET_LOCAL_NED, resolved to local NED (m, m/s, m/s^2)."""
+    """An accepted SET_POSITION_TARGET_LOCAL_NED, resolved to local NED (m, m/s, m/s^2); an
+    axis its type mask leaves out of a group it uses is NaN (PX4 flies a horizontal velocity
+    at a position's height, say)."""
 
     pos: tuple[float, float, float] | None
     vel: tuple[float, float, float] | None
@@ -92,18 +94,27 @@ def compute_guidance(armed: bool, behaviour: Behaviour, t: FlightTargets, state:
     return _mission_guidance(t, params)
 
 
+def _axis(group: tuple[float, float, float] | None, i: int) -> float | None:
+    """Axis ``i`` of a target group, None when the group or the axis is not used."""
+    if group is None or math.isnan(group[i]):
+        return None
+    return group[i]
+
+
 def _mission_guidance(t: FlightTargets, params: ParamTable) -> Guidance:
     """GUIDED / OFFBOARD: the setpoint (position with velocity feed-forward, velocity, or
-    acceleration), or stop and hold without one."""
+    acceleration horizontally; height, climb rate, or the height held vertically), or stop and
+    hold without one."""
     sp = t.setpoint
     if sp is None or t.stopped_in_mission:
         return Guidance("stop", **_vertical(params, alt=t.hold_alt))
-    alt = None if sp.pos is None else -sp.pos[2]
-    climb = None if sp.vel is None or alt is not None else -sp.vel[2]
+    z, vz = _axis(sp.pos, 2), _axis(sp.vel, 2)
+    alt = None if z is None else -z
+    climb = None if vz is None or alt is not None else -vz
     vertical = _vertical(params, alt=alt, climb=climb)
-    ff = (sp.vel[0], sp.vel[1]) if sp.vel is not None else (0.0, 0.0)
-    if sp.pos is not None:
+    ff = (sp.vel[0], sp.vel[1]) if _axis(sp.vel, 0) is not None else (0.0, 0.0)
+    if _axis(sp.pos, 0) is not None:
         return Guidance("position", (sp.pos[0], sp.pos[1]), ff, **vertical)
-    if sp.vel is not None:
+    if _axis(sp.vel, 0) is not None:
         return Guidance("velocity", ff, **vertical)
     return Guidance("accel", sp.acc, **vertical)

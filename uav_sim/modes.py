@@ -171,6 +171,16 @@ class ModeMachine:
             self.update_guidance(now)
         return None
 
+    def refuse_target(self, now: float) -> None:
+        """A target it cannot fly arrived: in the mission mode ArduCopter re-initialises GUIDED
+        (``mode_guided.init(true)``: the vehicle stops where it is and holds, a take-off ends);
+        PX4 keeps flying the held target."""
+        if not self.flavour.refused_target_stops or self.mode != self.flavour.mission_mode:
+            return
+        t = self.targets
+        t.setpoint = t.takeoff = t.hold_alt = None
+        self.update_guidance(now)
+
     # --- transitions ------------------------------------------------------------------------------
     def set_armed(self, armed: bool, now: float) -> None:
         t = self.targets

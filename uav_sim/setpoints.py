@@ -1,7 +1,9 @@
 """Setpoint intake: which SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT the autopilot can fly
-(frames, type masks, finite values, the acceleration limit) and what they resolve to in its
-local frame (NED from home). Whether the current mode takes it is the mode machine's
-(:meth:`uav_sim.modes.ModeMachine.accept_setpoint`)."""
+(frames; the type mask as its flavour reads every bit, :meth:`scc.flavours.base.Flavour.target_axes`;
+finite values, the acceleration limit) and what they resolve to in its local frame (NED from
+home; an axis the mask leaves out is NaN). Whether the current mode takes it is the mode
+machine's (:meth:`uav_sim.modes.ModeMachine.accept_setpoint`); what a refused one does, its
+flavour's (:attr:`~scc.flavours.base.Flavour.refused_target_stops`)."""
 from __future__ import annotations
 
 import math
@@ -9,6 +11,8 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from scc.flavours import Flavour
+from scc.flavours.base import TargetAxes, TargetRefusal
 from scc.mavlink.ids import Message
 
 from .component import Component
@@ -16,12 +20,10 @@ from .guidance import Setpoint
 from .modes import ModeMachine
 
 M = mavlink2
-_POS = M.POSITION_TARGET_TYPEMASK_X_IGNORE | M.POSITION_TARGET_TYPEMASK_Y_IGNORE | M.POSITION_TARGET_TYPEMASK_Z_IGNORE
-_VEL = M.POSITION_TARGET_TYPEMASK_VX_IGNORE | M.POSITION_TARGET_TYPEMASK_VY_IGNORE | M.POSITION_TARGET_TYPEMASK_VZ_IGNORE
-_ACC = M.POSITION_TARGET_TYPEMASK_AX_IGNORE | M.POSITION_TARGET_TYPEMASK_AY_IGNORE | M.POSITION_TARGET_TYPEMASK_AZ_IGNORE
-#: (position, velocity, acceleration) used: the combinations ArduCopter's GUIDED accepts.
-VALID_TARGETS = frozenset({(True, False, False), (False, True, False), (True, True, False),
-                           (False, False, True), (False, True, True), (True, True, True)})
+NAN = math.nan
+#: Refusals an autopilot may answer by stopping (ArduCopter: "input is not valid so stop"); a
+#: non-finite or over-limit value is only ignored (the held target stays).
+STOPPING_REFUSALS = frozenset({"unsupported_frame", "unsupported_type_mask"})
 #: Coordinate frames of SET_POSITION_TARGET_LOCAL_NED; with yaw fixed at 0 the body axes are
 #: the NED axes. Offset frames take the position relative to the current one.
 FRAMES = {M.MAV_FRAME_LOCAL_NED: False, M.MAV_FRAME_LOCAL_OFFSET_NED: True,
@@ -51,42 +53,41 @@ class LocalTarget:
     time_boot_ms: int
 
 
-def used(type_mask: int) -> tuple[bool, bool, bool]:
-    """(position, velocity, acceleration) used: none of the group's ignore bits set."""
-    return not type_mask & _POS, not type_mask & _VEL, not type_mask & _ACC
-
-
-def target_refusal(msg, accel_limit: float) -> tuple[str, str] | None:
-    """(counter, STATUSTEXT) for a local target the autopilot cannot fly, None if it can."""
+def target_refusal(msg, flavour: Flavour, accel_limit: float) -> tuple[str, str] | TargetAxes:
+    """(counter, STATUSTEXT) for a local target the autopilot cannot fly, else the axes it flies."""
     if msg.coordinate_frame not in FRAMES:
         return "unsupported_frame", f"Setpoint ignored: unsupported coordinate_frame {msg.coordinate_frame}"
-    groups = used(msg.type_mask)
-    if msg.type_mask & M.POSITION_TARGET_TYPEMASK_FORCE_SET or groups not in VALID_TARGETS:
-        return "unsupported_type_mask", f"Setpoint ignored: unsupported type_mask 0x{msg.type_mask:04X}"
-    fields = (("x", "y", "z"), ("vx", "vy", "vz"), ("afx", "afy"))
-    values = [getattr(msg, f) for u, names in zip(groups, fields) if u for f in names]
+    axes = flavour.target_axes(msg.type_mask)
+    if isinstance(axes, TargetRefusal):
+        return axes.reason, axes.text
+    used = ((axes.position_xy, ("x", "y")), (axes.position_z, ("z",)),
+            (axes.velocity_xy, ("vx", "vy")), (axes.velocity_z, ("vz",)),
+            (axes.acceleration_xy, ("afx", "afy")))
+    values = [getattr(msg, f) for u, names in used if u for f in names]
     if not all(math.isfinite(v) for v in values):
         return "non_finite", "Setpoint ignored: non-finite value"
-    if groups[2]:
+    if axes.acceleration_xy:
         norm = math.hypot(msg.afx, msg.afy)
         if norm > accel_limit:
             return "over_limit", f"Setpoint ignored: acceleration {norm:.2f} m/s^2 exceeds {accel_limit:g}"
-    return None
+    return axes
 
 
-def resolve_target(msg, x, altitude: float) -> Setpoint:
+def _pick(xy: bool, z: bool, values: tuple[float, float, float]) -> tuple[float, float, float] | None:
+    """The used axes of one group (NaN for one left out), None when none is used."""
+    if not (xy or z):
+        return None
+    return (values[0] if xy else NAN, values[1] if xy else NAN, values[2] if z else NAN)
+
+
+def resolve_target(msg, axes: TargetAxes, x, altitude: float) -> Setpoint:
     """The target in local NED relative to home; offset frames add the current position
     (``x`` the state, ``altitude`` the height above home)."""
-    use_pos, use_vel, use_acc = used(msg.type_mask)
-    pos = vel = acc = None
-    if use_pos:
-        pos = (msg.x, msg.y, msg.z)
-        if FRAMES[msg.coordinate_frame]:
-            pos = (pos[0] + float(x[0]), pos[1] + float(x[1]), pos[2] - altitude)
-    if use_vel:
-        vel = (msg.vx, msg.vy, msg.vz)
-    if use_acc:
-        acc = (msg.afx, msg.afy)
+    pos = _pick(axes.position_xy, axes.position_z, (msg.x, msg.y, msg.z))
+    if pos is not None and FRAMES[msg.coordinate_frame]:
+        pos = (pos[0] + float(x[0]), pos[1] + float(x[1]), pos[2] - altitude)
+    vel = _pick(axes.velocity_xy, axes.velocity_z, (msg.vx, msg.vy, msg.vz))
+    acc = (msg.afx, msg.afy) if axes.acceleration_xy else None
     return Setpoint(pos, vel, acc, int(msg.time_boot_ms))
 
 
@@ -99,13 +100,15 @@ class SetpointIntake:
     def on_local(self, msg: Message | LocalTarget, now: float, wall: float) -> None:
         """SET_POSITION_TARGET_LOCAL_NED: position, velocity or acceleration targets (yaw ignored)."""
         core = self.core
-        refusal = target_refusal(msg, core.params["accel_limit_mps2"])
-        if refusal is not None:
-            reason, text = refusal
+        axes = target_refusal(msg, core.flavour, core.params["accel_limit_mps2"])
+        if not isinstance(axes, TargetAxes):
+            reason, text = axes
             core.count(reason)
             core.text(M.MAV_SEVERITY_WARNING, text, reason, wall)
+            if reason in STOPPING_REFUSALS:
+                self.modes.refuse_target(now)
             return
-        setpoint = resolve_target(msg, core.state.x, core.state.altitude)
+        setpoint = resolve_target(msg, axes, core.state.x, core.state.altitude)
         why = self.modes.accept_setpoint(setpoint, now)
         if why is not None:
             core.count("denied_mode")
@@ -121,6 +124,7 @@ class SetpointIntake:
             core.text(M.MAV_SEVERITY_WARNING,
                       f"Setpoint ignored: unsupported coordinate_frame {msg.coordinate_frame}",
                       "unsupported_frame", wall)
+            self.modes.refuse_target(now)
             return
         north, east = core.telemetry.from_home_e7(msg.lat_int, msg.lon_int)
         height = msg.alt - core.telemetry.ident.origin.alt_m if amsl else msg.alt

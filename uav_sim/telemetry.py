@@ -42,6 +42,17 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_AHRS
            | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_PREARM_CHECK)
 
+#: MAV_PROTOCOL_CAPABILITY bits of what the vehicle does, whatever the flavour: MAVLink 2,
+#: COMMAND_INT, both SET_POSITION_TARGET messages, the mission protocol with int and float
+#: items (uav_sim/mission_protocol.py), PARAM_FLOAT. Not announced because not done: FTP
+#: (NAK), SET_ATTITUDE_TARGET, flight termination, fence and rally uploads, terrain.
+CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+                | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)
+
+
 def group_messages(flavour: Flavour) -> Mapping[str, tuple[int, ...]]:
     """Message ids of each stream group (by parameter key)."""
     return {
@@ -174,13 +185,12 @@ class TelemetryEncoder:
 
     def _autopilot_version(self, s: VehicleState, wall_s: float) -> Message:
         """flight_sw_version: the release the flavour follows (major << 24 | minor << 16 |
-        patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL); the parameter encoding it uses."""
+        patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL); capabilities: what this vehicle does
+        (:data:`CAPABILITIES`) and the parameter encoding it uses."""
         flavour = self.ident.flavour
         encoding = (M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE if flavour.param_bytewise
                     else M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
-        caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-                | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | encoding)
+        caps = CAPABILITIES | encoding
         major, minor, patch = flavour.sw_version
         version = (major << 24) | (minor << 16) | (patch << 8) | M.FIRMWARE_VERSION_TYPE_OFFICIAL
         custom = list(b"scc-sil\0")

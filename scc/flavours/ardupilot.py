@@ -17,6 +17,21 @@ GUIDED (https://ardupilot.org/dev/docs/copter-commands-in-guided-mode.html)
     new target ends. The guided timeout (GUID_TIMEOUT) stops velocity and acceleration targets,
     not positions; SCC_FS_ACT chooses what follows: 0 stop in GUIDED (ArduCopter's own
     behaviour), 1 BRAKE, 2 LOITER, 3 LAND. Leaving a mode or disarming forgets the target.
+
+Setpoint type masks (``GCS_MAVLINK_Copter::handle_message_set_position_target_local_ned``)
+    A group (position, velocity, acceleration) is ignored when any of its three bits is set.
+    FORCE_SET is refused only with the acceleration used (MAVProxy's ``velocity`` sends it with
+    the acceleration ignored: 0x0FC7, flown as a velocity). Flown: position + velocity
+    (+ acceleration), velocity (+ acceleration), acceleration, position; anything else
+    (position + acceleration, nothing) is "input is not valid so stop": GUIDED re-initialises
+    (``mode_guided.init(true)``) and the vehicle stops where it is, as it does for an
+    unsupported frame.
+
+Missions (``MissionItemProtocol``, ``MissionItemProtocol_Waypoints``)
+    Item 0 is home: a mission's count includes it, it is always readable, an uploaded item 0
+    reads back as home. Fence and rally are their own types; MAV_MISSION_TYPE_ALL has no
+    protocol object (MAV_MISSION_UNSUPPORTED). The vehicle re-requests an item after 1 s and
+    cancels an upload after 8 s of silence (``upload_timeout_ms``).
 """
 from __future__ import annotations
 
@@ -26,7 +41,8 @@ from dataclasses import dataclass
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from .base import Flavour, ModeCommand, mode_table
+from .base import (ACC_BITS, POS_BITS, VEL_BITS, Flavour, MissionRules, ModeCommand, TargetAxes,
+                   TargetRefusal, axes_used, mask_refusal, mode_table)
 
 M = mavlink2
 
@@ -121,6 +137,18 @@ class ArduCopter(Flavour):
         return None                              # GUIDED holds where the take-off got to
 
     # --- setpoints and their loss ----------------------------------------------------------------
+    def target_axes(self, type_mask: int) -> TargetAxes | TargetRefusal:
+        pos, vel, acc = (all(axes_used(type_mask, bits)) for bits in (POS_BITS, VEL_BITS, ACC_BITS))
+        if type_mask & M.POSITION_TARGET_TYPEMASK_FORCE_SET and acc:
+            return mask_refusal(type_mask, "force not flown")
+        if not (vel or pos != acc):
+            return mask_refusal(type_mask, "no GUIDED mix")
+        return TargetAxes(pos, pos, vel, vel, acc)
+
+    @property
+    def refused_target_stops(self) -> bool:
+        return True
+
     def setpoint_refusal(self, mode: str) -> str | None:
         if mode == self.mission_mode:
             return None
@@ -167,4 +195,5 @@ ARDUPILOT = ArduCopter(
     failsafe_actions=FAILSAFE_ACTIONS, failsafe_action_of={"brake": 1, "hold": 2},
     vehicle_defaults={"speed_limit_mps": 10.0, "climb_mps": 2.5, "descent_mps": 1.5,
                       "land_mps": 0.5, "takeoff_alt_m": 0.0, "rtl_alt_m": 15.0},
+    mission=MissionRules(home_is_item_0=True, clears_all_types=False),
 )

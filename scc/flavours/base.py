@@ -8,8 +8,11 @@ A flavour holds
       wire (``custom_mode``, ``base_mode``, the DO_SET_MODE params);
     * which modes play which role (mission, hold, brake, land, take-off, boot);
     * what a mode change, arming, a take-off need, and what they clear;
+    * how it reads a SET_POSITION_TARGET_* ``type_mask`` (:class:`TargetAxes`, or why it
+      refuses one) and what a refused target does;
     * the setpoint-loss failsafe (which timer it watches and the action table of its
       parameter);
+    * how it keeps missions (:class:`MissionRules`: the MAVLink mission protocol);
     * its parameter names, value encoding and the defaults of the simulated vehicle;
     * how a ground station brings it into the mission (arm first or mode first; how long to
       stream setpoints before the mission mode).
@@ -28,6 +31,67 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 Behaviour = Literal["drift", "hold", "mission", "takeoff", "land", "rtl", "brake"]
+M = mavlink2
+#: The ignore bits of SET_POSITION_TARGET_* ``type_mask`` per axis (POSITION_TARGET_TYPEMASK).
+POS_BITS = (M.POSITION_TARGET_TYPEMASK_X_IGNORE, M.POSITION_TARGET_TYPEMASK_Y_IGNORE,
+            M.POSITION_TARGET_TYPEMASK_Z_IGNORE)
+VEL_BITS = (M.POSITION_TARGET_TYPEMASK_VX_IGNORE, M.POSITION_TARGET_TYPEMASK_VY_IGNORE,
+            M.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
+ACC_BITS = (M.POSITION_TARGET_TYPEMASK_AX_IGNORE, M.POSITION_TARGET_TYPEMASK_AY_IGNORE,
+            M.POSITION_TARGET_TYPEMASK_AZ_IGNORE)
+
+
+def axes_used(type_mask: int, bits: tuple[int, int, int]) -> tuple[bool, bool, bool]:
+    """(x, y, z) of one group used: its ignore bit is clear."""
+    return tuple(not type_mask & b for b in bits)
+
+
+@dataclass(frozen=True)
+class TargetAxes:
+    """What a SET_POSITION_TARGET_* asks the vehicle to fly, as its autopilot reads the
+    ``type_mask``: the horizontal (north, east) pair and the vertical axis of the position and
+    the velocity, the horizontal acceleration (the vehicle holds its height: ``afz`` is never
+    flown). Yaw and yaw rate are not flown (the vehicle keeps yaw 0)."""
+
+    position_xy: bool
+    position_z: bool
+    velocity_xy: bool
+    velocity_z: bool
+    acceleration_xy: bool
+
+
+@dataclass(frozen=True)
+class TargetRefusal:
+    """Why an autopilot does not fly a ``type_mask``: the reject counter and the STATUSTEXT."""
+
+    reason: str
+    text: str
+
+
+def mask_refusal(type_mask: int, why: str) -> TargetRefusal:
+    return TargetRefusal("unsupported_type_mask",
+                         f"Setpoint ignored: type_mask 0x{type_mask:04X} {why}")
+
+
+@dataclass(frozen=True)
+class MissionRules:
+    """How an autopilot keeps missions and answers the MAVLink mission protocol
+    (https://mavlink.io/en/services/mission.html).
+
+    ``home_is_item_0``: the mission's item 0 is home (ArduPilot: always readable, its count
+    includes it; an uploaded item 0 is stored but reads back as home). ``clears_all_types``:
+    MISSION_CLEAR_ALL with MAV_MISSION_TYPE_ALL clears every type (PX4) instead of being
+    MAV_MISSION_UNSUPPORTED (ArduPilot has no protocol object for ALL). ``capacity``: items
+    the store holds (more: MAV_MISSION_NO_SPACE). While the vehicle requests an upload's items
+    it asks again after ``retry_s`` without an answer and gives up (MISSION_ACK
+    MAV_MISSION_OPERATION_CANCELLED) after ``timeout_s`` of silence.
+    """
+
+    home_is_item_0: bool
+    clears_all_types: bool
+    capacity: int = 100
+    retry_s: float = 1.0
+    timeout_s: float = 8.0
 
 
 @dataclass(frozen=True)
@@ -101,6 +165,7 @@ class Flavour(ABC):
         failsafe_action_of: ``sil.failsafe_action`` (``brake`` / ``hold``) -> that value.
         vehicle_defaults: the simulated vehicle's default parameter values (SI) that differ
             between the flavours.
+        mission: how it keeps missions (:class:`MissionRules`).
     """
 
     name: str
@@ -123,6 +188,7 @@ class Flavour(ABC):
     failsafe_actions: Mapping[int, str]
     failsafe_action_of: Mapping[str, int]
     vehicle_defaults: Mapping[str, float]
+    mission: MissionRules
 
     # --- names <-> numbers ---------------------------------------------------------------------
     @abstractmethod
@@ -221,6 +287,17 @@ class Flavour(ABC):
         """The mode a take-off that completed in ``mode`` ends in, None to stay."""
 
     # --- setpoints and their loss --------------------------------------------------------------
+    @abstractmethod
+    def target_axes(self, type_mask: int) -> TargetAxes | TargetRefusal:
+        """The axes a SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT ``type_mask`` selects, as this
+        autopilot reads every bit of it, or why it refuses the mask."""
+
+    @property
+    @abstractmethod
+    def refused_target_stops(self) -> bool:
+        """A target refused in the mission mode stops the vehicle there (ArduCopter
+        re-initialises GUIDED) instead of leaving the held target flying (PX4)."""
+
     @abstractmethod
     def setpoint_refusal(self, mode: str) -> str | None:
         """Why a valid setpoint is ignored in ``mode`` (STATUSTEXT), None if it is taken."""

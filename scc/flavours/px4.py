@@ -18,6 +18,18 @@ Offboard (https://docs.px4.io/main/en/flight_modes/offboard.html)
     stream in OFFBOARD is the failsafe: COM_OBL_RC_ACT 0 Position, 1 Altitude, 3 Return, 4 Land,
     5 Hold; the last setpoint is kept.
 
+Setpoint type masks (``MavlinkReceiver::handle_message_set_position_target_local_ned``,
+``PositionControl::_inputValid``)
+    Every ignore bit drops its own axis. An acceleration axis used with FORCE_SET is refused
+    ("force not supported"), so is a mask that uses nothing ("invalid"); the position controller
+    flies the rest when x and y come in pairs and every axis (x, y, z) has a position, velocity
+    or acceleration: e.g. a horizontal velocity at a held position z, or position +
+    acceleration (feed-forward). A refused target leaves the held one flying.
+
+Missions (``MavlinkMissionManager``)
+    No home item: a mission's count is what was uploaded. Mission, fence and rally types;
+    MISSION_CLEAR_ALL of MAV_MISSION_TYPE_ALL clears every type.
+
 Take-off
     MAV_CMD_NAV_TAKEOFF switches to AUTO.TAKEOFF (param7 an AMSL altitude, NaN:
     MIS_TAKEOFF_ALT above home), which ends in AUTO.LOITER at the take-off height; the target
@@ -31,7 +43,8 @@ from dataclasses import dataclass
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from .base import Flavour, ModeCommand, mode_table
+from .base import (ACC_BITS, POS_BITS, VEL_BITS, Flavour, MissionRules, ModeCommand, TargetAxes,
+                   TargetRefusal, axes_used, mask_refusal, mode_table)
 
 M = mavlink2
 MAIN_SHIFT, SUB_SHIFT = 16, 24
@@ -150,6 +163,21 @@ class PX4Flavour(Flavour):
         return self.hold_mode if mode == self.takeoff_mode else None
 
     # --- setpoints and their loss ----------------------------------------------------------------
+    def target_axes(self, type_mask: int) -> TargetAxes | TargetRefusal:
+        pos, vel, acc = (axes_used(type_mask, bits) for bits in (POS_BITS, VEL_BITS, ACC_BITS))
+        if any(acc) and type_mask & M.POSITION_TARGET_TYPEMASK_FORCE_SET:
+            return mask_refusal(type_mask, "force not flown")
+        if not any(pos + vel + acc):
+            return mask_refusal(type_mask, "uses no field")
+        paired = all(g[0] == g[1] for g in (pos, vel, acc))
+        if not paired or not (pos[0] or vel[0] or acc[0]) or not (pos[2] or vel[2] or acc[2]):
+            return mask_refusal(type_mask, "axis left open")
+        return TargetAxes(pos[0], pos[2], vel[0], vel[2], acc[0])
+
+    @property
+    def refused_target_stops(self) -> bool:
+        return False
+
     def setpoint_refusal(self, mode: str) -> str | None:
         return None
 
@@ -188,4 +216,5 @@ PX4 = PX4Flavour(
     failsafe_actions=FAILSAFE_ACTIONS, failsafe_action_of={"brake": 5, "hold": 0},
     vehicle_defaults={"speed_limit_mps": 12.0, "climb_mps": 1.5, "descent_mps": 1.0,
                       "land_mps": 0.7, "takeoff_alt_m": 2.5, "rtl_alt_m": 30.0},
+    mission=MissionRules(home_is_item_0=False, clears_all_types=True),
 )
