@@ -23,6 +23,17 @@ Mission watch (:meth:`Fleet.watch`)
     re-engagements, losses and the time out of control are counted per vehicle, with the
     intervals it was out of control on the mission clock (:meth:`Fleet.start_mission`).
 
+Lost in every phase
+    A vehicle flying the flight phase (before slot 0, or again in the mission) is lost when it
+    is silent for ``sil.vehicle_lost_s`` (wall time, as in the mission) or makes no progress
+    for that long on the CC's clock: progress is a phase further than it has been in this
+    flight (mode, arming, take-off, transit; a take-off started again is not), or, in that
+    phase, PROGRESS_M nearer its goal (the altitude in take-off, the hovering point in transit)
+    than at the last progress or since it fell back. A vehicle disarmed in take-off or transit (landed, a pilot, another ground
+    station) is armed again. A loss is named in one line (``report``) and counted; the CC
+    goes on trying, and the flight phase does not wait for a lost vehicle
+    (:meth:`Fleet.all_ready`), so a run never waits for ever for one.
+
 Clocks
     ``now`` is the CC's clock (:meth:`cc.clock.SilClock.now`: sim time since the flight phase
     began in lockstep, wall time since the CC started in real time); the intervals out of
@@ -34,6 +45,7 @@ Clocks
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -54,6 +66,9 @@ ALTITUDE_TOLERANCE_M = 1.0
 AIRBORNE_M = 0.1
 """Above this height (GLOBAL_POSITION_INT relative_alt) a vehicle is off the ground."""
 SPEED_TOLERANCE_MPS = 0.5
+PROGRESS_M = 0.5
+"""In the same flight phase, this much nearer its goal (the altitude in take-off, the hovering
+point in transit) is progress."""
 
 #: SET_POSITION_TARGET_GLOBAL_INT type_mask: position only (velocity, acceleration, yaw ignored).
 POSITION_ONLY_TYPE_MASK = (
@@ -81,6 +96,10 @@ class Phase(str, Enum):
     REENGAGING = "reengaging"      # left the CC's mode during the mission
 
 
+FLIGHT_ORDER = (Phase.MODE, Phase.ARMING, Phase.TAKEOFF, Phase.TRANSIT)
+"""The flight phase's steps in order: a step further than a flight has been is progress."""
+
+
 class FleetError(RuntimeError):
     """A vehicle cannot be brought into the mission; the message names it and why."""
 
@@ -104,6 +123,10 @@ class VehicleView:
     acks: dict[int, int] = field(default_factory=dict)   # command -> latest MAV_RESULT
     refusals: list[str] = field(default_factory=list)     # STATUSTEXTs while being refused
     takeoff_seen: bool = False             # in the take-off's mode since the phase began
+    # the progress of the current flight (see "Lost in every phase")
+    best_step: int = -1                    # furthest FLIGHT_ORDER index reached
+    ref_gap_m: float = math.inf            # how far from that step's goal at the last progress
+    progress_at: float = 0.0               # when it last made progress (CC's clock)
     # mission bookkeeping
     failsafes: int = 0
     takeovers: int = 0
@@ -222,8 +245,10 @@ class Fleet:
     """Every vehicle's view, the flight phase and the mission watch (transport-free)."""
 
     def __init__(self, n_uav: int, plan: FlightPlan, lost_s: float,
-                 expected_sysids: dict[int, int] | None = None) -> None:
-        self.plan, self.lost_s = plan, lost_s
+                 expected_sysids: dict[int, int] | None = None,
+                 report: Callable[[str], None] = lambda line: None) -> None:
+        """``report`` takes the one line naming a vehicle lost (the CC prints it)."""
+        self.plan, self.lost_s, self.report = plan, lost_s, report
         self.views = {j: VehicleView(j, (expected_sysids or {}).get(j)) for j in range(1, n_uav + 1)}
         self.mission_zero: float | None = None
         """Where slot 0 starts on the clock ``now`` (None until the mission starts)."""
@@ -301,6 +326,7 @@ class Fleet:
         if view.phase is Phase.CONNECTING:
             self._enter(view, Phase.ARMING if flavour.arms_before_mission_mode
                         or view.mode == flavour.mission_mode else Phase.MODE, now)
+            self._start_flight(view, now)
 
     # --- flight phase ----------------------------------------------------------------------
     @staticmethod
@@ -330,12 +356,14 @@ class Fleet:
                 self._enter(view, Phase.MODE, now)        # another ground station changed it
             elif self._due(view, now):
                 return [arm(view)]
+        if view.phase in (Phase.TAKEOFF, Phase.TRANSIT) and not view.armed:
+            self._restart_flight(view, now)             # disarmed: landed, a pilot, another GCS
+            return self.fly(view, now)
         if view.phase is Phase.TAKEOFF:
             if plan.at_altitude(view.position):
                 self._enter(view, Phase.TRANSIT, now)
             elif self._takeoff_interrupted(view):       # start the phase again (no take-off
-                view.acks.pop(mavlink2.MAV_CMD_NAV_TAKEOFF, None)    # once it is in the air)
-                self._enter(view, Phase.ARMING if f.arms_before_mission_mode else Phase.MODE, now)
+                self._restart_flight(view, now)         # once it is in the air)
             elif self._due(view, now) and view.acks.get(mavlink2.MAV_CMD_NAV_TAKEOFF) != 0:
                 return [plan.takeoff(view)]
         if view.phase is Phase.TRANSIT:
@@ -346,6 +374,68 @@ class Fleet:
                 if view.mode != f.mission_mode and f.mission_mode_ready(now - view.phase_since):
                     return [set_mode(view, f.mission_mode)]
         return []
+
+    def _restart_flight(self, view: VehicleView, now: float) -> None:
+        """The flight phase from its first step again (the take-off's answer forgotten); not
+        progress: the flight's furthest step stays what it was."""
+        view.acks.pop(mavlink2.MAV_CMD_NAV_TAKEOFF, None)
+        self._enter(view, Phase.ARMING if view.flavour.arms_before_mission_mode else Phase.MODE, now)
+
+    @staticmethod
+    def _start_flight(view: VehicleView, now: float) -> None:
+        """A new flight (the first, or the mission's after a disarm): its progress from here."""
+        view.best_step, view.ref_gap_m, view.progress_at = -1, math.inf, now
+
+    def _goal_gap_m(self, view: VehicleView) -> float:
+        """How far the vehicle is from its step's goal: the altitude in take-off, the hovering
+        point (3-D) in transit; 0 in the steps that have no distance."""
+        pos = view.position
+        if view.phase not in (Phase.TAKEOFF, Phase.TRANSIT):
+            return 0.0
+        if pos is None:
+            return math.inf
+        height = pos.relative_alt / 1000.0
+        if view.phase is Phase.TAKEOFF:
+            return self.plan.altitude_m - height
+        north, east = self.plan.origin.to_local_e7(pos.lat, pos.lon)
+        hp_n, hp_e = self.plan.hps[view.uav - 1]
+        return math.hypot(north - hp_n, east - hp_e, height - self.plan.altitude_m)
+
+    def _stalled_s(self, view: VehicleView, now: float) -> float:
+        """Take this step's progress; how long the flight has made none."""
+        step, gap = FLIGHT_ORDER.index(view.phase), self._goal_gap_m(view)
+        if step > view.best_step or (step == view.best_step and gap <= view.ref_gap_m - PROGRESS_M):
+            view.best_step, view.ref_gap_m, view.progress_at = step, gap, now
+        elif step == view.best_step and gap > view.ref_gap_m:
+            view.ref_gap_m = gap        # it fell back (a reboot's fall): climbing again is progress
+        return now - view.progress_at
+
+    def _watch_flight(self, view: VehicleView, now: float, wall: float) -> None:
+        """A vehicle flying the flight phase: lost when silent or making no progress too long."""
+        silent = wall - view.last_heartbeat
+        if silent > self.lost_s:
+            self._lose(view, now, f"silent for {silent:.1f} s (wall)")
+            return
+        stalled = self._stalled_s(view, now)
+        if stalled > self.lost_s:
+            self._lose(view, now, f"no progress for {stalled:.1f} s")
+
+    def _lose(self, view: VehicleView, now: float, why: str) -> None:
+        """Declare the vehicle lost (once until it is back in control): counted, one line naming
+        it, and, in the flight phase, its time out of control from now (a ready vehicle that
+        went silent is out of control only once its HEARTBEAT says so)."""
+        if view.lost:
+            return
+        view.lost = True
+        view.losses += 1
+        if view.out_since is None and view.phase is not Phase.READY:
+            self._out(view, now)
+        self.report(f"cc: UAV_A {view.uav} lost: {why} in {view.phase.value} "
+                    f"({self._state(view)})")
+
+    @staticmethod
+    def _state(view: VehicleView) -> str:
+        return f"mode {view.mode or '?'}, {'armed' if view.armed else 'disarmed'}"
 
     @staticmethod
     def _takeoff_interrupted(view: VehicleView) -> bool:
@@ -364,7 +454,10 @@ class Fleet:
             return self.watch(view, now, wall)
         if view.phase is Phase.CONNECTING:
             return []
-        return self.fly(view, now)
+        commands = self.fly(view, now)
+        if view.phase is not Phase.READY:
+            self._watch_flight(view, now, wall)
+        return commands
 
     def streams_position(self, view: VehicleView) -> bool:
         """Does the vehicle need position targets now (transit, or re-flying the phase)?"""
@@ -379,12 +472,13 @@ class Fleet:
         return view.phase in (Phase.READY, Phase.REENGAGING)
 
     def all_ready(self) -> bool:
-        return all(v.phase is Phase.READY for v in self.views.values())
+        """Every vehicle ready, or lost (the flight phase waits no longer for those: the CC
+        goes on flying them, in the mission too)."""
+        return all(v.phase is Phase.READY or v.lost for v in self.views.values())
 
     def waiting_for(self) -> str:
         """The vehicles not ready yet and where they are (for a time-out message)."""
-        waiting = [f"UAV_A {v.uav} {v.phase.value} (mode {v.mode or '?'}, "
-                   f"{'armed' if v.armed else 'disarmed'})"
+        waiting = [f"UAV_A {v.uav} {v.phase.value}{', lost' if v.lost else ''} ({self._state(v)})"
                    for v in self.views.values() if v.phase is not Phase.READY]
         more = len(waiting) - WAITING_LISTED
         return ", ".join(waiting[:WAITING_LISTED]) + (f" and {more} more" if more > 0 else "")
@@ -404,15 +498,16 @@ class Fleet:
         if view.phase is Phase.REENGAGING and view.in_control:
             self._enter(view, Phase.READY, now)
             self._back_in_control(view, now)
-        out_too_long = view.out_since is not None and now - view.out_since > self.lost_s
-        if (silent or out_too_long) and not view.lost:
-            view.lost = True
-            view.losses += 1
+        if silent:
+            self._lose(view, now, f"silent for {wall - view.last_heartbeat:.1f} s (wall)")
+        elif view.out_since is not None and now - view.out_since > self.lost_s:
+            self._lose(view, now, f"out of control for {now - view.out_since:.1f} s")
         if view.phase is Phase.REENGAGING and not silent:
             if not view.armed:                      # landed or disarmed: fly the phase again
                 view.acks.clear()                   # (a restarted autopilot acknowledged nothing)
                 self._enter(view, Phase.ARMING if view.flavour.arms_before_mission_mode else Phase.MODE,
                             now)
+                self._start_flight(view, now)
                 return self.fly(view, now)
             if self._due(view, now):
                 return [set_mode(view, view.flavour.mission_mode)]

@@ -27,7 +27,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from scc.cc_core import CcCore
 from scc.mavlink.geodesy import Origin
-from scc.mavlink.heartbeat import send_gcs_heartbeat
 from scc.mavlink.signing import KeyRing
 from scc.node import Context, ProcessError, flight_report, freeze_heap, timed_out
 
@@ -35,11 +34,12 @@ from .clock import HOUSEKEEPING_PERIOD_S, TimeSource, clock_for, next_sample
 from .counters import SilCounters
 from .fleet import Fleet, FleetError, FlightPlan, Phase, message_interval, request_message, set_mode
 from .gcs import GcsOutput
+from .heartbeats import HeartbeatSchedule
 from .inbox import Inbox
 from .links import VehicleLinks, together
 from .recorder import Recorder, RunState, sil_section
 from .slot_round import SensingRequests, SlotRound
-from .streaming import HEARTBEAT_PERIOD_S, SetpointStream
+from .streaming import SetpointStream
 from .tlog import TlogWriter
 
 FLIGHT_REPORT_S = 10.0
@@ -91,7 +91,8 @@ class ControlCentre:
         self.fleet = Fleet(w.n_uav, FlightPlan(Origin.of(sc), w.hps, sc.geometry.altitude_m,
                                                sc.sil.arrival_tolerance_m),
                            sc.sil.vehicle_lost_s,
-                           {v.uav: v.sysid for v in sc.sil.vehicles if v.sysid is not None})
+                           {v.uav: v.sysid for v in sc.sil.vehicles if v.sysid is not None},
+                           report=lambda line: print(line, file=sys.stderr, flush=True))
         self.gcs = GcsOutput(gcs, self.from_gcs) if gcs else None
         self.external_autopilots = [v.uav for v in sc.sil.vehicles if v.mavlink and v.clock == "wall"]
         self.round = SlotRound(self.core, self.tally)
@@ -104,7 +105,7 @@ class ControlCentre:
                     k.eval_summary(), k.uav_stats_all()):
             ctx.bus.subscribe_queue(key, self.q)
         self.start_slot = 0                           # the first slot this process runs
-        self.last_beat = -HEARTBEAT_PERIOD_S
+        self.gcs_beats = HeartbeatSchedule()         # the ground station's, on the wall clock
         self.last_housekeeping = -HOUSEKEEPING_PERIOD_S
         self.last_fleet_step = -FLEET_STEP_S
         self.last_report = self.clock.wall()
@@ -326,8 +327,10 @@ class ControlCentre:
     def refresh_views(self) -> None:
         """Lockstep: ask every vehicle not ready for its HEARTBEAT and position, wait for both,
         at most REFRESH_WAIT_S: an autopilot that does not answer may be rebooting, and only
-        the ticks that go on without it move its sim time to the end of its reboot. One silent
-        for ``sil.lockstep_timeout_s`` of wall time ends the run, as a wait that long did."""
+        the ticks that go on without it move its sim time to the end of its reboot. A vehicle
+        declared lost (:mod:`cc.fleet`) is asked, not awaited; one silent for
+        ``sil.lockstep_timeout_s`` of wall time before that ends the run, named, as a wait that
+        long did."""
         want = {j: v for j, v in self.fleet.views.items() if v.phase is not Phase.READY}
         seen = {j: (v.last_heartbeat, id(v.position)) for j, v in want.items()}
         with self.links.bundle():
@@ -337,17 +340,19 @@ class ControlCentre:
 
         def answered(j: int, v) -> bool:
             return v.last_heartbeat != seen[j][0] and id(v.position) != seen[j][1]
-        what, timeout = "HEARTBEAT and GLOBAL_POSITION_INT answers", self.sc.sil.lockstep_timeout_s
+        awaited = {j: v for j, v in want.items() if not v.lost}     # a lost one is asked, not awaited
+        timeout = self.sc.sil.lockstep_timeout_s
         try:
-            self.clock.pump(REFRESH_WAIT_S, what, lambda: all(answered(j, v) for j, v in want.items()))
+            self.clock.pump(REFRESH_WAIT_S, "", lambda: all(answered(j, v) for j, v in awaited.items()))
         except ProcessError:
             pass
         wall = self.clock.wall()
-        for j, view in want.items():
+        for j, view in awaited.items():
             if answered(j, view):
                 self.unanswered.pop(j, None)
             elif wall - self.unanswered.setdefault(j, wall - REFRESH_WAIT_S) >= timeout:
-                raise timed_out(timeout, what, self.ctx.bus)
+                raise timed_out(timeout, f"UAV_A {j}'s HEARTBEAT and GLOBAL_POSITION_INT answers",
+                                self.ctx.bus)
 
     def poll_heartbeats(self) -> None:
         """Lockstep: ask every vehicle for its HEARTBEAT each slot, so the mission watch sees a
@@ -376,21 +381,16 @@ class ControlCentre:
                     self.links.forward(j, frame)
 
     def housekeeping(self) -> None:
-        """1 Hz HEARTBEAT to every vehicle (and the GCS); the fleet's flight phase and watch."""
+        """The HEARTBEATs (:mod:`cc.heartbeats`) the setpoint rounds did not carry, the
+        ground station's; the fleet's flight phase and watch."""
         wall = self.clock.wall()
         if wall - self.last_housekeeping < HOUSEKEEPING_PERIOD_S:
             return
         self.last_housekeeping = wall
-        if wall - self.last_beat >= HEARTBEAT_PERIOD_S:
-            self.last_beat = wall
-            # a vehicle streamed in real time gets its HEARTBEAT inside a setpoint datagram;
-            # the others (and any the stream missed) here
-            with self.links.bundle():
-                for j in self.links:
-                    if self.setpoints.heartbeat_due(j, wall):
-                        self.links.send(j, send_gcs_heartbeat)
-            if self.gcs is not None:
-                self.gcs.heartbeat()
+        if self.clock.realtime:          # lockstep: every one rides a sim-time setpoint round
+            self.setpoints.heartbeats()
+        if self.gcs is not None and self.gcs_beats.take(0, int(wall * 1000)):
+            self.gcs.heartbeat()
         if ((self.clock.fleet_on_wall_clock or self.in_mission) and not self.mission_over
                 and wall - self.last_fleet_step >= FLEET_STEP_S):
             self.last_fleet_step = wall

@@ -5,13 +5,14 @@ flight phase, or flying it again), the acceleration target u of eq. (11) of "QoS
 Sensing-Communication-Control Co-Design for UAV-Enabled Positioning" (Wang, Liu, Liu, Han)
 during the mission, and nothing while it arms and takes off (then, or flown again in the
 mission). In lockstep the clock calls :meth:`SetpointStream.stream` once per
-sub-slot tick (sim time); in real time a thread of its own does (:meth:`SetpointStream.start`),
-and a vehicle's 1 Hz HEARTBEAT rides in the same datagram (one message instead of two on the
-radio: a fleet of hundreds would otherwise double the radio's messages once a second).
+sub-slot tick (sim time); in real time a thread of its own does (:meth:`SetpointStream.start`).
+Each vehicle's 1 Hz HEARTBEAT (:mod:`cc.heartbeats`, on the CC's clock ``now``: per sim second
+in lockstep) rides in the same datagram as its setpoint, or goes alone in that round if it is
+streamed none (one message instead of two on the radio: a fleet of hundreds would otherwise
+double the radio's messages once a second).
 """
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections.abc import Callable
@@ -21,54 +22,61 @@ import numpy as np
 from scc.mavlink.heartbeat import send_gcs_heartbeat
 
 from .fleet import Fleet
+from .heartbeats import HeartbeatSchedule
 from .links import FrameBuilder, VehicleLinks, together
 from .slot_round import accel_target
 
-HEARTBEAT_PERIOD_S = 1.0
 STREAM_BUNDLE = 100
 """A round of setpoints goes out in bundles of this many vehicles, the streaming thread giving
 way in between: a whole fleet's round held the links for a slot's requests to wait on."""
 
 
 class SetpointStream:
-    """Setpoints to the fleet on ``links``; ``wall`` and ``now`` are the CC's clocks (wall time
-    for the HEARTBEATs, the mission clock for the real-time setpoints' time stamps)."""
+    """Setpoints to the fleet on ``links``; ``wall`` and ``now`` are the CC's clocks (``now``,
+    sim time in lockstep, for the HEARTBEATs and the real-time setpoints' time stamps)."""
 
     def __init__(self, links: VehicleLinks, fleet: Fleet, command_rate_hz: float,
                  wall: Callable[[], float], now: Callable[[], float], closed: Callable[[], bool]) -> None:
         self.links, self.fleet, self.rate_hz = links, fleet, command_rate_hz
         self.wall, self.now, self.closed = wall, now, closed
         self.targets: np.ndarray | None = None      # u per UAV_A once the mission has started
-        self.beats: dict[int, float] = {}           # the last HEARTBEAT sent to each vehicle
+        self.beats = HeartbeatSchedule()            # each vehicle's HEARTBEAT, on ``now``
         self.threaded = False                       # real time: the setpoint thread runs
         self._stop = threading.Event()
         self._new_targets = threading.Event()
 
     # ---- HEARTBEATs -------------------------------------------------------------------------
-    def heartbeat_due(self, j: int, wall: float) -> bool:
-        """Housekeeping: does vehicle j need a HEARTBEAT now (one the stream did not carry)?"""
-        late = HEARTBEAT_PERIOD_S + (1.5 / self.rate_hz if self.threaded else 0.0)
-        if wall - self.beats.get(j, -math.inf) >= late:
-            self.beats[j] = wall
-            return True
-        return False
+    def heartbeats(self) -> None:
+        """Real time, from housekeeping: the HEARTBEATs due that no setpoint round carried (no
+        setpoint thread yet, while connecting, or a round 1.5 periods late), each alone."""
+        now_ms = self._now_ms()
+        late_ms = int(1500 / self.rate_hz) if self.threaded else 0
+        with self.links.bundle():
+            for j in self.links:
+                if self.beats.take(j, now_ms, late_ms):
+                    self.links.send(j, send_gcs_heartbeat)
+
+    def _now_ms(self) -> int:
+        return int(round(self.now() * 1000))
 
     # ---- one round ----------------------------------------------------------------------------
     def stream(self, time_ms: int) -> None:
         """One setpoint to every vehicle that needs one."""
-        wall = self.wall()
+        now_ms = self._now_ms()
         views = list(self.fleet.views.items())
         for first in range(0, len(views), STREAM_BUNDLE):
             if first:
                 time.sleep(0)               # the main thread may send between two bundles
             with self.links.bundle():
                 for j, view in views[first:first + STREAM_BUNDLE]:
-                    build = self._setpoint(j, view, time_ms, wall)
+                    build = self._setpoint(j, view, time_ms)
+                    if self.beats.take(j, now_ms):
+                        build = send_gcs_heartbeat if build is None else together(send_gcs_heartbeat, build)
                     if build is not None:
                         self.links.send(j, build)
 
-    def _setpoint(self, j: int, view, time_ms: int, wall: float) -> FrameBuilder | None:
-        """What vehicle j is streamed now (None: nothing)."""
+    def _setpoint(self, j: int, view, time_ms: int) -> FrameBuilder | None:
+        """The setpoint vehicle j is streamed now (None: none)."""
         if view.sysid is None:
             return None
         if self.fleet.streams_position(view):
@@ -78,9 +86,6 @@ class SetpointStream:
                                  float(self.targets[j - 1, 1]))
         else:
             return None
-        if self.threaded and wall - self.beats.get(j, -math.inf) >= HEARTBEAT_PERIOD_S:
-            self.beats[j] = wall
-            build = together(send_gcs_heartbeat, build)
         return build
 
     # ---- new targets, and the real-time thread ------------------------------------------------

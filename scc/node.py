@@ -71,8 +71,29 @@ def parser(prog: str, *, uav: bool = False, out: bool = False, slots: bool = Fal
     return ap
 
 
-def _term(signum, _frame):  # SIGTERM -> clean SystemExit through finally blocks
-    raise SystemExit(128 + signum)
+class Terminated(BaseException):
+    """SIGTERM reached the process (from the supervisor stopping the run, or from anyone else):
+    raised in the main thread so that its ``finally`` blocks run, then :func:`run_main` closes
+    the Zenoh session and the process dies by SIGTERM, as the sender asked. A ``BaseException``,
+    as ``KeyboardInterrupt`` is: no ``except Exception`` on the way may swallow it."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+def _term(signum, _frame):
+    raise Terminated(signum)
+
+
+def die_by(signum: int) -> None:
+    """End the process by ``signum`` with its default action, so that the parent sees a death
+    by that signal (``waitpid``: WIFSIGNALED; Popen: returncode -signum), which the supervisor
+    restarts under ``sil.restart: on-failure``; 128 + signum if the signal did not end it."""
+    signal.signal(signum, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signum})
+    os.kill(os.getpid(), signum)
+    os._exit(128 + signum)
 
 
 def warm_up(world: World) -> None:
@@ -127,9 +148,13 @@ def run_main(name: str, body) -> int:
     """Run `body()`; turn expected failures into one line on stderr and exit code 1/2.
 
     Whatever happens the Zenoh session is closed first, and the process then ends without
-    Python's finalisers: a session whose router is gone can panic in zenoh's destructor at
-    interpreter exit, which would print a Rust backtrace instead of our one line."""
-    code = 0
+    Python's finalisers: a session left to zenoh's destructor at interpreter exit can panic
+    ("close operation timed out"), which would print a Rust backtrace instead of our one line.
+    SIGTERM (:class:`Terminated`) is one line too, ``NAME: terminated by SIGTERM``, and the
+    process then dies by SIGTERM (:func:`die_by`): to the supervisor a death by a signal, as a
+    SIGKILL is (it restarts it under ``sil.restart: on-failure`` unless it is stopping the run
+    itself)."""
+    code, signalled = 0, None
     try:
         ctx = body()
         if isinstance(ctx, Context):           # let the last puts leave before the session closes
@@ -142,9 +167,13 @@ def run_main(name: str, body) -> int:
         code = getattr(err, "exit_code", 1)
     except KeyboardInterrupt:
         code = 130
+    except Terminated as sig:
+        print(f"{name}: terminated by {sig}", file=sys.stderr)
+        signalled = sig.signum
     except Exception:  # noqa: BLE001 - a bug: its traceback, then the same clean exit
         traceback.print_exc()
         code = 1
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)     # on the way out: nothing cuts the clean-up
     for bus in _OPEN_BUSES:
         try:
             bus.close(timeout_s=2.0)
@@ -152,6 +181,8 @@ def run_main(name: str, body) -> int:
             pass
     sys.stdout.flush()
     sys.stderr.flush()
+    if signalled is not None:
+        die_by(signalled)
     os._exit(code)
 
 

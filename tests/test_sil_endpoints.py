@@ -6,6 +6,7 @@ import sys
 import threading
 
 import numpy as np
+import pytest
 import yaml
 
 from scc import engine
@@ -18,7 +19,7 @@ from scc.bus.keys import Keys
 from scc.sil.launch import free_port, operator_endpoint, run_sil
 from scc.bus.session import Bus
 from tests.conftest import CONFIGS, ROOT, grouped_config
-from tests.test_mavlink import craft_v2_frame, sent
+from tests.test_mavlink import craft_v2_frame, parse, sent
 
 SLOTS = 40
 
@@ -89,6 +90,8 @@ def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
     sc, runner, result, bus = paper_run_in_background(tmp_path, insecure=True)
     keys = Keys()
     clock = bus.subscribe_queue(keys.clock())
+    to_uav1 = bus.subscribe_queue(keys.clock_air())                # what UAV_A 1 receives, in order
+    bus.subscribe_queue(keys.uav_rx(1), to_uav1)
     parts = bus.subscribe_queue(keys.uav_sense_all())
     cc = Node(ids.CC_SYSTEM_ID, ids.CC_COMPONENT_ID)
     good = sent(cc, setpoints.send_accel_target, 2, 0, 0.1, 0.1)
@@ -133,6 +136,49 @@ def test_bad_input_is_dropped_counted_and_harmless(tmp_path):
     np.testing.assert_array_equal(tr["success"], batch.traces["success"])
     lines = (tmp_path / "run" / "slots.jsonl").read_text().splitlines()
     assert [json.loads(x)["slot"] for x in lines] == list(range(SLOTS))
+    # issue 18, item 5: in lockstep the CC's HEARTBEAT is 1 Hz in sim time (docs/sil.md, "Time"),
+    # measured from the frames UAV_A 1 received, each at its last tick's sim time (before: on
+    # the wall clock, about one per 40 sim seconds in a run this fast)
+    beats = cc_heartbeat_sim_times(to_uav1, sc)
+    gaps = np.diff(beats)
+    assert len(beats) >= SLOTS and np.all(np.abs(gaps - 1.0) <= 0.1 + 1e-9), gaps
+    assert (len(beats) - 1) / (beats[-1] - beats[0]) == pytest.approx(1.0, abs=0.01)
+
+
+def cc_heartbeat_sim_times(received, sc) -> list[float]:
+    """The sim times at which the CC's HEARTBEATs reached a vehicle: ``received`` holds its
+    clock/air ticks and uav/j/rx samples in arrival order (one publisher, the radio: FIFO); a
+    flight-phase tick (-1, n) is at n * dt / subs, a mission tick (t, s) after the phase's N
+    ticks at N * dt / subs + (t + s / subs) * dt, a slot's steps carry its sub-ticks."""
+    dt, subs = sc.dynamics.slot_s, protocol.subticks(sc.sil.command_rate_hz, sc.dynamics.slot_s)
+    flight_ticks, now, times = 0, 0.0, []
+
+    def at(slot: int, sub: int) -> float:
+        return flight_ticks * dt / subs + (slot + sub / subs) * dt
+
+    def take(frames: bytes) -> None:
+        times.extend(now for m in parse(frames) if m.get_type() == "HEARTBEAT"
+                     and m.get_srcSystem() == ids.CC_SYSTEM_ID)
+    while True:
+        try:
+            key, data, attachment = received.get_nowait()
+        except Exception:                                   # queue.Empty: all taken
+            return times
+        if key.endswith("/rx") and attachment == lockstep.STEPS_ATTACHMENT:
+            steps = lockstep.VehicleSteps.decode(data, key)
+            for item in steps.items:
+                if isinstance(item, int):
+                    now = at(steps.slot, item)
+                else:
+                    take(item)
+        elif key.endswith("/rx"):
+            take(data)
+        else:
+            tick = lockstep.decode_clock(data, key, sc.n_uav)
+            if tick.slot < 0:
+                flight_ticks, now = tick.sub + 1, tick.sub * dt / subs
+            else:
+                now = at(tick.slot, tick.sub)
 
 
 def test_run_time_fault_blocks_a_uav(tmp_path):

@@ -6,7 +6,10 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+import pytest
 from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from tests.conftest import ROOT
 
@@ -70,6 +73,27 @@ def test_realtime_run_streams_setpoints_and_meets_deadlines(tmp_path):
     rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
     assert rate >= 2.0, rate                       # a real autopilot stays in offboard/guided
     assert m["sil"]["vehicles"]["1"].get("failsafe", 0) == 0
+    # issue 18, item 5: the CC's HEARTBEAT at 1 Hz (wall) on every link, from connect to the end
+    # (the flight phase's arming and take-off, streamed no setpoint, included; it was 0.55 Hz
+    # with 2.1 s gaps); at 4 Hz setpoints it rides a round up to 0.25 s after its second
+    beats = gcs_heartbeats_by_link(tmp_path / "cc.tlog")
+    assert sorted(beats) == list(range(1, 9))
+    for link, times in beats.items():
+        gaps = np.diff(times)
+        assert len(times) >= 20 and (len(times) - 1) / (times[-1] - times[0]) == pytest.approx(1.0, abs=0.03)
+        assert gaps.max() < 1.0 + 0.25 + 0.1 and gaps.min() > 1.0 - 0.25 - 0.1, (link, gaps)
+
+
+def gcs_heartbeats_by_link(tlog) -> dict[int, list[float]]:
+    """The wall times of the HEARTBEATs the CC (system 255) sent, per link: a signed frame names
+    its link in the signature (link id = UAV_A j, scc/mavlink/signing.py), 13 bytes from its end."""
+    log = mavutil.mavlink_connection(str(tlog))
+    beats: dict[int, list[float]] = {}
+    while (msg := log.recv_match(type="HEARTBEAT")) is not None:
+        buf = msg.get_msgbuf()
+        if msg.get_srcSystem() == 255 and buf[2] & mavlink2.MAVLINK_IFLAG_SIGNED:
+            beats.setdefault(buf[-13], []).append(msg._timestamp)
+    return beats
 
 
 def test_a_dying_vehicle_stops_the_run_with_its_name(tmp_path):

@@ -10,6 +10,7 @@ import os
 import signal
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ from scc import engine
 from scc.config import load_scenario
 from scc.sil.launch import free_port, run_sil
 from scc.sil.supervisor import Service, Supervisor
-from tests.conftest import CONFIGS, GROUPED
+from tests.conftest import CONFIGS, GROUPED, ROOT
 
 SLOTS = 30
 
@@ -96,6 +97,53 @@ def test_a_killed_vehicle_process_restarts_and_its_vehicle_rejoins(tmp_path):
     assert [json.loads(x)["slot"] for x in lines] == list(range(sc.slots))
     pids = json.loads((out / "processes.json").read_text())
     assert pids["uav-3"] != result["killed"]                   # the restarted process's PID
+
+
+def test_a_sigterm_nobody_asked_for_is_a_death_to_restart_and_the_supervisors_own_is_not(tmp_path):
+    """Issue 18, item 8: a vehicle process and the CC ended by a SIGTERM from outside close their
+    Zenoh session, say so in one line and die by SIGTERM, which the supervisor restarts under
+    on-failure (before: exit 143, not restarted, and a Rust panic, "close operation timed out",
+    as the one line shown); the supervisor's own SIGTERM at shutdown ends them the same clean
+    way, within its grace (no SIGKILL), and restarts nothing. Real router, real processes (the
+    CC waits for the vehicles it lacks; the vehicle for ticks), signalled by the PIDs the
+    supervisor holds."""
+    from scc.sil.graph import CC, ROUTER, process_graph, with_executable
+    cfg = str(CONFIGS / "paper.yaml")
+    router = f"tcp/127.0.0.1:{free_port()}"
+    graph = {s.name: s for s in with_executable(process_graph(
+        cfg, [1], 1, router, str(tmp_path / "run"), False, 5))}
+    services = [graph[ROUTER], replace(graph["uav-1"], restart_args=("--restarted",)),
+                replace(graph[CC], restart_args=("--resume",))]
+    seen: list = []
+    sup = Supervisor(grace_s=5.0, max_restarts=1, on_restart=lambda *r: seen.append(r))
+    (tmp_path / "run").mkdir()
+    with sup:
+        sup.start(services, env={"PYTHONPATH": str(ROOT)}, log_dir=tmp_path / "logs")
+        def watch_until(name: str, ready: str) -> None:
+            """The supervisor watching (and restarting) until ``name``'s last start is ready."""
+            deadline = time.monotonic() + 60
+            while ready not in sup.log_path(name).read_text().split("restart 1 of 1")[-1]:
+                assert time.monotonic() < deadline, sup.log_path(name).read_text()
+                with pytest.raises(TimeoutError):
+                    sup.wait(CC, timeout_s=0.2)
+        for name, ready in (("uav-1", "uav_sim [1] ready"), (CC, "cc ready")):
+            watch_until(name, ready)                       # its SIGTERM handler is in place
+            os.kill(sup.pid(name), signal.SIGTERM)
+            while not sup.restarts.get(name):
+                with pytest.raises(TimeoutError):
+                    sup.wait(CC, timeout_s=0.2)
+            watch_until(name, ready)
+        assert seen == [("uav-1", -signal.SIGTERM, 1), (CC, -signal.SIGTERM, 1)]
+        t0 = time.monotonic()
+        sup.stop()
+        assert time.monotonic() - t0 < 5.0                        # none waited for its SIGKILL
+        assert sup.returncode("uav-1") == sup.returncode(CC) == -signal.SIGTERM
+        assert sup.restarts == {"uav-1": 1, CC: 1}
+    for name, prog in (("uav-1", "uav_sim"), (CC, "cc")):
+        log = sup.log_path(name).read_text()
+        assert "panicked" not in log and "Traceback" not in log, log
+        assert log.count(f"{prog}: terminated by SIGTERM\n") == 2, log     # outside's, then ours
+        assert f"--- supervisor: {name} was killed by SIGTERM; restart 1 of 1" in log
 
 
 def test_restarts_are_bounded_and_only_crashes_restart(tmp_path):
