@@ -22,6 +22,7 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 
 from scc.mavlink.ids import CC_COMPONENT_ID, CC_SYSTEM_ID, Mav, Message
+from scc.mavlink.relay import relay
 from scc.mavlink.signing import KeyRing, secure
 from scc.mavlink.zenoh import MavZenoh
 from scc.bus import protocol
@@ -130,9 +131,14 @@ class VehicleLinks:
             self._seq = link.mav.seq
             self.tlog.write(link.flush(attachment))
 
-    def forward(self, j: int, frame: bytes) -> None:
-        """A frame packed elsewhere (a ground station's) to vehicle j, as it is."""
-        self.links[j].write(frame)
+    def forward(self, j: int, msg: Message) -> None:
+        """A message a ground station sent, to vehicle j as that station sent it (its source
+        and sequence number), signed with link j's key if the link signs; not logged (its
+        sequence numbers are the station's, not the CC's)."""
+        link = self.links[j]
+        with self._lock:
+            relay(link.mav, msg)
+            link.flush()
 
     def receive(self, j: int, data: bytes) -> list[Message]:
         """Parse one datagram from link j (errors counted on the link), log the good frames."""

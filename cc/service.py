@@ -28,6 +28,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from scc.cc_core import CcCore
 from scc.mavlink.geodesy import Origin
 from scc.mavlink.heartbeat import send_gcs_heartbeat
+from scc.mavlink.ids import Message
 from scc.mavlink.signing import KeyRing
 from scc.node import Context, ProcessError, flight_report, freeze_heap, timed_out
 
@@ -92,7 +93,8 @@ class ControlCentre:
                                                sc.sil.arrival_tolerance_m),
                            sc.sil.vehicle_lost_s,
                            {v.uav: v.sysid for v in sc.sil.vehicles if v.sysid is not None})
-        self.gcs = GcsOutput(gcs, self.from_gcs) if gcs else None
+        self.gcs = (GcsOutput(gcs, self.from_gcs, ring.gcs_key() if ring is not None else None)
+                    if gcs else None)
         self.external_autopilots = [v.uav for v in sc.sil.vehicles if v.mavlink and v.clock == "wall"]
         self.round = SlotRound(self.core, self.tally)
         self.setpoints = SetpointStream(self.links, self.fleet, sc.sil.command_rate_hz,
@@ -368,12 +370,16 @@ class ControlCentre:
             self.inbox.dispatch(sample)
 
     # ---- what comes in ----------------------------------------------------------------------
-    def from_gcs(self, frame: bytes, target_system: int) -> None:
-        """A ground station's frame: to every vehicle with that system id (0: to all)."""
+    def from_gcs(self, msg: Message, target_system: int) -> int:
+        """A ground station's message: to every vehicle with that system id (0: to all); how
+        many it went to."""
+        sent = 0
         with self.links.bundle():
             for j, view in self.fleet.views.items():
                 if target_system in (0, view.sysid):
-                    self.links.forward(j, frame)
+                    self.links.forward(j, msg)
+                    sent += 1
+        return sent
 
     def housekeeping(self) -> None:
         """1 Hz HEARTBEAT to every vehicle (and the GCS); the fleet's flight phase and watch."""

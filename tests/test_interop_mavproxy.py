@@ -1,7 +1,9 @@
 """MAVProxy, driven through its command line (stdin) as a user types, connects to a standalone
 vehicle process: it fetches the whole parameter list, reads the version, sets a parameter,
 sets the mode and arms, loads its system_time module (SYSTEM_TIME + TIMESYNC: the vehicle
-keeps going), and its ``link`` shows 0 % loss. Both flavours."""
+keeps going), and its ``link`` shows 0 % loss; then ``signing setup PASSPHRASE`` installs the
+vehicle's key (SETUP_SIGNING): its signed commands are accepted, unsigned ones refused. Both
+flavours."""
 from __future__ import annotations
 
 import queue
@@ -66,6 +68,36 @@ class MavProxy:
                 self.proc.wait(10)
 
 
+PASSPHRASE = "a MAVProxy user's passphrase"
+
+
+def signing_setup(mp: MavProxy, mode_command: str) -> None:
+    """``signing setup`` is refused while armed (ArduPilot's rule), taken once disarmed; then
+    signed commands are answered and, with MAVProxy's signing disabled, an unsigned disarm is
+    refused: no ACK before the next signed command's, and the vehicle stays armed."""
+    mp.send("module load signing")
+    mp.send(f"signing setup {PASSPHRASE}")
+    mp.expect(r"Won't setup signing when armed")
+    mp.send("disarm")
+    mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED")
+    mp.send(f"signing setup {PASSPHRASE}")
+    mp.expect(r"Setup signing key")
+    mp.send("arm throttle")
+    mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED")
+    mp.send("signing disable")
+    mp.expect(r"Disabled signing")
+    start = len(mp.seen)
+    mp.send("disarm")
+    time.sleep(1.0)
+    mp.send(f"signing key {PASSPHRASE}")
+    mp.send(mode_command)
+    mp.expect(r"DO_SET_MODE: ACCEPTED")
+    assert not any("COMPONENT_ARM_DISARM" in line for line in mp.seen[start:]), mp.seen[start:]
+    mp.send("status HEARTBEAT")
+    heartbeat = mp.expect(r"HEARTBEAT \{type : 2, autopilot : (\d+), base_mode : (\d+)")
+    assert int(heartbeat.group(2)) & 128                 # the unsigned disarm did nothing
+
+
 #: MAVProxy's ``mode NAME`` works for ArduPilot; for PX4 this MAVProxy hands pymavlink's px4_map
 #: tuple to set_mode ("required argument is not a float"), so a PX4 user sends DO_SET_MODE
 #: with the cmdlong module: base mode CUSTOM_MODE_ENABLED, main mode 3 (POSCTL).
@@ -108,6 +140,7 @@ def test_mavproxy_drives_the_vehicle(tmp_path, flavour, mode, timeout_param):
             mp.send("link")
             link = mp.expect(r"link \S+ OK \((\d+) packets.*?(\d+) lost, ([\d.]+)% loss")
             assert int(link.group(1)) > 20 and int(link.group(2)) == 0 and float(link.group(3)) == 0.0
+            signing_setup(mp, MODE_COMMANDS[flavour])
             assert vehicle.poll() is None
         finally:
             mp.stop()

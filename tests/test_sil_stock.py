@@ -1,7 +1,9 @@
 """Stock autopilots in the SIL: vehicles that speak only what ArduCopter / PX4 speak (the
 standalone vehicle, no project-specific message; their ranging payload runs apart) take UAV_A
 3, 5 and 7's places in a real-time run of paper.yaml, over every kind of endpoint (the bridge
-on udpin, tcp and udpout), while a ground station on the CC's --gcs output sees the fleet."""
+on udpin, tcp and udpout), while a ground station on the CC's --gcs output sees the fleet, its
+telemetry signed with the run's ground-station key (``secrets/gcs-passphrase``), and commands a
+vehicle with that key: signed, answered; unsigned, refused at the CC and counted."""
 from __future__ import annotations
 
 import socket
@@ -13,6 +15,9 @@ import yaml
 from pymavlink import mavutil
 
 from scc.config import load_scenario, scenario_from_dict, scenario_to_dict
+from scc.mavlink import commands
+from scc.mavlink.node import Node
+from scc.mavlink.signing import key_of
 from scc.sil.launch import free_port, run_sil
 from tests.conftest import CONFIGS, ROOT
 from tests.test_sil_endpoints import free_udp_port, write_secrets
@@ -20,11 +25,21 @@ from tests.test_sil_endpoints import free_udp_port, write_secrets
 SLOTS = 10
 
 
-class GroundStation:
-    """A pymavlink listener on the --gcs port, recording every system's HEARTBEATs."""
+COMMANDED = 1                                   # a simulated vehicle: it lets in system 255 only
 
-    def __init__(self, port: int) -> None:
-        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=250)
+
+class GroundStation:
+    """A pymavlink listener on the --gcs port (MAVProxy's ids, 255/230) holding the ground-station
+    key: it records every system's HEARTBEATs (accepting only validly signed frames) and, on
+    UAV_A COMMANDED's first one, asks it for AUTOPILOT_VERSION unsigned, then signed."""
+
+    def __init__(self, port: int, key: bytes) -> None:
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255,
+                                               source_component=230)
+        self.conn.setup_signing(key, sign_outgoing=False)
+        self.signed, self.unsigned = Node(255, 230), Node(255, 230)
+        self.signed.sign(key)
+        self.acks: list[tuple[int, int]] = []
         self.heartbeats: dict[int, set[str]] = {}
         self.positions: set[int] = set()
         self._stop = threading.Event()
@@ -37,8 +52,14 @@ class GroundStation:
             if msg is None:
                 continue
             if msg.get_type() == "HEARTBEAT":
+                if msg.get_srcSystem() == COMMANDED and COMMANDED not in self.heartbeats:
+                    for node in (self.unsigned, self.signed):
+                        commands.send_request_message(node.mav, COMMANDED, 148)
+                        self.conn.write(node.take_bytes())
                 name = "GCS" if msg.type == mavutil.mavlink.MAV_TYPE_GCS else mavutil.mode_string_v10(msg)
                 self.heartbeats.setdefault(msg.get_srcSystem(), set()).add(name)
+            elif msg.get_type() == "COMMAND_ACK" and msg.target_component == 230:   # ours, not the CC's
+                self.acks.append((msg.command, msg.result))
             elif msg.get_type() == "GLOBAL_POSITION_INT":
                 self.positions.add(msg.get_srcSystem())
 
@@ -75,7 +96,7 @@ def test_stock_autopilots_fly_the_mission_and_a_gcs_sees_the_fleet(tmp_path):
         for uav, url, flavour in ((3, f"udpout:127.0.0.1:{p3}", ()),
                                   (5, f"tcpin:127.0.0.1:{p5}", ("--autopilot", "px4")),
                                   (7, f"udpin:127.0.0.1:{p7}", ()))]
-    gcs = GroundStation(gcs_port)
+    gcs = GroundStation(gcs_port, key_of((tmp_path / "secrets" / "gcs-passphrase").read_text().strip()))
     try:
         m = run_sil(str(cfg), sc, slots=SLOTS, realtime=True, out=str(tmp_path / "run"),
                     router=router, secrets=secrets, gcs=f"udpout:127.0.0.1:{gcs_port}")
@@ -99,3 +120,8 @@ def test_stock_autopilots_fly_the_mission_and_a_gcs_sees_the_fleet(tmp_path):
     assert "OFFBOARD" in gcs.heartbeats[5] and "GUIDED" in gcs.heartbeats[3]
     assert set(range(1, 9)) <= gcs.positions
     assert m["sil"]["gcs"]["to_gcs"] > 0
+    # commanding with the ground-station key: the signed request answered, the unsigned one not
+    assert gcs.acks == [(512, 0)] and gcs.conn.mav.signing.badsig_count == 0
+    assert m["sil"]["gcs"]["from_gcs_unsigned"] == 1
+    assert not {r: n for r, n in m["sil"]["vehicles"][str(COMMANDED)].items()
+                if r in ("unsigned", "bad_signature", "replayed", "wrong_sysid") and n}

@@ -14,7 +14,8 @@ ArduCopter's ``GCS_Mavlink.cpp`` / ``mode*.cpp`` and PX4's ``Commander.cpp`` /
 * :class:`~uav_sim.setpoints.SetpointIntake`: SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT;
 * :class:`~uav_sim.messaging.MessageScheduler`: HEARTBEAT, streams, message requests;
 * :class:`~uav_sim.param_protocol.ParamProtocol`: the parameter protocol;
-* :mod:`uav_sim.services`: TIMESYNC, the MAVLink FTP NAK.
+* :mod:`uav_sim.services`: TIMESYNC, the MAVLink FTP NAK;
+* :class:`~uav_sim.signing_setup.SigningSetup`: SETUP_SIGNING (the signing key).
 
 Two clocks
     ``now`` is the autopilot's flight clock (setpoint and failsafe timers, physics): the wall
@@ -58,6 +59,7 @@ from .modes import ModeMachine
 from .param_protocol import ParamProtocol
 from .params import ParamTable
 from .setpoints import SetpointIntake
+from .signing_setup import SigningSetup
 from .telemetry import Identity, TelemetryEncoder, VehicleState
 
 __all__ = ["Autopilot", "AutopilotSetup", "REJECT_REASONS", "SILENT_MESSAGES", "Setpoint"]
@@ -115,6 +117,7 @@ class Autopilot:
             "REQUEST_DATA_STREAM": self.messages.on_request_data_stream,
             "TIMESYNC": partial(services.on_timesync, self.core),
             "FILE_TRANSFER_PROTOCOL": partial(services.on_ftp, self.core),
+            "SETUP_SIGNING": SigningSetup(self.core, self.modes).on_setup_signing,
         }
 
     # --- the parts' state, as the vehicle and the tests read it ----------------------------------

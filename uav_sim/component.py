@@ -31,6 +31,7 @@ REJECT_REASONS = (
     "unknown_mode", "mode_refused", "arm_refused", "disarm_refused", "takeoff_refused",
     "unsupported_frame", "unsupported_type_mask", "non_finite", "over_limit", "denied_mode",
     "param_unknown", "param_refused", "ftp_unsupported", "failsafe", "statustext_suppressed",
+    "signing_refused",
 )
 
 #: A command's (MAV_RESULT, what to send after the COMMAND_ACK): it sends after the ACK is

@@ -168,7 +168,7 @@ class VehicleHost:
         if tick.final:
             k, bus = self.ctx.keys, self.ctx.bus
             for j, v in self.vehicles.items():
-                counters = {**v.counters, **self.payloads[j].counts}
+                counters = {**v.counters, **self.payloads[j].counters}
                 bus.put(k.uav_stats(j), protocol.encode_counters(counters))
             self.done = True
 

@@ -64,6 +64,12 @@ class RangingPayload:
         return self.node.mav
 
     @property
+    def counters(self) -> dict[str, int]:
+        """Its requests by outcome, and the frames its parser refused by reason (``payload_``
+        before the name: the autopilot parses the same datagrams and counts them too)."""
+        return {**self.counts, **{f"payload_{name}": n for name, n in self.node.counters.items()}}
+
+    @property
     def slot_ms_now(self) -> int:
         return self.slot_ms(self.slot)
 
@@ -168,7 +174,7 @@ def serve(args):
         try:
             if key == k.clock_air():
                 if protocol.Tick.decode(data, key).final:
-                    bus.put(k.uav_stats(j), protocol.encode_counters(payload.counts))
+                    bus.put(k.uav_stats(j), protocol.encode_counters(payload.counters))
                     return ctx
                 continue
             if key == k.truth(j):

@@ -8,6 +8,11 @@ Keys
     station or a real autopilot the same key. ``scc sil`` generates a fresh file per run
     (``<out>/secrets/mavlink-keys.json``) unless ``sil.signing.key_file`` names one.
 
+    The ground-station key: an optional ``"gcs": "..."`` passphrase in the same file is the one
+    key of the ground stations on the CC's ``--gcs`` output (MAVProxy ``signing key
+    PASSPHRASE``): the CC accepts from that link only frames signed with it and passes them on
+    signed with the addressed vehicle's own key, as MAVProxy signs its master link.
+
 What a signed link accepts
     Only MAVLink 2 frames carrying a valid signature under the link's key with a timestamp
     newer than the last one seen on that (link id, system, component) stream: unsigned frames
@@ -49,9 +54,10 @@ def key_of(passphrase: str) -> bytes:
 
 @dataclass(frozen=True)
 class KeyRing:
-    """The signing passphrase of every UAV_A link."""
+    """The signing passphrase of every UAV_A link, and of the ground-station link (or None)."""
 
     passphrases: dict[int, str]
+    gcs: str | None = None
 
     def key(self, uav: int) -> bytes:
         try:
@@ -59,17 +65,21 @@ class KeyRing:
         except KeyError:
             raise KeyFileError(f"no signing key for UAV_A {uav}") from None
 
+    def gcs_key(self) -> bytes | None:
+        """The ground-station link's key, None if this ring has none."""
+        return None if self.gcs is None else key_of(self.gcs)
+
     @classmethod
     def generate(cls, uavs) -> "KeyRing":
-        return cls({int(j): secrets.token_hex(16) for j in uavs})
+        return cls({int(j): new_passphrase() for j in uavs}, new_passphrase())
 
     def write(self, path: Path) -> None:
         """Write the key file with mode 0600 (created so, never world-readable in between)."""
-        path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
-        data = json.dumps({"format": KEY_FILE_FORMAT,
-                           "passphrases": {str(j): p for j, p in sorted(self.passphrases.items())}},
-                          indent=1) + "\n"
-        atomic.write_text(path, data, private=True)
+        obj: dict = {"format": KEY_FILE_FORMAT,
+                     "passphrases": {str(j): p for j, p in sorted(self.passphrases.items())}}
+        if self.gcs is not None:
+            obj["gcs"] = self.gcs
+        write_private(path, json.dumps(obj, indent=1) + "\n")
 
     @classmethod
     def read(cls, path: Path, uavs) -> "KeyRing":
@@ -91,13 +101,31 @@ class KeyRing:
             raise KeyFileError(f"{path}: 'passphrases' must map UAV_A ids to passphrases")
         out = {}
         for name, phrase in raw.items():
-            if not (isinstance(name, str) and name.isdigit() and isinstance(phrase, str) and len(phrase) >= 8):
+            if not (isinstance(name, str) and name.isdigit() and _is_passphrase(phrase)):
                 raise KeyFileError(f"{path}: passphrases[{name!r}] must be a string of >= 8 characters")
             out[int(name)] = phrase
         missing = sorted(set(uavs) - set(out))
         if missing:
             raise KeyFileError(f"{path}: no passphrase for UAV_A {missing[0]}")
-        return cls(out)
+        gcs = obj.get("gcs")
+        if gcs is not None and not _is_passphrase(gcs):
+            raise KeyFileError(f"{path}: 'gcs' must be a string of >= 8 characters")
+        return cls(out, gcs)
+
+
+def new_passphrase() -> str:
+    """A fresh random passphrase (128 bits, hex: easy to type into a ground station)."""
+    return secrets.token_hex(16)
+
+
+def write_private(path: Path, text: str) -> None:
+    """Write a secret file with mode 0600 in a folder of mode 0700."""
+    path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+    atomic.write_text(path, text, private=True)
+
+
+def _is_passphrase(value) -> bool:
+    return isinstance(value, str) and len(value) >= 8
 
 
 def now_timestamp() -> int:
@@ -105,17 +133,36 @@ def now_timestamp() -> int:
     return int((max(time.time(), _EPOCH_2015) - _EPOCH_2015) * 100_000)
 
 
-def secure(mav, key: bytes, link_id: int = 0) -> None:
+def secure(mav, key: bytes, link_id: int = 0, timestamp: int | None = None) -> None:
     """Sign everything ``mav`` (a pymavlink MAVLink object) packs, and accept only frames that
-    are validly signed under ``key`` and not replayed. Reasons land in ``mav.signing_rejects``."""
+    are validly signed under ``key`` and not replayed. Reasons land in ``mav.signing_rejects``
+    (kept over a change of key). The signing clock goes to ``timestamp`` if given (a key set up
+    over MAVLink brings its own), else to now unless it is ahead already."""
     s = mav.signing
     s.secret_key = key
     s.sign_outgoing = True
     s.allow_unsigned_callback = None
     s.link_id = link_id & 0xFF
-    s.timestamp = max(s.timestamp, now_timestamp())
-    mav.signing_rejects = {"unsigned": 0, "bad_signature": 0, "replayed": 0}
+    s.timestamp = max(s.timestamp, now_timestamp()) if timestamp is None else timestamp
+    if not hasattr(mav, "signing_rejects"):
+        mav.signing_rejects = {"unsigned": 0, "bad_signature": 0, "replayed": 0}
     mav.check_signature = MethodType(_check_signature, mav)
+
+
+def unsecure(mav) -> None:
+    """Signing off on ``mav``: it packs unsigned frames and accepts any (SETUP_SIGNING with an
+    all-zero key and timestamp). Its refusal counts so far are kept."""
+    s = mav.signing
+    s.secret_key = None
+    s.sign_outgoing = False
+    s.allow_unsigned_callback = None
+    s.link_id = 0
+    mav.__dict__.pop("check_signature", None)
+
+
+def is_signing(mav) -> bool:
+    """Does ``mav`` sign and check (a key is installed)?"""
+    return mav.signing.secret_key is not None
 
 
 def _check_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:

@@ -3,10 +3,13 @@
 ``scc sil`` (and, in docker-compose, the one-shot ``secrets`` service) writes into one
 directory of mode 0700:
 
-* ``mavlink-keys.json``: the run's signing passphrase of every UAV_A (or a copy of
-  ``sil.signing_key_file``), and one ``mavlink-<service>.json`` per process holding only the
-  keys that process needs (the CC all of them, vehicle J its own; the link emulator, the
-  bridges and the evaluator none: they never parse MAVLink or only forward it);
+* ``mavlink-keys.json``: the run's signing passphrase of every UAV_A and the ground-station
+  passphrase (or a copy of ``sil.signing_key_file``, with a ground-station passphrase added if
+  it has none), and one ``mavlink-<service>.json`` per process holding only the keys that
+  process needs (the CC all of them and the ground-station one, vehicle J its own; the link
+  emulator, the bridges and the evaluator none: they never parse MAVLink or only forward it);
+* ``gcs-passphrase``: the ground-station passphrase alone, one line, for the operator to enter
+  in MAVProxy (``signing key PASSPHRASE``) or QGroundControl: the one key of ``scc sil --gcs``;
 * ``zenoh-router.json5`` (users dictionary, access control, lease) and one
   ``zenoh-<service>.json5`` per process with its credentials (:mod:`scc.bus.access`).
 
@@ -27,11 +30,12 @@ from pathlib import Path
 
 from scc.bus import access
 from scc.bus.keys import Keys
-from scc.mavlink.signing import KeyFileError, KeyRing
+from scc.mavlink.signing import KeyFileError, KeyRing, new_passphrase, write_private
 from .supervisor import Service
 
 ROUTER_SERVICE = "router"
 KEYS_NAME = "mavlink-keys.json"
+GCS_PASSPHRASE_NAME = "gcs-passphrase"
 READY_NAME = "ready"
 
 
@@ -61,6 +65,9 @@ class RunSecrets:
     def keys(self, service: str) -> Path:
         return self.directory / f"mavlink-{service}.json"
 
+    def gcs_passphrase(self) -> Path:
+        return self.directory / GCS_PASSPHRASE_NAME
+
 
 def write(directory: Path, services: Sequence[Service], keys: Keys, uavs: Sequence[int],
           listen: Sequence[str], lease_ms: int, *, signing: bool = True, auth: bool = True,
@@ -78,11 +85,14 @@ def write(directory: Path, services: Sequence[Service], keys: Keys, uavs: Sequen
             ring = KeyRing.read(master, uavs)
         else:
             ring = KeyRing.generate(uavs)
+        if ring.gcs is None:
+            ring = replace(ring, gcs=new_passphrase())
         ring.write(master)
+        write_private(out.gcs_passphrase(), ring.gcs + "\n")
         for service in services:
             if _signs(service.name):
-                KeyRing({j: ring.passphrases[j] for j in _uavs_of(service, uavs)}).write(
-                    out.keys(service.name))
+                KeyRing({j: ring.passphrases[j] for j in _uavs_of(service, uavs)},
+                        ring.gcs if service.name == "cc" else None).write(out.keys(service.name))
     reuse = keep and out.router().exists() and all(out.zenoh(n).exists() for n in names if n != ROUTER_SERVICE)
     if auth and not reuse:
         access.write_secrets(directory, access.roles(services, keys), listen, lease_ms, keys.prefix)
