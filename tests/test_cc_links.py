@@ -63,7 +63,8 @@ def test_a_block_sends_one_bundle_in_order_at_its_end(tmp_path):
         links.send(3, target(0.1))
         with links.bundle():                                 # nested: the outer one's
             links.send(1, together(target(0.2), target(0.3)), attachment=b"\x01" * 8)
-        links.forward(9, sent(Node(255, 190), setpoints.send_accel_target, 1, 0, 0.4, 0.0))
+        (station,) = receiver().feed(sent(Node(255, 230), setpoints.send_accel_target, 1, 0, 0.4, 0.0))
+        links.forward(9, station)                            # a ground station's, as it sent it
         assert bus.puts == []                                # nothing before the block ends
     (entries,) = bundles(bus)
     assert [(j, att) for j, _, att in entries] == [(3, None), (1, b"\x01" * 8), (9, None)]
