@@ -87,8 +87,7 @@ def signing_setup(mp: MavProxy, mode_command: str) -> None:
     mp.send("signing disable")
     mp.expect(r"Disabled signing")
     start = len(mp.seen)
-    mp.send("disarm")
-    time.sleep(1.0)
+    mp.send("disarm")                # its ACK, were it accepted, would come before the next one's
     mp.send(f"signing key {PASSPHRASE}")
     mp.send(mode_command)
     mp.expect(r"DO_SET_MODE: ACCEPTED")
