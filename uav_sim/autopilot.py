@@ -15,7 +15,8 @@ ArduCopter's ``GCS_Mavlink.cpp`` / ``mode*.cpp`` and PX4's ``Commander.cpp`` /
 * :class:`~uav_sim.messaging.MessageScheduler`: HEARTBEAT, streams, message requests;
 * :class:`~uav_sim.param_protocol.ParamProtocol`: the parameter protocol;
 * :class:`~uav_sim.mission_protocol.MissionProtocol`: the mission protocol (its own store);
-* :mod:`uav_sim.services`: TIMESYNC, the MAVLink FTP NAK.
+* :mod:`uav_sim.services`: TIMESYNC, the MAVLink FTP NAK;
+* :class:`~uav_sim.signing_setup.SigningSetup`: SETUP_SIGNING (the signing key).
 
 Two clocks
     ``now`` is the autopilot's flight clock (setpoint and failsafe timers, physics): the wall
@@ -60,6 +61,7 @@ from .modes import ModeMachine
 from .param_protocol import ParamProtocol
 from .params import ParamTable
 from .setpoints import SetpointIntake
+from .signing_setup import SigningSetup
 from .telemetry import Identity, TelemetryEncoder, VehicleState
 
 __all__ = ["Autopilot", "AutopilotSetup", "REJECT_REASONS", "SILENT_MESSAGES", "Setpoint"]
@@ -124,6 +126,7 @@ class Autopilot:
             "MISSION_REQUEST": mp.on_request, "MISSION_COUNT": mp.on_count,
             "MISSION_ITEM_INT": mp.on_item, "MISSION_ITEM": mp.on_item,
             "MISSION_CLEAR_ALL": mp.on_clear_all, "MISSION_ACK": mp.on_ack,
+            "SETUP_SIGNING": SigningSetup(self.core, self.modes).on_setup_signing,
         }
 
     # --- the parts' state, as the vehicle and the tests read it ----------------------------------
