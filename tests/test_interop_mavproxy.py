@@ -1,10 +1,11 @@
 """MAVProxy, driven through its command line (stdin) as a user types, connects to a standalone
 vehicle process: it fetches the whole parameter list, reads the version, sets a parameter,
-sets the mode and arms, (ArduCopter) takes off and flies ``velocity 1 0 0`` (type_mask 0x0FC7:
-FORCE_SET with the acceleration ignored, which ArduCopter flies), loads its system_time module
-(SYSTEM_TIME + TIMESYNC: the vehicle keeps going), and its ``link`` shows 0 % loss; then
-``signing setup PASSPHRASE`` installs the vehicle's key (SETUP_SIGNING): its signed commands are
-accepted, unsigned ones refused. Both
+sets the mode and arms; on the ground, ``signing setup PASSPHRASE`` installs the vehicle's key
+(SETUP_SIGNING: refused while armed, so it disarms first): its signed commands are accepted,
+unsigned ones refused; then, signed, (ArduCopter) it takes off and flies ``velocity 1 0 0``
+(type_mask 0x0FC7: FORCE_SET with the acceleration ignored, which ArduCopter flies), loads its
+system_time module (SYSTEM_TIME + TIMESYNC: the vehicle keeps going), and its ``link`` shows
+0 % loss. Both
 flavours."""
 from __future__ import annotations
 
@@ -146,6 +147,7 @@ def test_mavproxy_drives_the_vehicle(tmp_path, flavour, mode, timeout_param):
             mp.send("arm throttle")
             mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED")
             mp.expect(r"ARMED")
+            signing_setup(mp, MODE_COMMANDS[flavour])   # on the ground: disarming must be legal
             if flavour == "ardupilot":
                 fly_velocity_command(mp)
             mp.send("module load system_time")   # SYSTEM_TIME and TIMESYNC from the GCS
@@ -156,7 +158,6 @@ def test_mavproxy_drives_the_vehicle(tmp_path, flavour, mode, timeout_param):
             mp.send("link")
             link = mp.expect(r"link \S+ OK \((\d+) packets.*?(\d+) lost, ([\d.]+)% loss")
             assert int(link.group(1)) > 20 and int(link.group(2)) == 0 and float(link.group(3)) == 0.0
-            signing_setup(mp, MODE_COMMANDS[flavour])
             assert vehicle.poll() is None
         finally:
             mp.stop()
