@@ -4,6 +4,7 @@ from __future__ import annotations
 import os
 import stat
 
+import numpy as np
 import pytest
 
 from scc import atomic
@@ -50,3 +51,36 @@ def test_the_runs_secrets_are_private(tmp_path):
     assert {p.name for p in files} >= {"mavlink-keys.json", "zenoh-users.txt", "zenoh-router.json5",
                                        "zenoh-cc.json5", "mavlink-uav-3.json"}
     assert {p.name: mode(p) for p in files} == {p.name: 0o600 for p in files}
+
+
+def _fsync_spy(monkeypatch, target):
+    """os.fsync recording, per call, what it syncs (a file's inode, "dir" for a folder) and
+    which file ``target`` names at that moment (its inode, None if none)."""
+    calls, real = [], os.fsync
+
+    def spy(fd):
+        st = os.fstat(fd)
+        named = os.stat(target).st_ino if target.exists() else None
+        calls.append(("dir" if stat.S_ISDIR(st.st_mode) else st.st_ino, named))
+        real(fd)
+    monkeypatch.setattr(os, "fsync", spy)
+    return calls
+
+
+def test_the_new_content_is_on_disk_before_it_replaces_the_old(tmp_path, monkeypatch):
+    """A crash of the machine must find the old file or the whole new one: the new file is
+    fsynced before the rename puts it in place (else the rename can reach the disk before the
+    data, leaving an empty or torn file under the name). A durable checkpoint also fsyncs the
+    folder after the rename (the rename itself on disk)."""
+    from cc import checkpoint
+    target = tmp_path / "metrics.json"
+    atomic.write_text(target, "old")
+    old = os.stat(target).st_ino
+    calls = _fsync_spy(monkeypatch, target)
+    atomic.write_text(target, "new")
+    assert calls == [(os.stat(target).st_ino, old)] and target.read_text() == "new"
+    ckpt = tmp_path / checkpoint.CHECKPOINT
+    calls = _fsync_spy(monkeypatch, ckpt)
+    checkpoint.write(ckpt, {"x": np.zeros(3)}, {"slot": 1}, durable=True)
+    new = os.stat(ckpt).st_ino
+    assert calls == [(new, None), ("dir", new)]

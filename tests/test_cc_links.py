@@ -2,18 +2,27 @@
 vehicle, one sequence counter for all, every frame in the tlog."""
 from __future__ import annotations
 
+import struct
 import threading
 import time
+from types import SimpleNamespace
 
+import pytest
 from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as M
 
+from cc.fleet import Fleet, FlightPlan
+from cc.gcs import GcsOutput
 from cc.links import VehicleLinks, together
+from cc.service import ControlCentre
 from cc.tlog import TlogWriter
-from scc.mavlink import setpoints
+from scc.mavlink import heartbeat, setpoints
+from scc.mavlink.geodesy import Origin
 from scc.mavlink.node import Node
 from scc.mavlink.signing import KeyRing, secure
 from scc.bus import protocol
 from scc.bus.keys import Keys
+from tests.interop import free_udp_port
 from tests.test_mavlink import receiver, sent
 
 K = Keys("t")
@@ -124,3 +133,77 @@ def test_each_send_carries_its_own_frames_once(tmp_path):
     while (m := logged.recv_match(type="SET_POSITION_TARGET_LOCAL_NED")) is not None:
         seqs.append(m.get_seq())
     assert seqs == [0, 1, 2]
+
+
+def _tlog_records(data: bytes) -> list[tuple[int, bytes]]:
+    """(time, frame) of every record, walked by the .tlog format alone (pymavlink's mavlogfile,
+    read by mavlogdump.py): an 8-byte big-endian time in microseconds since the epoch, then one
+    MAVLink 2 frame (10-byte header + payload + 2 CRC bytes, + 13 of signature if signed)."""
+    out, i = [], 0
+    while i < len(data):
+        (usec,) = struct.unpack_from(">Q", data, i)
+        stx, length, incompat = data[i + 8:i + 11]
+        assert stx == 0xFD, f"record at byte {i}: no MAVLink 2 frame after its 8-byte time"
+        end = i + 8 + 12 + length + (13 if incompat & 0x01 else 0)
+        out.append((usec, data[i + 8:end]))
+        i = end
+    return out
+
+
+def test_tlog_records_are_big_endian_microseconds_then_one_frame(tmp_path):
+    """What the CC sends and receives is logged with the wall time of the epoch in us (link id
+    0 in the two low bits), read the same by pymavlink."""
+    bus, tlog, links = make(tmp_path)
+    before = time.time()
+    links.send(4, target(0.5))
+    links.send(2, together(target(0.25), target(0.125)))
+    links.receive(3, sent(Node(3, 1), setpoints.send_accel_target, 255, 0, 1.0, 0.0))
+    after = time.time()
+    tlog.close()
+    records = _tlog_records((tmp_path / "cc.tlog").read_bytes())
+    assert len(records) == 4
+    for usec, frame in records:
+        assert (int(before * 1e6) & ~3) <= usec <= after * 1e6 and usec & 3 == 0, usec
+        assert len(receiver().feed(frame)) == 1
+    log = mavutil.mavlink_connection(str(tmp_path / "cc.tlog"))
+    stamps = []
+    while (m := log.recv_match(type="SET_POSITION_TARGET_LOCAL_NED")) is not None:
+        stamps.append(m._timestamp)
+    assert stamps == pytest.approx([usec / 1e6 for usec, _ in records], abs=1e-6)
+
+
+def test_a_ground_stations_frame_goes_to_the_vehicles_of_its_system_id(tmp_path):
+    """A real ground station (pymavlink, over UDP) on the CC's --gcs output: its frames go, as
+    MAVProxy routes them, to every link whose vehicle has the frame's target_system (0: all),
+    never by the link's index. Links 1-4 fly system ids 3, 1, 3, 9 (two SITLs alike on 1 and 3)."""
+    bus, _, links = make(tmp_path)
+    fleet = Fleet(4, FlightPlan(Origin(0.0, 0.0, 0.0), [(0, 0), (10, 0), (20, 0), (30, 0)], 50.0, 1.0),
+                  lost_s=30.0)
+    for j, sysid in {1: 3, 2: 1, 3: 3, 4: 9}.items():
+        beat = sent(Node(sysid, 1), heartbeat.send_heartbeat, 0, 0, M.MAV_STATE_ACTIVE,
+                    M.MAV_AUTOPILOT_ARDUPILOTMEGA)
+        fleet.on_message(j, receiver().feed(beat)[0], 0.0)
+    cc = SimpleNamespace(links=links, fleet=fleet)
+    port = free_udp_port()
+    station = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=250,
+                                         source_component=190)
+    out = GcsOutput(f"udpout:127.0.0.1:{port}",
+                    lambda frame, target_system: ControlCentre.from_gcs(cc, frame, target_system))
+    try:
+        out.heartbeat()                                  # the station learns where the CC is
+        assert station.recv_match(type="HEARTBEAT", blocking=True, timeout=5) is not None
+        targets = {1: 3, 2: 1, 3: 0, 4: 9, 5: 7}         # param1 -> target_system
+        for n, system in targets.items():
+            station.mav.command_long_send(system, 1, M.MAV_CMD_DO_SET_MODE, 0, n, 0, 0, 0, 0, 0, 0)
+        deadline = time.monotonic() + 5
+        while len(bus.puts) < 4 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        time.sleep(0.2)
+    finally:
+        station.close()
+    reached: dict[int, list[int]] = {}
+    for entries in bundles(bus):
+        for j, frames, _ in entries:
+            (msg,) = receiver().feed(frames)
+            reached.setdefault(int(msg.param1), []).append(j)
+    assert reached == {1: [1, 3], 2: [2], 3: [1, 2, 3, 4], 4: [4]}   # system 7: no vehicle

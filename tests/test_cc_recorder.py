@@ -1,14 +1,18 @@
 """The CC's run recorder (cc.recorder): records as the run goes, the checkpoint a resume cuts
 them back to, and the final metrics and traces with the evaluator's errors merged in."""
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from cc.counters import SilCounters
 from cc.recorder import Recorder, RunState, row_layout, sil_section
+from cc.service import ControlCentre
+from scc.config import load_scenario, with_scheme
 from scc.cc_core import CcCore
 from scc.node import ProcessError
+from tests.conftest import CONFIGS
 
 IDENTITY = {"scenario": "paper", "seed": 3, "realtime": False}
 
@@ -104,6 +108,31 @@ def test_a_resume_of_another_run_is_refused_in_one_line(tmp_path, paper_world):
     with pytest.raises(ProcessError, match="--resume: .*seed = 3, this run has 4"):
         Recorder(tmp_path, paper_world, {**IDENTITY, "seed": 4}, resume=True)
 
+
+
+def _identity(sc, seed: int, n_uav: int = 8, realtime: bool = False) -> dict:
+    """The identity the CC service gives its recorder (ControlCentre.run_identity) for a run
+    of ``sc`` with ``seed``, a fleet of ``n_uav`` and the clock ``realtime``."""
+    cc = SimpleNamespace(sc=sc, ctx=SimpleNamespace(seed=seed), w=SimpleNamespace(n_uav=n_uav, n_ue=15),
+                         clock=SimpleNamespace(realtime=realtime))
+    return ControlCentre.run_identity(cc)
+
+
+def test_the_ccs_run_identity_tells_every_other_run_apart(tmp_path, paper, paper_world):
+    """A checkpoint written by the CC of one run is refused by the CC of a run that differs in
+    the seed, the scheme, the scenario, the fleet or the clock (it would continue another run's
+    random streams and state as if they were its own), and taken by the same run."""
+    rec, core = Recorder(tmp_path, paper_world, _identity(paper, 3), resume=False), CcCore(paper_world)
+    _slot(rec, core, 0)
+    rec.commit(0, core, SilCounters(), _state(), Log(), wall=0.0)
+    rec.close()
+    others = {"seed": _identity(paper, 4), "scheme": _identity(with_scheme(paper, "periodic"), 3),
+              "scenario": _identity(load_scenario(CONFIGS / "link_blocking.yaml"), 3),
+              "n_uav": _identity(paper, 3, n_uav=9), "realtime": _identity(paper, 3, realtime=True)}
+    for key, identity in others.items():
+        with pytest.raises(ProcessError, match=f"--resume: .*checkpoint of a run with {key} = "):
+            Recorder(tmp_path, paper_world, identity, resume=True)
+    Recorder(tmp_path, paper_world, _identity(paper, 3), resume=True).close()
 
 def test_the_row_layout_leaves_out_the_truth_and_the_evaluators_field(paper_world):
     names = [k for k, _, _ in row_layout(paper_world).fields]

@@ -193,3 +193,68 @@ def test_link_bundle_round_trip_and_every_malformed_shape_refused():
     # a datagram past u16 is not encoded short: refused with a ProtocolError, as the decoder would
     with pytest.raises(protocol.ProtocolError, match="65536 bytes"):
         protocol.LinkBundle(((1, bytes(65_536), None),)).encode()
+
+
+# --- the bounds themselves (each a protection a mutation once removed unnoticed) ------------------
+
+def test_a_number_json_reads_as_infinite_is_refused():
+    """``1e400`` is valid JSON that Python reads as inf (no NaN/Infinity literal needed): every
+    float field refuses it, and a finite neighbour passes."""
+    cases = [
+        (lambda g: protocol.Csi.decode(b'{"slot": 1, "gain": [1.0, %s, 1.0]}' % g, "k", 3), "gain"),
+        (lambda g: protocol.Alloc.decode(b'{"slot": 1, "links": [[1, 0, %s]]}' % g, "k", 2, 1e308),
+         "theta"),
+        (lambda g: protocol.EvalSummary.decode(
+            b'{"slots": 1, "max_position_error": %s, "sum_err2": 1, "err_count": 1}' % g, "k"),
+         "max_position_error"),
+        (lambda g: protocol.EvalSummary.decode(
+            b'{"slots": 1, "max_position_error": 1, "sum_err2": %s, "err_count": 1}' % g, "k"),
+         "sum_err2"),
+    ]
+    assert json.loads("1e400") == float("inf")
+    for decode, field in cases:
+        decode(b"1e300")
+        for text in (b"1e400", b"-1e400"):
+            with pytest.raises(protocol.ProtocolError, match=f"{field} must be a finite number"):
+                decode(text)
+
+
+def test_an_allocation_names_uav_a_1_to_n_and_links_0_to_2():
+    """j is 1-based (docs/sil.md: UAV_A indices are 1-based on the wire), k is 0..2."""
+    def alloc(j, k):
+        return protocol.Alloc.decode(b'{"slot": 4, "links": [[%d, %d, 10.5]]}' % (j, k), "link/alloc", 8,
+                                     2000.0)
+    assert alloc(1, 0).links == ((1, 0, 10.5),) and alloc(8, 2).links == ((8, 2, 10.5),)
+    for j, k, says in ((0, 0, r"j must be an integer in \[1, 8\], got 0"), (9, 0, "got 9"),
+                       (-1, 1, "got -1"), (1, 3, r"k must be an integer in \[0, 2\], got 3"),
+                       (1, -1, "got -1")):
+        with pytest.raises(protocol.ProtocolError, match=says):
+            alloc(j, k)
+
+
+def test_slot_numbers_past_2_40_are_refused_everywhere():
+    """A slot is an int64 on the wire, but anything past 2^40 (35,000 years of 1 s slots) is
+    garbage: every decoder that reads a slot refuses 2^40 + 1 and 2^63 - 1, and takes 2^40."""
+    big, top, ok = 2**40 + 1, 2**63 - 1, 2**40
+    decoders = {
+        "tick": lambda t: protocol.Tick.decode(b'{"slot": %d, "final": false}' % t, "k"),
+        "csi": lambda t: protocol.Csi.decode(b'{"slot": %d, "gain": [1.0]}' % t, "k", 1),
+        "alloc": lambda t: protocol.Alloc.decode(b'{"slot": %d, "links": []}' % t, "k", 1, 10.0),
+        "slot done": lambda t: protocol.SlotDone.decode(b'{"slot": %d, "counts": {}}' % t, "k"),
+        "attachment": lambda t: protocol.decode_slot_attachment(struct.pack("<q", t), "k"),
+        "truth": lambda t: protocol.Truth.decode(struct.pack("<q6d", t, *range(6)), "k"),
+        "ue errors": lambda t: protocol.UeErrors.decode(struct.pack("<q2d", t, 1.0, 2.0), "k", 2),
+    }
+    for decode in decoders.values():
+        decode(ok)
+    accepted = [(what, t) for what, decode in decoders.items() for t in (big, top)
+                if not _refuses(decode, t, "slot must be an integer")]
+    assert accepted == []
+
+
+def _refuses(decode, value, says: str) -> bool:
+    try:
+        decode(value)
+    except protocol.ProtocolError as err:
+        return says in str(err)
+    return False

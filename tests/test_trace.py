@@ -3,9 +3,12 @@ checkpoint's row layout, the allocation and slots.jsonl's summary all follow the
 import numpy as np
 import pytest
 
+from cc.counters import SilCounters
+from cc.slot_round import SlotRound
 from scc import engine, trace
+from scc.bus import protocol
 from scc.cc_core import CcCore
-from scc.config import load_scenario
+from scc.config import load_scenario, with_scheme
 from scc.records import Truth
 from scc.slot import vehicle_sense
 from scc.world import World
@@ -122,3 +125,58 @@ def test_the_row_holds_the_slot_s_plan_and_close(paper_world):
         np.testing.assert_array_equal(row[key], getattr(pl, key))
     np.testing.assert_array_equal(row["u"], cl.u)
     assert not row["blocked"].any()
+
+
+def test_symbols_are_the_allocated_blocklengths_summed_independently(blocking):
+    """The symbols a run reports are the blocklengths the CC allocated, summed here from the
+    allocations it sends the radio (link/alloc, decoded as the radio decodes them) with numpy:
+    not by the tally's own sum, which the SIL and the batch engine share (comparing the two
+    cannot see it count a link twice). Per UAV_A (the tally, metrics' per_uav), per slot (the
+    trace row, slots.jsonl's summary) and the run's rate (symbols / UAV_A / s, eq. 40)."""
+    sc, w = blocking
+    slots = 30
+    tr = engine.run(sc, slots=slots, traces=True).traces
+    _, sensor, fading, _, _ = engine.RunStreams.for_world(w, sc.seed).take(slots)
+    core = CcCore(w)
+    rnd = SlotRound(core, SilCounters())
+    truth = Truth.build(w, core.spec.controlled)
+    ranges, kin = np.zeros((w.n_uav, 3)), np.zeros((w.n_uav, 4))
+    spent = np.zeros((slots, w.n_uav))
+    for t in range(slots):
+        sent = rnd.plan(t, fading[t], t * 1000, {j: j for j in range(1, w.n_uav + 1)})
+        alloc = protocol.Alloc.decode(sent.alloc.encode(), "link/alloc", w.n_uav,
+                                      sc.radio.max_blocklength_symbols)
+        for j, _, theta in alloc.links:
+            spent[t, j - 1] += theta
+        for j in range(w.n_uav):
+            vehicle_sense(tr["x"][t, j], truth.hps[j], truth.tri_beacons[j], truth.sigma_d,
+                          truth.sigma_v, truth.sigma_a, sensor[t, j], ranges[j], kin[j])
+        core.close(tr["success"][t], ranges, kin)
+        row = core.trace_row()
+        np.testing.assert_allclose(row["symbols"], spent[t], rtol=1e-12, err_msg=f"slot {t}")
+        assert trace.slot_summary(t, row, 1.0)["symbols"] == pytest.approx(spent[t].sum(), rel=1e-12)
+    assert (spent > 0).sum() > 10                       # a run that allocates
+    np.testing.assert_allclose(core.tally.symbols, spent.sum(axis=0), rtol=1e-12)
+    m = core.metrics(slots, sc.seed)
+    duration = slots * sc.dynamics.slot_s
+    assert m["symbols_rate"] == pytest.approx(spent.sum() / duration / w.n_uav, rel=1e-12)
+    assert [u["symbols_rate"] for u in m["per_uav"]] == pytest.approx(spent.sum(axis=0) / duration,
+                                                                       rel=1e-12)
+
+
+def test_service_failure_rate_is_a_hand_count_over_ue_slots(blocking):
+    """docs (README, "Service failure"): a UE-slot whose expected MSE (eq. 38) exceeds MSE_req;
+    the rate is failed UE-slots over slots x M (every UE of every slot), per UE over the slots.
+    Counted here by hand from the traces of a run that has failures (periodic under blocking)."""
+    sc, _ = blocking
+    sc = with_scheme(sc, "periodic")
+    slots = 30
+    res = engine.run(sc, slots=slots, traces=True)
+    exp_mse = res.traces["exp_mse"]
+    m_ue = exp_mse.shape[1]
+    failed = [[exp_mse[t, m] > sc.positioning.mse_req_m2 for t in range(slots)] for m in range(m_ue)]
+    per_ue = [sum(column) / slots for column in failed]
+    total = sum(sum(column) for column in failed)
+    assert 0 < total < slots * m_ue and m_ue != sc.n_uav       # some fail, not all; M != N_A
+    assert res.metrics["service_failure_rate"] == pytest.approx(total / (slots * m_ue), rel=1e-12)
+    assert res.metrics["service_failure_rate_per_ue"] == pytest.approx(per_ue, rel=1e-12)

@@ -32,7 +32,7 @@ from .progress import RunProgress
 from scc.bus.keys import Keys
 from scc.node import warm_up
 from scc.mavlink.signing import KeyFileError
-from .supervisor import ChildDied, Supervisor, SupervisorError
+from .supervisor import ChildDied, Service, Supervisor, SupervisorError
 from scc.bus.session import ZenohEndpoint
 
 EXIT_VEHICLE_LOST = 3
@@ -200,30 +200,7 @@ def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path) -> dic
     except OSError as err:
         raise SilError(f"sil: --out {out_dir}: cannot write config.yaml ({err.strerror or err})",
                        exit_code=2) from None
-    locator = router_locator(sc, opts.router)
-    endpoints = endpoints_of(sc)                       # real endpoints: not ours to start
-    external = {uav for uav, _, _ in endpoints}
-    uav_ids = [j for j in range(1, sc.n_uav + 1) if j not in external]
-    services = process_graph(
-        str(resolved), uav_ids, sc.seed if opts.seed is None else opts.seed, locator, str(out_dir),
-        opts.realtime, opts.slots, vehicles_per_process=sc.sil.vehicles_per_process,
-        endpoints=endpoints)
-    services = [_with_cc_options(s, opts) for s in services]
-    if sc.sil.restart == "on-failure":
-        services = [_restartable(s) for s in services]
-    secrets = None
-    if not opts.insecure:
-        extra = external_sil_vehicles(sc)
-        try:
-            secrets = run_secrets.write(
-                Path(opts.secrets) if opts.secrets else out_dir / "secrets", [*services, *extra],
-                Keys(sc.sil.key_prefix), list(range(1, sc.n_uav + 1)), (locator,),
-                access.lease_ms(sc.sil.lockstep_timeout_s),
-                key_file=Path(sc.sil.signing_key_file) if sc.sil.signing_key_file else None,
-                keep=opts.secrets is not None)
-        except KeyFileError as err:
-            raise SilError(f"sil: sil.signing_key_file: {err}", exit_code=2) from None
-    services = with_executable(run_secrets.with_secrets(services, secrets))
+    services = run_services(str(resolved), sc, opts, out_dir, router_locator(sc, opts.router))
     n = opts.slots or sc.slots
     budget = opts.timeout_s or (120 + sc.sil.flight_timeout_s
                                 + n * (sc.dynamics.slot_s * 1.5 if opts.realtime else 2.0))
@@ -244,6 +221,37 @@ def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path) -> dic
         last = log.read_text().strip().splitlines()[-1:] if log.exists() else []
         raise SilError(f"sil: the control centre exited with code {rc}: {' '.join(last)}")
     return json.loads(metrics_path.read_text())
+
+
+def run_services(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path,
+                 locator: str) -> list[Service]:
+    """The services of a run as the launcher starts them: the process graph with the run's
+    options and, unless ``--insecure``, the run's secrets (written to ``--secrets`` or
+    ``OUT/secrets``): the router with its users and access control (``--config``), every
+    other process with its own credentials and keys."""
+    endpoints = endpoints_of(sc)                       # real endpoints: not ours to start
+    external = {uav for uav, _, _ in endpoints}
+    uav_ids = [j for j in range(1, sc.n_uav + 1) if j not in external]
+    services = process_graph(
+        config_path, uav_ids, sc.seed if opts.seed is None else opts.seed, locator, str(out_dir),
+        opts.realtime, opts.slots, vehicles_per_process=sc.sil.vehicles_per_process,
+        endpoints=endpoints)
+    services = [_with_cc_options(s, opts) for s in services]
+    if sc.sil.restart == "on-failure":
+        services = [_restartable(s) for s in services]
+    secrets = None
+    if not opts.insecure:
+        extra = external_sil_vehicles(sc)
+        try:
+            secrets = run_secrets.write(
+                Path(opts.secrets) if opts.secrets else out_dir / "secrets", [*services, *extra],
+                Keys(sc.sil.key_prefix), list(range(1, sc.n_uav + 1)), (locator,),
+                access.lease_ms(sc.sil.lockstep_timeout_s),
+                key_file=Path(sc.sil.signing_key_file) if sc.sil.signing_key_file else None,
+                keep=opts.secrets is not None)
+        except KeyFileError as err:
+            raise SilError(f"sil: sil.signing_key_file: {err}", exit_code=2) from None
+    return with_executable(run_secrets.with_secrets(services, secrets))
 
 
 def _supervise(sc: Scenario, services: list, out_dir: Path, budget: float,
