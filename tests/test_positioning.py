@@ -63,3 +63,38 @@ def test_realised_ils_errors_agree_with_theory(paper, paper_world, scheme):
     assert np.mean(err > 3 * np.sqrt(mse)) < 2e-3
     ratio = np.mean(err**2) / np.mean(mse)
     assert 0.5 < ratio < 1.15, ratio
+
+
+def test_linear_start_is_exact_for_exact_ranges_and_falls_back_when_collinear():
+    """linear_start (the ILS's start, docs/model-notes.md): with exact ranges to three anchors at
+    50 m above, the differenced squared ranges give the UE's position itself; for collinear
+    anchors (no 2-D solution) it returns the guess."""
+    from scc.models.sensing import linear_start
+    anchors = np.array([[0.0, 0.0], [100.0, 0.0], [0.0, 100.0], [50.0, 0.0]])
+    ue, dz = np.array([30.0, 40.0]), 50.0
+    idx = np.array([0, 1, 2])
+    ranges = np.sqrt(((anchors[idx] - ue) ** 2).sum(axis=1) + dz * dz)
+    assert linear_start(ranges, anchors, idx, -7.0, 9.0) == pytest.approx((30.0, 40.0), abs=1e-9)
+    line = np.array([0, 1, 3])
+    r_line = np.sqrt(((anchors[line] - ue) ** 2).sum(axis=1) + dz * dz)
+    assert linear_start(r_line, anchors, line, -7.0, 9.0) == (-7.0, 9.0)
+
+
+def test_ils_from_the_linear_start_reaches_the_centroid_starts_fix_in_fewer_steps(paper_world):
+    """Noisy ranges of every UE of the paper's scenario: the ILS from linear_start ends within
+    the tolerance of the ILS from the centroid of the serving HPs, in fewer iterations."""
+    from scc.models.sensing import ils_solve_many
+    w = paper_world
+    h = float(w.scenario.geometry.altitude_m)
+    rng = np.random.default_rng(3)
+    r = np.array([[np.hypot(np.hypot(*(w.hps[j] - w.ues[m])), h) for j in w.serving[m]]
+                  for m in range(w.n_ue)]) + rng.normal(0.0, 1.0, (w.n_ue, w.serving.shape[1]))
+    fix, it, going = np.zeros((w.n_ue, 2)), np.zeros(w.n_ue, np.int64), np.zeros(w.n_ue, np.bool_)
+    ils_solve_many(r, w.hps, w.serving, h, w.ue_guess, 1e-4, 20, fix, it, going)
+    centroid = np.array([ils_fix(r[m], w.hps[w.serving[m]], h, w.ue_guess[m], 1e-4, 20,
+                                 np.zeros(2)) for m in range(w.n_ue)])
+    ref = np.zeros((w.n_ue, 2))
+    for m in range(w.n_ue):
+        ils_fix(r[m], w.hps[w.serving[m]], h, w.ue_guess[m], 1e-4, 20, ref[m])
+    assert np.abs(fix - ref).max() < 1e-4
+    assert it.sum() < centroid.sum() and it.max() <= 3

@@ -135,20 +135,58 @@ def ils_solve(ranges, points, idx, dz, gx, gy, tol, max_iter):
 
 
 @numba.njit(**_INLINE)
-def ils_solve_many(ranges, points, idx, dz, guess, tol, max_iter, fix, iterations, going):
-    """:func:`ils_solve` for the n points of rows ranges[m], idx[m], guess[m] at once.
+def linear_start(ranges, points, idx, gx, gy):
+    """A closed-form start for the ILS of eq. (19)-(23): the ranges squared and differenced
+    against the first anchor's, ||p - a_i||^2 - ||p - a_0||^2 = r_i^2 - r_0^2 (the common height
+    difference cancels), are linear in p; their least-squares solution (exact for three anchors
+    and exact ranges). Returns (gx, gy) when the anchors are collinear (the system is singular)
+    or the solution is not finite."""
+    x0 = points[idx[0], 0]
+    y0 = points[idx[0], 1]
+    r0 = ranges[0] * ranges[0]
+    g00 = 0.0
+    g01 = 0.0
+    g11 = 0.0
+    b0 = 0.0
+    b1 = 0.0
+    for i in range(1, idx.shape[0]):
+        xi = points[idx[i], 0]
+        yi = points[idx[i], 1]
+        ax = 2.0 * (xi - x0)
+        ay = 2.0 * (yi - y0)
+        rhs = r0 - ranges[i] * ranges[i] + (xi * xi - x0 * x0) + (yi * yi - y0 * y0)
+        g00 += ax * ax
+        g01 += ax * ay
+        g11 += ay * ay
+        b0 += ax * rhs
+        b1 += ay * rhs
+    det = g00 * g11 - g01 * g01
+    px = gx
+    py = gy
+    if det > 1e-12 * (g00 * g11 + 1e-300):
+        sx = (g11 * b0 - g01 * b1) / det
+        sy = (g00 * b1 - g01 * b0) / det
+        if np.isfinite(sx) and np.isfinite(sy):
+            px = sx
+            py = sy
+    return px, py
 
-    Every point does exactly the iterations ils_solve would do; they are only interleaved (one
-    iteration of every unfinished point per round), so the long dependency chains of different
-    points (square roots, divisions) overlap. Writes fix (n, 2) and iterations (n,); `going`
-    (n,) is work space.
+
+@numba.njit(**_INLINE)
+def ils_solve_many(ranges, points, idx, dz, guess, tol, max_iter, fix, iterations, going):
+    """:func:`ils_solve` for the n points of rows ranges[m], idx[m] at once, each started at
+    :func:`linear_start` (guess[m] where that has no solution).
+
+    Every point does exactly the iterations ils_solve would do from that start; they are only
+    interleaved (one iteration of every unfinished point per round), so the long dependency
+    chains of different points (square roots, divisions) overlap. Writes fix (n, 2) and
+    iterations (n,); `going` (n,) is work space.
     """
     n = ranges.shape[0]
     step_bound = _step_bound(tol)
     active = 0
     for m in range(n):
-        fix[m, 0] = guess[m, 0]
-        fix[m, 1] = guess[m, 1]
+        fix[m, 0], fix[m, 1] = linear_start(ranges[m], points, idx[m], guess[m, 0], guess[m, 1])
         iterations[m] = 0
         going[m] = 0 < max_iter
         active += going[m]
