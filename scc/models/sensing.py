@@ -49,28 +49,25 @@ def measure_kinematics(x, sigma_v, sigma_a, z, out):
 
 
 @numba.njit(**_INLINE)
+def _add_row(ne, hx, hy, res):
+    """The normal equations (H^T H, H^T r) of a 2-D least-squares problem, as the tuple
+    (g00, g01, g11, b0, b1), with one more row h = (hx, hy) and residual res added."""
+    return (ne[0] + hx * hx, ne[1] + hx * hy, ne[2] + hy * hy, ne[3] + hx * res, ne[4] + hy * res)
+
+
+@numba.njit(**_INLINE)
 def _gauss_newton_step(ranges, points, idx, dz, px, py):
     """One Gauss-Newton step of eq. (21)-(23) at (px, py): solves (H^T H) s = H^T (r - d(p)).
 
     Returns (solvable, s_x, s_y); solvable is False (and s = 0) when H^T H is singular.
     """
-    g00 = 0.0
-    g01 = 0.0
-    g11 = 0.0
-    r0 = 0.0
-    r1 = 0.0
+    ne = (0.0, 0.0, 0.0, 0.0, 0.0)
     for i in range(idx.shape[0]):
         dx = px - points[idx[i], 0]
         dy = py - points[idx[i], 1]
         d = np.sqrt(dx * dx + dy * dy + dz * dz)
-        hx = dx / d
-        hy = dy / d
-        res = ranges[i] - d
-        g00 += hx * hx
-        g01 += hx * hy
-        g11 += hy * hy
-        r0 += hx * res
-        r1 += hy * res
+        ne = _add_row(ne, dx / d, dy / d, ranges[i] - d)
+    g00, g01, g11, r0, r1 = ne
     det = g00 * g11 - g01 * g01
     solvable = det != 0.0
     sx = 0.0
@@ -144,22 +141,13 @@ def linear_start(ranges, points, idx, gx, gy):
     x0 = points[idx[0], 0]
     y0 = points[idx[0], 1]
     r0 = ranges[0] * ranges[0]
-    g00 = 0.0
-    g01 = 0.0
-    g11 = 0.0
-    b0 = 0.0
-    b1 = 0.0
+    ne = (0.0, 0.0, 0.0, 0.0, 0.0)
     for i in range(1, idx.shape[0]):
         xi = points[idx[i], 0]
         yi = points[idx[i], 1]
-        ax = 2.0 * (xi - x0)
-        ay = 2.0 * (yi - y0)
         rhs = r0 - ranges[i] * ranges[i] + (xi * xi - x0 * x0) + (yi * yi - y0 * y0)
-        g00 += ax * ax
-        g01 += ax * ay
-        g11 += ay * ay
-        b0 += ax * rhs
-        b1 += ay * rhs
+        ne = _add_row(ne, 2.0 * (xi - x0), 2.0 * (yi - y0), rhs)
+    g00, g01, g11, b0, b1 = ne
     det = g00 * g11 - g01 * g01
     px = gx
     py = gy
