@@ -56,8 +56,8 @@ class Inbox:
                 self.link_counts = protocol.decode_counters(data, key)
                 self.link_final = True
             elif key == k.eval_errors():
-                errs = protocol.UeErrors.decode(data, key, w.n_ue)
-                self.recorder.on_ue_errors(errs.slot, errs.errors)
+                errs = protocol.UeErrors.decode(data, key, w.n_ue, w.n_uav)
+                self.recorder.on_ue_errors(errs.slot, errs.errors, errs.positions)
             elif key == k.eval_summary():
                 self.eval_summary = protocol.EvalSummary.decode(data, key)
             elif key.endswith("/stats"):

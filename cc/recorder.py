@@ -4,7 +4,8 @@
 evaluator's per-UE errors) and the checkpoint, all written as the run goes (see
 :mod:`cc.checkpoint` for the durability rules); at the end ``metrics.json`` (the model's
 metrics, with the evaluator's truth-based errors merged in here, and the SIL's own figures
-under ``sil``) and ``traces.npz`` (the rows, with the evaluator's ``ils_err``; no truth).
+under ``sil``) and ``traces.npz`` (the rows, with the evaluator's ``ils_err`` and ``pos_err``;
+no state truth).
 
 The trace fields come from the run record's one table (:mod:`scc.trace`), the row itself from
 CcCore.trace_row in :meth:`Recorder.record_slot`: nothing in ``cc/`` spells the fields.
@@ -76,7 +77,7 @@ class Recorder:
         else:
             self.records = open(out / "slots.jsonl", "wb", buffering=0)   # one line per slot
             self.row_file = RecordFile(out / checkpoint.ROWS, self.layout.width)
-            self.error_file = RecordFile(out / checkpoint.UE_ERRORS, 1 + world.n_ue)
+            self.error_file = RecordFile(out / checkpoint.UE_ERRORS, 1 + world.n_ue + world.n_uav)
 
     def _reopen(self) -> None:
         out = self.out
@@ -85,7 +86,8 @@ class Recorder:
             arrays, meta = checkpoint.read(path)
             checkpoint.check_matches(meta, self.identity, path)
             self.row_file = RecordFile(out / checkpoint.ROWS, self.layout.width, keep=meta["rows"])
-            self.error_file = RecordFile(out / checkpoint.UE_ERRORS, 1 + self.world.n_ue,
+            self.error_file = RecordFile(out / checkpoint.UE_ERRORS,
+                                         1 + self.world.n_ue + self.world.n_uav,
                                          keep=meta["ue_errors"], whole=True)
             self.records = open(out / "slots.jsonl", "r+b", buffering=0)
         except (CheckpointError, OSError) as err:
@@ -93,14 +95,16 @@ class Recorder:
         self.records.truncate(meta["jsonl_bytes"])
         self.records.seek(0, os.SEEK_END)
         for rec in self.error_file.read():
-            self.ue_errors[int(rec[0])] = rec[1:]
+            self.ue_errors[int(rec[0])] = rec[1:]        # M UE errors, then N_A position errors
         self._checkpoint = (arrays, meta)
 
     # ---- as the run goes --------------------------------------------------------------------
-    def on_ue_errors(self, slot: int, errors: np.ndarray) -> None:
-        """The evaluator's errors of slot ``slot`` (kept for ``traces.npz``)."""
-        self.ue_errors[slot] = errors
-        self.error_file.append(np.concatenate([[slot], errors]))
+    def on_ue_errors(self, slot: int, errors: np.ndarray, positions: np.ndarray) -> None:
+        """The evaluator's errors of slot ``slot``: the UEs' ILS errors and the UAV_A's true
+        position errors (kept for ``traces.npz``)."""
+        row = np.concatenate([errors, positions])
+        self.ue_errors[slot] = row
+        self.error_file.append(np.concatenate([[slot], row]))
 
     def record_slot(self, t: int, core: CcCore, mse_req: float) -> None:
         """Slot t's line of ``slots.jsonl`` (its trace row goes to ``cc.rows`` on commit)."""
@@ -178,9 +182,11 @@ class Recorder:
         for i, flat in enumerate(self.row_file.read()):
             for key, v in self.layout.unflatten(flat).items():
                 traces[key][i] = v
-        for slot, errs in self.ue_errors.items():
+        n_ue = self.world.n_ue
+        for slot, row in self.ue_errors.items():
             if 0 <= slot < slots:
-                traces["ils_err"][slot] = errs
+                traces["ils_err"][slot] = row[:n_ue]
+                traces["pos_err"][slot] = row[n_ue:]
         np.savez_compressed(self.out / "traces.npz", **traces)
         atomic.write_text(self.out / "metrics.json", json.dumps(m, indent=2) + "\n")
         self.close()

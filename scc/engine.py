@@ -23,7 +23,7 @@ from .link_faults import SensingFaults
 from .models.dynamics import step_truth
 from .metrics import Metrics
 from .records import Draws, Truth, UeModel
-from .slot import cc_close, cc_plan, link_delivery, ue_errors, vehicle_sense
+from .slot import cc_close, cc_plan, link_delivery, position_errors, ue_errors, vehicle_sense
 from .tally import count_errors, count_plan
 from .trace import record_errors, record_slot, record_state
 from .world import World
@@ -117,6 +117,7 @@ def run_chunk(t0, n, sp, cc, truth, ue, draws, keep, blocked, x, st, pl, cl, tal
     delivered = np.zeros(3, np.bool_)
     x_new = np.zeros(6)
     err = np.zeros(m_ue)
+    pos = np.zeros(n_a)
     gains = np.zeros(n_b)
     z_ue = np.zeros((m_ue, uz.shape[2]))
     for s in range(n):
@@ -139,7 +140,8 @@ def run_chunk(t0, n, sp, cc, truth, ue, draws, keep, blocked, x, st, pl, cl, tal
         ue_errors(ue, x, z_ue, err)
         count_errors(tally, err)
         if tr.on:
-            record_errors(s, err, tr)
+            position_errors(x, pos)
+            record_errors(s, err, pos, tr)
 
 
 def run(sc: Scenario, slots: int | None = None, seed: int | None = None,

@@ -52,6 +52,9 @@ from .events import Event
 FILE = "run.png"
 DPI = 110
 NEEDED = ("phi", "success", "blocked", "exp_mse", "ils_err")
+OPTIONAL = ("pos_err", "x")
+"""Traces panel (c) draws when present: the true position errors (every record since they
+exist), else the batch engine's state x (older records), else the UEs' ILS errors."""
 """The trace fields the figure needs (scc/trace.py); ``x`` (the truth) is drawn when present."""
 MAX_COLUMNS = 1200
 """Time points a panel draws at most: longer runs are binned (module docstring)."""
@@ -263,7 +266,7 @@ def load(run_dir: Path) -> Run:
             missing = [k for k in NEEDED if k not in z.files]
             if missing:
                 raise RunFigureError(f"{path}: no trace '{missing[0]}' (not a run's traces)")
-            traces = {k: z[k] for k in (*NEEDED, "x") if k in z.files}
+            traces = {k: z[k] for k in (*NEEDED, *OPTIONAL) if k in z.files}
     except RunFigureError:
         raise
     except Exception as err:  # noqa: BLE001 - any damage to the file: one line naming it
@@ -285,6 +288,8 @@ def check(run: Run, path: Path) -> None:
     if sc.geometry.ue_positions_m is not None:
         n_ue = len(sc.geometry.ue_positions_m)
     want = {"phi": n_uav, "success": n_uav, "blocked": n_uav, "exp_mse": n_ue, "ils_err": n_ue}
+    if "pos_err" in tr:
+        want["pos_err"] = n_uav
     slots = len(tr["phi"])
     for key, width in want.items():
         a = tr[key]
@@ -410,7 +415,13 @@ def _schedule_panel(ax, run: Run, k: int) -> str:
 
 def _error_panel(ax, run: Run, k: int) -> str:
     slot_s = run.scenario.dynamics.slot_s
-    if "x" in run.traces:
+    if "pos_err" in run.traces:
+        err = run.traces["pos_err"]
+        times, who = slot_times(len(err), slot_s), "UAV_A"
+        what = ("true position error of every UAV_A from its hovering point after each slot "
+                "(the referee's record: the truth in the batch engine, the evaluator in the SIL)")
+        ax.set_ylabel("|Δq| (m)")
+    elif "x" in run.traces:
         x = run.traces["x"]
         err = np.hypot(x[..., 0], x[..., 1])
         times, who = state_times(len(err), slot_s), "UAV_A"
@@ -491,7 +502,7 @@ def draw(run_dir: Path | str, out: Path | str | None = None, *, scenario: Scenar
     to draw or the file cannot be written."""
     run_dir = Path(run_dir)
     if scenario is not None and traces is not None:
-        run = Run(scenario, {k: traces[k] for k in (*NEEDED, "x") if k in traces}, metrics)
+        run = Run(scenario, {k: traces[k] for k in (*NEEDED, *OPTIONAL) if k in traces}, metrics)
         check(run, run_dir / "traces.npz")
     else:
         run = load(run_dir)

@@ -9,7 +9,8 @@ called both by the batch engine's loop and by the SIL processes (through
 * :func:`vehicle_sense`  UAV_A: TWR ranges and onboard sensors (eq. 2, 8);
 * :func:`cc_close`       control centre: ML estimate (eq. 4-9), LQR command (eq. 12-14) and the
                          prediction bookkeeping (eq. 13, 15);
-* :func:`ue_errors`      UEs: TWR ranging to the true UAV_A positions and ILS (eq. 16-23).
+* :func:`ue_errors`      UEs: TWR ranging to the true UAV_A positions and ILS (eq. 16-23);
+* :func:`position_errors` the referee: each UAV_A's true distance from its HP.
 
 They take the typed records of :mod:`scc.records`.
 """
@@ -121,6 +122,13 @@ def cc_close(cc, st, cl):
             restart(xhat[j], r_eta[j], xbar[j], e[j])
         _command(k_gain, xbar[j], cc.accel_limit, cc.controlled, u[j])
         propagate(a, a_pred, q_w, xbar[j], e[j])
+
+
+@numba.njit(**_CALLED)
+def position_errors(x, out):
+    """||q_j - HP_j|| of every UAV_A from its true deviation state x[j] (eq. 11)."""
+    for j in range(x.shape[0]):
+        out[j] = np.sqrt(x[j, 0] * x[j, 0] + x[j, 1] * x[j, 1])
 
 
 @numba.njit(**_CALLED)

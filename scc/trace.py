@@ -84,6 +84,9 @@ FIELDS: tuple[TraceField, ...] = (
                "cc", series=True),
     TraceField("ils_err", np.float64, ("ue",), "m",
                "realised ILS error ||p^_m - p_m|| after the slot (eq. 16-23)", "ue", series=True),
+    TraceField("pos_err", np.float64, ("uav",), "m",
+               "true position error ||q_j - HP_j|| of UAV_A j after the slot (the referee's: "
+               "the batch engine's truth, the SIL's evaluator)", "ue", series=True),
 )
 """The run record, in the order of ``traces.npz`` and of the CC's row records."""
 
@@ -175,7 +178,10 @@ def record_state(s, x, tr):
 
 
 @numba.njit(**_INLINE)
-def record_errors(s, err, tr):
-    """Row s of the UEs' realised ILS errors ("ue")."""
+def record_errors(s, err, pos, tr):
+    """Row s of the referee's fields ("ue"): the UEs' realised ILS errors and the UAV_A's true
+    position errors after the slot."""
     for m in range(err.shape[0]):
         tr.ils_err[s, m] = err[m]
+    for j in range(pos.shape[0]):
+        tr.pos_err[s, j] = pos[j]

@@ -45,8 +45,9 @@ def test_finish_merges_the_evaluators_errors_and_keeps_the_truth_out(tmp_path, p
     rec = Recorder(tmp_path, paper_world, IDENTITY, resume=False)
     core, tally = CcCore(paper_world), SilCounters()
     errs = np.arange(paper_world.n_ue, dtype=float)
-    rec.on_ue_errors(1, errs)
-    rec.on_ue_errors(9, errs + 1)                     # past the run's slots: not in the traces
+    pos = 100.0 + np.arange(paper_world.n_uav, dtype=float)
+    rec.on_ue_errors(1, errs, pos)
+    rec.on_ue_errors(9, errs + 1, pos + 1)            # past the run's slots: not in the traces
     for t in range(3):
         _slot(rec, core, t)
         rec.commit(t, core, tally, _state(), Log(), wall=float(t))
@@ -57,7 +58,8 @@ def test_finish_merges_the_evaluators_errors_and_keeps_the_truth_out(tmp_path, p
     with np.load(tmp_path / "traces.npz") as tr:
         assert "x" not in tr.files and tr["phi"].shape == (3, paper_world.n_uav)
         np.testing.assert_array_equal(tr["ils_err"][1], errs)
-        assert not tr["ils_err"][[0, 2]].any()
+        np.testing.assert_array_equal(tr["pos_err"][1], pos)     # the UAV_A's, not the UEs'
+        assert not tr["ils_err"][[0, 2]].any() and not tr["pos_err"][[0, 2]].any()
         np.testing.assert_array_equal(tr["u"][2], core.last_close.u)
     lines = (tmp_path / "slots.jsonl").read_text().splitlines()
     assert [json.loads(line)["slot"] for line in lines] == [0, 1, 2]
@@ -89,14 +91,15 @@ def test_a_resume_keeps_the_evaluators_errors_that_came_after_the_checkpoint(tmp
     rec, core = Recorder(tmp_path, paper_world, IDENTITY, resume=False), CcCore(paper_world)
     errs = np.linspace(1.0, 2.0, paper_world.n_ue)
     _slot(rec, core, 0)
-    rec.on_ue_errors(0, errs)
+    pos = np.linspace(3.0, 4.0, paper_world.n_uav)
+    rec.on_ue_errors(0, errs, pos)
     rec.commit(0, core, SilCounters(), _state(), Log(), wall=0.0)
-    rec.on_ue_errors(1, errs * 2)                     # after the checkpoint
+    rec.on_ue_errors(1, errs * 2, pos * 2)            # after the checkpoint
     with open(tmp_path / "cc.ue_errors", "ab") as f:
         f.write(b"\0" * 12)                           # and a record cut short by the kill
     again = Recorder(tmp_path, paper_world, IDENTITY, resume=True)
     assert sorted(again.ue_errors) == [0, 1]
-    np.testing.assert_array_equal(again.ue_errors[1], errs * 2)
+    np.testing.assert_array_equal(again.ue_errors[1], np.concatenate([errs, pos]) * 2)
     assert again.error_file.count == 2
     again.close()
 
@@ -136,7 +139,7 @@ def test_the_ccs_run_identity_tells_every_other_run_apart(tmp_path, paper, paper
 
 def test_the_row_layout_leaves_out_the_truth_and_the_evaluators_field(paper_world):
     names = [k for k, _, _ in row_layout(paper_world).fields]
-    assert "x" not in names and "ils_err" not in names
+    assert "x" not in names and "ils_err" not in names and "pos_err" not in names
     assert {"phi", "success", "u", "exp_mse"} <= set(names)
 
 

@@ -33,7 +33,7 @@ def _valid_payloads() -> list[bytes]:
     return [protocol.Tick(3, 2).encode(), protocol.Csi(3, np.ones(8)).encode(),
             protocol.Alloc(3, ((1, 0, 120.0), (1, 1, 80.5))).encode(),
             protocol.SlotDone(3, {"sense_delivered": 3}).encode(),
-            protocol.Truth(3, np.arange(6.0)).encode(), protocol.UeErrors(3, np.ones(15)).encode(),
+            protocol.Truth(3, np.arange(6.0)).encode(), protocol.UeErrors(3, np.ones(15), np.ones(8)).encode(),
             protocol.EvalSummary(3, 1.5, 2.0, 45).encode(), protocol.encode_counters({"a": 1}),
             protocol.ReportParts(((0, b"\xfd" * 30), (2, b"\xfd" * 12))).encode(),
             protocol.LinkBundle(((3, b"\xfd" * 20, b"\x01" * 8), (1, b"\xfd" * 9, None))).encode(),
@@ -47,7 +47,7 @@ DECODERS = [
     lambda d: protocol.Alloc.decode(d, "k", 8, 2000.0),
     lambda d: protocol.SlotDone.decode(d, "k"),
     lambda d: protocol.Truth.decode(d, "k"),
-    lambda d: protocol.UeErrors.decode(d, "k", 15),
+    lambda d: protocol.UeErrors.decode(d, "k", 15, 8),
     lambda d: protocol.EvalSummary.decode(d, "k"),
     lambda d: protocol.decode_counters(d, "k"),
     lambda d: protocol.decode_slot_attachment(d, "k"),
@@ -243,7 +243,7 @@ def test_slot_numbers_past_2_40_are_refused_everywhere():
         "slot done": lambda t: protocol.SlotDone.decode(b'{"slot": %d, "counts": {}}' % t, "k"),
         "attachment": lambda t: protocol.decode_slot_attachment(struct.pack("<q", t), "k"),
         "truth": lambda t: protocol.Truth.decode(struct.pack("<q6d", t, *range(6)), "k"),
-        "ue errors": lambda t: protocol.UeErrors.decode(struct.pack("<q2d", t, 1.0, 2.0), "k", 2),
+        "ue errors": lambda t: protocol.UeErrors.decode(struct.pack("<q3d", t, 1.0, 2.0, 3.0), "k", 2, 1),
     }
     for decode in decoders.values():
         decode(ok)

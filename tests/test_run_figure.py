@@ -117,7 +117,7 @@ def test_the_drawn_figure_puts_bands_and_markers_where_they_are(periodic_run):
     assert len(starts) == 15 and set(starts) == {1.0}     # every UE's E[MSE] from 1 s on
     assert axes[2].get_ylabel() == "|Δq| (m)"                # the truth, in a batch run
     (line,) = [ln for ln in axes[2].lines if ln.get_label().startswith("UAV_A 1 ")]
-    assert line.get_xdata()[:2].tolist() == [0.0, 1.0]       # x[t] at the slot's start
+    assert line.get_xdata()[:2].tolist() == [1.0, 2.0]       # after slot t: at its end
 
 
 # ---- sensing outcomes and binning -----------------------------------------------------------
@@ -167,12 +167,20 @@ def test_a_long_run_is_binned_and_drawn_in_seconds(paper, tmp_path):
     assert took < 15, f"{took:.1f} s"                     # about 1.5 s on the 2-core machine
 
 
-def test_a_sil_record_without_the_truth_shows_the_ues_ils_errors(periodic_run, tmp_path):
-    """And the CC's intervals out of control, on the mission clock like the events, hatched on
-    the vehicle's row: [23, 25) for UAV_A 6 (row 2 from the bottom of 8), an open one to the
-    run's end, one of the flight phase cut at 0."""
+def test_a_sil_record_shows_the_referees_position_errors(periodic_run, tmp_path):
+    """A SIL record holds no state truth but the evaluator's true position errors (pos_err):
+    panel (c) draws those, a vehicle's peak in its legend; a record without them (older runs)
+    falls back to the UEs' ILS errors. And the CC's intervals out of control, on the mission
+    clock like the events, hatched on the vehicle's row: [23, 25) for UAV_A 6 (row 2 from the
+    bottom of 8), an open one to the run's end, one of the flight phase cut at 0."""
     out, sc, traces = periodic_run
     no_truth = {k: v for k, v in traces.items() if k != "x"}
+    panel = rf.figure(rf.Run(sc, no_truth, {"scheme": "periodic"})).axes[2]
+    assert panel.get_ylabel() == "|Δq| (m)"
+    peak = traces["pos_err"].max(axis=0)
+    j = int(np.argmax(peak))
+    assert any(ln.get_label() == f"UAV_A {j + 1} (max {peak[j]:.1f} m)" for ln in panel.lines)
+    no_truth = {k: v for k, v in no_truth.items() if k != "pos_err"}
     fleet = {"per_vehicle": {"6": {"out_of_control": [[23.0, 25.0]]},
                              "2": {"out_of_control": [[-3.0, 1.5], [50.0, None]]},
                              "1": {"out_of_control": []}}}

@@ -46,6 +46,7 @@ def test_lockstep_sil_reproduces_batch(tmp_path, name):
     np.testing.assert_array_equal(tr["success"], batch.traces["success"])
     np.testing.assert_allclose(tr["exp_mse"], batch.traces["exp_mse"], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(tr["ils_err"], batch.traces["ils_err"], rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(tr["pos_err"], batch.traces["pos_err"])   # the evaluator's truth
     assert_same_metrics(batch.metrics.data, sil)
     assert sil["sil"]["mode"] == "lockstep"
     link = sil["sil"]["link"]

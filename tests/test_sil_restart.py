@@ -71,6 +71,7 @@ def test_a_killed_cc_resumes_from_its_checkpoint_and_the_run_equals_the_batch_en
                 "max_position_error", "rms_position_error"):
         assert m[key] == pytest.approx(batch.metrics[key], rel=1e-12, abs=1e-12), key
     assert np.count_nonzero(tr["ils_err"][1:].sum(axis=1) == 0) == 0    # no slot's UE errors lost
+    np.testing.assert_array_equal(tr["pos_err"], batch.traces["pos_err"])  # nor a position error
     log = (out / "logs" / "cc.log").read_text()
     assert "restart 1 of 3" in log and "cc: resumed after slot" in log
 

@@ -60,10 +60,13 @@ def test_engine_traces_hold_every_field_of_the_table(paper, paper_world):
         "gamma": ((30, 8), np.float64), "x": ((30, 8, 6), np.float64),
         "u": ((30, 8, 2), np.float64), "qc_diag": ((30, 8, 2), np.float64),
         "qo_diag": ((30, 8, 2), np.float64), "exp_mse": ((30, 15), np.float64),
-        "ils_err": ((30, 15), np.float64)}
+        "ils_err": ((30, 15), np.float64), "pos_err": ((30, 8), np.float64)}
     assert (w.n_uav, w.n_beacon, w.n_ue) == (8, 8, 15)
     assert not tr["x"][0].any() and tr["x"][1].any()      # at rest at the HPs, then moving
     assert (tr["ils_err"] > 0).all()
+    # the true position error after slot s is the distance of the state at the start of s + 1
+    np.testing.assert_allclose(tr["pos_err"][:-1], np.hypot(tr["x"][1:, :, 0], tr["x"][1:, :, 1]),
+                               rtol=1e-12, atol=0)
     assert tr["symbols"][tr["phi"]].min() > 0 and not tr["symbols"][~tr["phi"]].any()
 
 
@@ -78,7 +81,8 @@ def test_the_checkpoint_row_layout_is_the_table_s(paper_world):
     layout = RowLayout(trace.row_layout(w))
     assert RowLayout.of(core.trace_row()) == layout
     assert layout.width == 11 * 8 + 8 + 15
-    assert [k for k, _, _ in layout.fields] == [k for k in trace.ALL if k not in ("x", "ils_err")]
+    assert [k for k, _, _ in layout.fields] == [k for k in trace.ALL
+                                                if k not in ("x", "ils_err", "pos_err")]
     row = core.trace_row()
     back = layout.unflatten(layout.flatten(row))
     for key in row:

@@ -1,7 +1,8 @@
 """`python -m ue_sim --config CFG --connect ROUTER --seed S --out DIR`
 
 The UEs' positioning service evaluated on the vehicles' truth keys (the CC never reads them):
-after each slot it publishes every UE's realised ILS error on ``eval/errors`` and, on the final
+after each slot it publishes every UE's realised ILS error and every UAV_A's true position
+error on ``eval/errors`` and, on the final
 tick, its totals on ``eval/summary``; the CC assembles the run's record from them.
 """
 from __future__ import annotations
@@ -39,8 +40,8 @@ def serve(args):
                 if tick.final:
                     final_slot = tick.slot
                 elif tick.sub == 0 and 0 <= tick.slot <= last_tick:   # a resumed CC repeats a slot
-                    for slot, errors in sorted(recent.items()):
-                        ctx.bus.put(k.eval_errors(), protocol.UeErrors(slot, errors).encode())
+                    for slot, (errors, pos) in sorted(recent.items()):
+                        ctx.bus.put(k.eval_errors(), protocol.UeErrors(slot, errors, pos).encode())
                 last_tick = max(last_tick, tick.slot)
             else:
                 j = k.parse_truth_key(key)
@@ -54,10 +55,10 @@ def serve(args):
             continue
         while ev.ready():
             slot = ev.next_slot - 1
-            errors = ev.evaluate()
-            recent[slot] = errors
+            errors, pos = ev.evaluate()
+            recent[slot] = errors, pos
             recent.pop(slot - RESEND_SLOTS, None)
-            ctx.bus.put(k.eval_errors(), protocol.UeErrors(slot, errors).encode())
+            ctx.bus.put(k.eval_errors(), protocol.UeErrors(slot, errors, pos).encode())
         if final_slot is not None and ev.next_slot > final_slot:
             s = ev.summary()
             ctx.bus.put(k.eval_summary(), protocol.EvalSummary(

@@ -9,7 +9,7 @@ import numpy as np
 
 from scc import streams
 from scc.records import UeModel
-from scc.slot import ue_errors
+from scc.slot import position_errors, ue_errors
 from scc.world import World
 
 
@@ -45,9 +45,10 @@ class UeEvaluator:
         later = any(s > self.next_slot for s in self.truth)
         return later and all(self._truth_of(j) is not None for j in range(1, self.world.n_uav + 1))
 
-    def evaluate(self) -> np.ndarray:
-        """Realised ILS errors after slot `next_slot - 1` (truth of slot `next_slot`; a vehicle
-        without truth for it, absent while its process restarted, at its next truth)."""
+    def evaluate(self) -> tuple[np.ndarray, np.ndarray]:
+        """Realised ILS errors of the UEs and true position errors of the UAV_A after slot
+        `next_slot - 1` (truth of slot `next_slot`; a vehicle without truth for it, absent while
+        its process restarted, at its next truth)."""
         w = self.world
         x = np.array([self._truth_of(j + 1) for j in range(w.n_uav)])
         self.skipped += int(len(self.truth.get(self.next_slot, {})) < w.n_uav)
@@ -55,9 +56,11 @@ class UeEvaluator:
         z = np.array([s.next() for s in self.noise])
         err = np.empty(w.n_ue)
         ue_errors(self.model, x, z, err)
+        pos = np.empty(w.n_uav)
+        position_errors(x, pos)
         self.errors.append(err)
         self.next_slot += 1
-        return err
+        return err, pos
 
     def summary(self) -> dict:
         e = np.array(self.errors) if self.errors else np.zeros((0, self.world.n_ue))

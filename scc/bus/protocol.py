@@ -25,7 +25,7 @@ truth              int64 slot + 6 float64 (the paper's x), LE              :clas
 channel state      JSON ``{"slot": t, "gain": [|h_i|^2 ...]}``             :class:`Csi`
 allocation         JSON ``{"slot": t, "links": [[j, k, theta] ...]}``      :class:`Alloc`
 slot done          JSON ``{"slot": t, "counts": {reason: n}}``             :class:`SlotDone`
-UE errors          int64 slot + M float64, LE                              :class:`UeErrors`
+UE errors          int64 slot + M + N_A float64, LE                        :class:`UeErrors`
 counters           JSON ``{name: non-negative int}``                       :func:`decode_counters`
 evaluation         JSON ``{"slots", "max_position_error", "sum_err2", ...}`` :class:`EvalSummary`
 =================  ======================================================  ==============
@@ -351,23 +351,28 @@ class SlotDone:
 
 @dataclass(frozen=True)
 class UeErrors:
-    """The realised ILS error of every UE after slot ``slot`` (the evaluator's per-slot record)."""
+    """The evaluator's per-slot record after slot ``slot``: the realised ILS error of every UE
+    and the true position error ||q_j - HP_j|| of every UAV_A at the slot's end."""
 
     slot: int
     errors: np.ndarray
+    positions: np.ndarray
 
     def encode(self) -> bytes:
-        return _SLOT.pack(int(self.slot)) + np.asarray(self.errors, "<f8").tobytes()
+        return (_SLOT.pack(int(self.slot)) + np.asarray(self.errors, "<f8").tobytes()
+                + np.asarray(self.positions, "<f8").tobytes())
 
     @classmethod
-    def decode(cls, data: bytes, where: str, n_ue: int) -> "UeErrors":
-        if len(data) != _SLOT.size + 8 * n_ue:
-            raise ProtocolError(f"{where}: UE errors of {len(data)} bytes, expected {8 + 8 * n_ue}")
+    def decode(cls, data: bytes, where: str, n_ue: int, n_uav: int) -> "UeErrors":
+        want = _SLOT.size + 8 * (n_ue + n_uav)
+        if len(data) != want:
+            raise ProtocolError(f"{where}: UE errors of {len(data)} bytes, expected {want} "
+                                f"({n_ue} UEs, {n_uav} UAV_A)")
         slot = _int(_SLOT.unpack(data[:_SLOT.size])[0], where, "slot")
-        errors = np.frombuffer(data[_SLOT.size:], "<f8").astype(float)
-        if not np.all(np.isfinite(errors)) or np.any(errors < 0):
-            raise ProtocolError(f"{where}: UE errors must be finite and >= 0")
-        return cls(slot, errors)
+        values = np.frombuffer(data[_SLOT.size:], "<f8").astype(float)
+        if not np.all(np.isfinite(values)) or np.any(values < 0):
+            raise ProtocolError(f"{where}: UE and position errors must be finite and >= 0")
+        return cls(slot, values[:n_ue], values[n_ue:])
 
 
 @dataclass(frozen=True)
