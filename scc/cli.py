@@ -130,8 +130,10 @@ def cmd_limit(args) -> int:
     sc = _load(args)
     world = World.build(sc)
     seed = sc.seed if args.seed is None else args.seed
-    lim = limits(world, CcModel.build(world, True), sc.scheme.success_rate, seed, args.samples)
+    lim = limits(world, CcModel.build(world, True), sc.scheme.success_rate, seed, args.samples,
+                 args.exact_split)
     slot_s = sc.dynamics.slot_s
+    split = "exact" if args.exact_split else "equal"
     rows = [{"uav": x.uav, "window_slots": x.window, "causal_symbols_per_s": x.causal / slot_s,
              "oracle_symbols_per_s": x.oracle / slot_s,
              "thresholds_symbols": [float(v) for v in x.thresholds]} for x in lim]
@@ -139,10 +141,10 @@ def cmd_limit(args) -> int:
     oracle = sum(r["oracle_symbols_per_s"] for r in rows) / len(rows)
     if args.json:
         print(json.dumps({"scenario": sc.name, "success_rate": sc.scheme.success_rate,
-                          "causal_symbols_per_uav_s": causal,
+                          "split": split, "causal_symbols_per_uav_s": causal,
                           "oracle_symbols_per_uav_s": oracle, "per_uav": rows}))
         return 0
-    print(f"{sc.name}: P_req {sc.scheme.success_rate}, MSE_req "
+    print(f"{sc.name}: P_req {sc.scheme.success_rate} ({split} split over the links), MSE_req "
           f"{sc.positioning.mse_req_m2:g} m^2, {args.samples:,} sampled slots per UAV_A")
     for r in rows:
         tau = " ".join(f"{v:.0f}" for v in r["thresholds_symbols"][:4])
@@ -215,6 +217,9 @@ def parser() -> argparse.ArgumentParser:
     lim.add_argument("--samples", type=int, default=200_000, help="sampled slots per UAV_A")
     lim.add_argument("--set", action="append", default=[], metavar="dotted.key=value",
                      help="override a scenario field, e.g. scheme.success_rate=0.8")
+    lim.add_argument("--exact-split", action="store_true", help="price each sensing with its "
+                     "target split over the links with the fewest symbols (the split scheme's "
+                     "allocation) instead of P^(1/3) each (eq. 52)")
     lim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     lim.set_defaults(func=cmd_limit)
     rep = sub.add_parser("reproduce", help="rebuild the figures and tables of Sec. V")

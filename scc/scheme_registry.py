@@ -27,14 +27,19 @@ class SchemeSpec:
         object.__setattr__(self, "options", MappingProxyType(dict(self.options)))
 
 
+WINDOW_OPTIONS = {"defer_cost_ratio": 1.5, "early_cost_ratio": 0.8, "max_success_rate": 0.999}
+"""The options of the schemes that sense inside the free window by price (``optimized`` and
+``split``, docs/schemes.md); their kernels read them in this order."""
+
 REGISTRY: tuple[SchemeSpec, ...] = (
     SchemeSpec("proposed", True, "the paper's co-design: sense when kappa_j >= 0 (eq. 50-52)"),
     SchemeSpec("continuous", True, "every UAV_A sensed in every slot (Sec. V-B)"),
     SchemeSpec("periodic", True, "every UAV_A sensed every periodic_interval_slots (Sec. V-C)"),
     SchemeSpec("none", False, "the conventional system: no sensing, no control (Sec. V-A)"),
     SchemeSpec("optimized", True, "sense when the channels are cheap, before the QoS needs it",
-               {"defer_cost_ratio": 1.5, "early_cost_ratio": 0.8, "max_success_rate": 0.999},
-               lookahead=3),
+               WINDOW_OPTIONS, lookahead=3),
+    SchemeSpec("split", True, "optimized, each sensing's target split over its three links "
+               "with the fewest symbols (eq. 52 solved exactly)", WINDOW_OPTIONS, lookahead=3),
 )
 
 

@@ -1,4 +1,5 @@
-"""Blocklength allocation helpers shared by the schemes (eq. 37, 52, 70-72).
+"""Blocklength allocation helpers shared by the schemes (eq. 37, 52, 70-72): the equal split of
+eq. (52) and its exact solution (:mod:`scc.models.link_split`).
 
 Numba reference-counts every array a helper takes, and it can prune those counts only in simple
 code, so the helpers that run inside a scheme's loops take and return scalars; the loops write
@@ -10,6 +11,7 @@ from __future__ import annotations
 import numba
 
 from ..models.blocklength import allocate, success_probability
+from ..models.link_split import split_targets
 
 _INLINE = dict(cache=True, inline="always", error_model="numpy")
 
@@ -52,3 +54,60 @@ def allocate_scheduled(cc, pl):
             ps[j, k] = p_k
             p *= p_k
         p_cl[j] = p
+
+
+@numba.njit(**_INLINE)
+def split_price(p, g0, g1, g2, radio):
+    """(symbols, P^(c)) of one sensing at the overall target p over links at SNRs g0, g1, g2,
+    split with the fewest symbols (:func:`scc.models.link_split.split_targets`), capped."""
+    q0, q1, q2, _ = split_targets(p, g0, g1, g2, radio.data_bits, radio.cap)
+    total, p_cl = 0.0, 1.0
+    for q, g in ((q0, g0), (q1, g1), (q2, g2)):
+        th, _, p_k = link_allocation(q, g, radio)
+        total += th
+        p_cl *= p_k
+    return total, p_cl
+
+
+@numba.njit(**_INLINE)
+def allocate_split(cc, pl, j, p):
+    """Row j of the plan for UAV_A j sensed at the overall target p, split over its three links
+    with the fewest symbols (eq. 52 solved exactly): theta, cap hits, P^(s) of each link and
+    P^(c) (eq. 37). Returns the symbols."""
+    theta, ps, cap_hit, gamma, tri, radio = pl.theta, pl.ps, pl.cap_hit, pl.gamma, cc.triples[j], cc.radio
+    q0, q1, q2, _ = split_targets(p, gamma[tri[0]], gamma[tri[1]], gamma[tri[2]],
+                                  radio.data_bits, radio.cap)
+    total, p_cl = 0.0, 1.0
+    for k, q in enumerate((q0, q1, q2)):
+        th, hit, p_k = link_allocation(q, gamma[tri[k]], radio)
+        theta[j, k], cap_hit[j, k], ps[j, k] = th, hit, p_k
+        total += th
+        p_cl *= p_k
+    pl.p_cl[j] = p_cl
+    return total
+
+
+@numba.njit(**_INLINE)
+def allocate_nothing(pl, j):
+    """Row j of the plan for an unscheduled UAV_A: no symbols, P^(c) = 0."""
+    for k in range(3):
+        pl.theta[j, k], pl.cap_hit[j, k], pl.ps[j, k] = 0.0, False, 0.0
+    pl.p_cl[j] = 0.0
+
+
+@numba.njit(cache=True, error_model="numpy")
+def price_samples(gains, snr3, p, q_equal, exact, radio, symbols, success):
+    """symbols[i], success[i]: the price of one sensing at the overall target p under the
+    channel draws gains[i, k] = |h|^2 of its links of mean SNR snr3[k] (eq. 69), split equally
+    (eq. 52: q_equal = Q^-1(1 - p^(1/3)) on each link) or, if `exact`, with the fewest symbols."""
+    for i in range(gains.shape[0]):
+        g0, g1, g2 = snr3[0] * gains[i, 0], snr3[1] * gains[i, 1], snr3[2] * gains[i, 2]
+        if exact:
+            symbols[i], success[i] = split_price(p, g0, g1, g2, radio)
+            continue
+        c, pc = 0.0, 1.0
+        for g in (g0, g1, g2):
+            th, _, p_k = link_allocation(q_equal, g, radio)
+            c += th
+            pc *= p_k
+        symbols[i], success[i] = c, pc

@@ -8,7 +8,8 @@ The model, per UAV_A j. After a successful sensing the open-loop moment grows de
 reports do not all arrive leaves it critical. A sensing in slot t costs the three links'
 blocklength at the target P_req^(1/3) each (eq. 52, 72, capped) under the slot's Rayleigh draws,
 known before the decision (CSI, eq. 69) and independent from slot to slot, and succeeds with the
-product of their P^(s) (eq. 37, 70). The long-run cost per slot is a renewal-reward ratio; with
+product of their P^(s) (eq. 37, 70); with ``exact_split`` the target is split over the links with
+the fewest symbols instead (:mod:`scc.models.link_split`, the ``split`` scheme's allocation). The long-run cost per slot is a renewal-reward ratio; with
 the price rho of a slot subtracted (Dinkelbach), h_n, the least expected cost minus rho times
 the time to the next success from a state with n free slots left, obeys
 
@@ -31,12 +32,13 @@ import numba
 import numpy as np
 from scipy.optimize import brentq
 
-from ..models.blocklength import allocate, per_link_target, q_inverse, success_probability
+from ..models.blocklength import per_link_target, q_inverse
 from ..models.scheduling import qos_ratio
 from ..models.stability import open_loop_moment_ahead
 from ..records import CcModel
 from ..world import World
 from .. import streams
+from .allocation import price_samples
 
 LONGEST_WINDOW = 10_000
 """Slots after which the search for a UAV_A's first critical slot gives up (an error)."""
@@ -89,28 +91,17 @@ def free_window(cc: CcModel, j: int) -> int | None:
     raise ValueError(f"UAV_A {j + 1} is not critical within {LONGEST_WINDOW} slots of a sensing")
 
 
-@numba.njit(cache=True, error_model="numpy")
-def _price_samples(gains, snr3, q_inv, data_bits, cap, integer, symbols, success):
-    for i in range(gains.shape[0]):
-        c, p = 0.0, 1.0
-        for k in range(3):
-            gamma = snr3[k] * gains[i, k]
-            th, _ = allocate(q_inv, gamma, data_bits, cap, integer)
-            c += th
-            p *= success_probability(th, gamma, data_bits)
-        symbols[i] = c
-        success[i] = p
-
-
-def prices(cc: CcModel, j: int, success_rate: float, gains: np.ndarray) -> Prices:
-    """The price of sensing UAV_A j at the overall target `success_rate` (P^(1/3) per link,
-    eq. 52) under the channel draws gains[i, k] = |h|^2 of its k-th UAV_B link (eq. 69, 72)."""
+def prices(cc: CcModel, j: int, success_rate: float, gains: np.ndarray,
+           exact_split: bool = False) -> Prices:
+    """The price of sensing UAV_A j at the overall target `success_rate` under the channel
+    draws gains[i, k] = |h|^2 of its k-th UAV_B link (eq. 69, 72): P^(1/3) per link (eq. 52), or
+    with `exact_split` the split of the target with the fewest symbols
+    (:mod:`scc.models.link_split`)."""
     gains = np.ascontiguousarray(gains, dtype=float)
     symbols, success = np.empty(len(gains)), np.empty(len(gains))
     q_inv = q_inverse(1.0 - per_link_target(success_rate))
-    r = cc.radio
-    _price_samples(gains, np.ascontiguousarray(cc.mean_snr[cc.triples[j]]), q_inv, r.data_bits,
-                   r.cap, r.integer, symbols, success)
+    price_samples(gains, np.ascontiguousarray(cc.mean_snr[cc.triples[j]]), float(success_rate),
+                  q_inv, bool(exact_split), cc.radio, symbols, success)
     return Prices(symbols, success)
 
 
@@ -166,13 +157,14 @@ def oracle_limit(p: Prices, window: int) -> float:
 
 
 def limits(world: World, cc: CcModel, success_rate: float, seed: int,
-           samples: int = 200_000) -> list[Limit]:
+           samples: int = 200_000, exact_split: bool = False) -> list[Limit]:
     """The causal and oracle limits of every UAV_A of `world` at the scheme's success target,
-    from `samples` slots of channel draws of the named stream ``causal_limit/uav{j}``."""
+    from `samples` slots of channel draws of the named stream ``causal_limit/uav{j}``; each
+    sensing priced with the equal split of eq. (52), or with `exact_split` the exact one."""
     out = []
     for j in range(world.n_uav):
         gains = streams.limit_fading(seed, j + 1).take(samples)
-        p = prices(cc, j, success_rate, gains)
+        p = prices(cc, j, success_rate, gains, exact_split)
         w = free_window(cc, j)
         if w is None:                                  # serves no UE: never needs a sensing
             out.append(Limit(j + 1, 0, 0.0, 0.0, np.zeros(0)))

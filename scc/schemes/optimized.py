@@ -67,31 +67,45 @@ def _symbols_now(q_inv, gamma, triple, radio):
     return total
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def fill_ahead(cc, st, pl):
+    """pl.ahead[j] = g(Q^c_t+1), g(Q^o_t+1), ... of every UAV_A (:func:`look_ahead`)."""
+    look_ahead(pl.ahead.shape[1] - 1, cc.a, cc.a_pred, cc.q_w, cc.served_h, cc.served_sigma2,
+               cc.served_count, st.xbar, st.e, pl.qc, pl.qo, pl.ahead, pl.scratch)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def window_decision(sp, g_c, g_1, g_2, g_3):
+    """(critical, P, ratio) of a UAV_A from its QoS ratios g(Q^c_t+1), g(Q^o_t+1..3) (the
+    module docstring): critical, sense at P = max(P_req, P_min) (eq. 49) at most
+    ``max_success_rate``; else sense at P_req iff the price is at most ratio x its mean (ratio 0:
+    never)."""
+    if g_1 > 1.0:                                                      # critical
+        p = sp.p_req
+        if g_1 > g_c:
+            p = max(p, (g_1 - 1.0) / (g_1 - g_c))                     # eq. (49) exactly
+        return True, min(p, sp.values[MAX_SUCCESS_RATE]), 0.0
+    if g_2 > 1.0:                                                      # last free slot
+        return False, sp.p_req, sp.values[DEFER_COST_RATIO]
+    if g_3 > 1.0:                                                      # one slot earlier
+        return False, sp.p_req, sp.values[EARLY_COST_RATIO]
+    return False, sp.p_req, 0.0
+
+
 @numba.njit(cache=True, error_model="numpy")
 def plan(t, sp, cc, st, pl):
     triples, radio = cc.triples, cc.radio
     phi, target, gamma, ahead = pl.phi, pl.target, pl.gamma, pl.ahead
     mean_cost = sp.table
-    look_ahead(ahead.shape[1] - 1, cc.a, cc.a_pred, cc.q_w, cc.served_h, cc.served_sigma2,
-               cc.served_count, st.xbar, st.e, pl.qc, pl.qo, ahead, pl.scratch)
-    defer_ratio, early_ratio = sp.values[DEFER_COST_RATIO], sp.values[EARLY_COST_RATIO]
-    p_max = sp.values[MAX_SUCCESS_RATE]
+    fill_ahead(cc, st, pl)
     for j in range(phi.shape[0]):
-        g_c, g_o = ahead[j, 0], ahead[j, 1]
+        critical, p, ratio = window_decision(sp, ahead[j, 0], ahead[j, 1], ahead[j, 2],
+                                             ahead[j, 3])
         target[j] = sp.q_inv
-        if g_o > 1.0:                                                  # critical
-            p = sp.p_req
-            if g_o > g_c:
-                p = max(p, (g_o - 1.0) / (g_o - g_c))                 # eq. (49) exactly
-            p = min(p, p_max)
+        if critical:
             phi[j] = True
             if p != sp.p_req:
                 target[j] = q_inverse_compiled(1.0 - p ** (1.0 / 3.0))
         else:
-            ratio = 0.0
-            if ahead[j, 2] > 1.0:                                      # last free slot
-                ratio = defer_ratio
-            elif ahead[j, 3] > 1.0:                                    # one slot earlier
-                ratio = early_ratio
             phi[j] = _symbols_now(sp.q_inv, gamma, triples[j], radio) <= ratio * mean_cost[j, 0]
     allocate_scheduled(cc, pl)
