@@ -7,6 +7,7 @@ and turns every validation problem into a :class:`ConfigError` naming the field.
 from __future__ import annotations
 
 import copy
+import ipaddress
 import re
 from pathlib import Path
 from types import UnionType
@@ -30,6 +31,8 @@ _NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"
 _KEY_PREFIX = r"^[A-Za-z0-9_-]+(/[A-Za-z0-9_-]+)*$"
 _LOCATOR = r"^(tcp|udp|tls|quic|ws)/[^/:\s]+:[0-9]{1,5}$"
 _MAVLINK_URL = r"^(udpin|udpout|tcp|tcpin):[^:\s]+:[0-9]{1,5}$"
+_LABEL = r"[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
+_HOST_NAME = rf"^(?=.{{1,253}}$){_LABEL}(\.{_LABEL})*$"
 _DAY_S = 86_400.0
 
 
@@ -206,6 +209,51 @@ class Vehicle(_Strict):
                             "sil: our uav_sim on the SIL clock (it publishes truth and runs its payload)")
 
 
+def _host_name(name: str) -> str:
+    """``name`` if it is an IP address or a DNS host name; else a ValueError."""
+    try:
+        ipaddress.ip_address(name)
+    except ValueError:
+        if not re.match(_HOST_NAME, name):
+            raise ValueError(f"{name!r} is neither an IP address nor a host name") from None
+    return name
+
+
+class Tls(_Strict):
+    """TLS between the Zenoh router and every process (docs/sil.md, "Security"; ``sil.tls: on``
+    is short for ``{mode: on}``)."""
+
+    mode: Literal["auto", "on", "off"] = Field(
+        "auto", description="auto: TLS when the router listens on tls/ (docker-compose does), "
+                            "a plain-text locator beyond loopback refused; on: TLS (a free "
+                            "loopback tls/ port by default); off: plain text")
+    names: list[str] = Field(default_factory=list, max_length=64, description=(
+        "more host names or addresses the generated router certificate holds (how other hosts "
+        "reach the router)"))
+    certificate: str | None = Field(None, description="the router's certificate (PEM, then any "
+                                                      "intermediates) instead of a generated one")
+    private_key: str | None = Field(None, description="its private key (PEM, unencrypted)")
+    root_ca: str | None = Field(None, description="the root CA certificate the clients trust (PEM)")
+
+    _mode = field_validator("mode", mode="before")(classmethod(
+        lambda cls, v: ("on" if v else "off") if isinstance(v, bool) else v))
+    _names = field_validator("names")(classmethod(lambda cls, v: [_host_name(n) for n in v]))
+
+    @model_validator(mode="after")
+    def _given_together(self) -> "Tls":
+        given = [f for f in ("certificate", "private_key", "root_ca") if getattr(self, f) is not None]
+        if given and len(given) < 3:
+            missing = sorted({"certificate", "private_key", "root_ca"} - set(given))
+            raise ValueError(f"{given[0]} given without {' and '.join(missing)} (give all three)")
+        if given and self.mode == "off":
+            raise ValueError("a certificate is given but mode is off")
+        return self
+
+    @property
+    def given(self) -> bool:
+        return self.certificate is not None
+
+
 class Sil(_Strict):
     key_prefix: str = Field("scc", max_length=64, description="first chunk(s) of every Zenoh key")
     router_listen: str | None = Field(
@@ -215,6 +263,9 @@ class Sil(_Strict):
         v, _KEY_PREFIX, "Zenoh key chunks of letters, digits, _ and -, separated by /")))
     _listen = field_validator("router_listen")(classmethod(lambda cls, v: _matching(
         v, _LOCATOR, "a Zenoh locator such as tcp/127.0.0.1:7447")))
+    tls: Tls = Tls()
+    _tls = field_validator("tls", mode="before")(classmethod(
+        lambda cls, v: {"mode": v} if isinstance(v, (bool, str)) else v))
     signing_key_file: str | None = Field(
         None, description="MAVLink signing passphrases per UAV_A (default: fresh ones per run)")
     autopilot: Literal["ardupilot", "px4"] = Field(

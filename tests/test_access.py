@@ -18,6 +18,7 @@ import queue
 import signal
 import subprocess
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -90,28 +91,42 @@ def _option(argv: tuple[str, ...], flag: str, name: str) -> str:
     return argv[argv.index(flag) + 1]
 
 
-@pytest.fixture(scope="module")
-def launched(tmp_path_factory):
-    """The router of a 12-UAV run started with the argv the launcher builds; where each user's
-    credentials are (the launcher's --zenoh-config of its process, the secrets directory for
-    the users it starts no process for)."""
-    out = tmp_path_factory.mktemp("acl")
-    locator = f"tcp/127.0.0.1:{free_port()}"
-    services = launch.run_services("c.yaml", _fleet_scenario(out), launch.RunOptions(realtime=True),
-                                   out, locator)
-    router = next(s for s in services if s.name == "router")
+def credentials_of(services, secrets: Path, locator: str, others=()) -> dict[str, str]:
+    """Where each user's Zenoh configuration is: the launcher's --zenoh-config of its process,
+    the secrets directory for ``others`` and the launcher's own user (no process of its)."""
     credentials = {s.name: _option(s.argv, "--zenoh-config", s.name) for s in services
                    if s.name != "router"}
-    for user in ("uav-12", access.OPERATOR, access.LAUNCHER):    # no process of the launcher's
-        credentials[user] = launch.operator_endpoint(out / "secrets", locator, user).config_file
+    for user in (*others, access.OPERATOR, access.LAUNCHER):
+        credentials[user] = launch.operator_endpoint(secrets, locator, user).config_file
+    return credentials
+
+
+@contextmanager
+def launched_router(services, locator: str, credentials: dict[str, str]):
+    """The router process started with the argv the launcher built, once it forwards samples
+    (probed with the launcher's own credentials); killed on exit."""
+    router = next(s for s in services if s.name == "router")
     proc = subprocess.Popen(router.argv, cwd=ROOT, env=ENV, stderr=subprocess.PIPE, text=True)
     try:
         assert "listening" in proc.stderr.readline()
         wait_for_router(ZenohEndpoint((locator,), config_file=credentials[access.LAUNCHER]), 10)
-        yield locator, credentials
+        yield proc
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
+
+
+@pytest.fixture(scope="module")
+def launched(tmp_path_factory):
+    """The router of a 12-UAV run started with the argv the launcher builds; where each user's
+    credentials are."""
+    out = tmp_path_factory.mktemp("acl")
+    locator = f"tcp/127.0.0.1:{free_port()}"
+    services = launch.run_services("c.yaml", _fleet_scenario(out), launch.RunOptions(realtime=True),
+                                   out, locator)
+    credentials = credentials_of(services, out / "secrets", locator, ("uav-12",))
+    with launched_router(services, locator, credentials):
+        yield locator, credentials
 
 
 def join(launched, user: str) -> Bus:

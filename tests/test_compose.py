@@ -17,9 +17,13 @@ import yaml
 
 from scc import engine
 from scc.config import load_scenario
+from scc.bus import certificates
+from scc.bus.tls import TlsFiles, TlsPolicyError
+from scc.sil import secrets as run_secrets
 from scc.sil.compose import SECRETS, SECRETS_DIR, compose_services, compose_text
 from scc.sil.graph import (CC, COMPOSE_IMAGE, COMPOSE_SEED, PYTHON, ROUTER, ZENOHD_IMAGE,
                            process_graph, with_executable)
+from tests.test_tls import _verifies
 
 REPO = Path(__file__).resolve().parents[1]
 COMPOSE = REPO / "docker-compose.yml"
@@ -94,6 +98,73 @@ def test_committed_file_is_up_to_date() -> None:
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout == COMPOSE.read_text()
+
+
+def _option(argv: list[str], flag: str) -> str:
+    return argv[argv.index(flag) + 1]
+
+
+def test_the_router_listens_and_every_service_connects_over_tls() -> None:
+    """The committed file (read as YAML, no docker-compose needed): the compose network may span
+    hosts, so TLS is on by default there."""
+    services = yaml.safe_load(COMPOSE.read_text())["services"]
+    assert _option(services[ROUTER]["command"], "--listen") == "tls/0.0.0.0:7447"
+    for svc in graph():
+        assert _option(services[svc.name]["command"], "--connect") == "tls/router:7447", svc.name
+    secrets = services[SECRETS]["command"]
+    assert (_option(secrets, "--listen"), _option(secrets, "--connect")) == ("tls/0.0.0.0:7447",
+                                                                           "tls/router:7447")
+
+
+def _write_compose_secrets(out: Path, **changes: str) -> int:
+    """The secrets service's own command of the committed file, into ``out``."""
+    argv = yaml.safe_load(COMPOSE.read_text())["services"][SECRETS]["command"][3:]
+    changes = {"--out": str(out), **changes}
+    argv = [changes.get(argv[i - 1], a) if i else a for i, a in enumerate(argv)]
+    return run_secrets.main([a for a in argv if a != "--stay"])
+
+
+def test_the_secrets_service_writes_a_certificate_naming_the_router(tmp_path: Path) -> None:
+    # secrets kept from a plain-text run (loopback) gain TLS when the router moves beyond it
+    assert _write_compose_secrets(tmp_path, **{"--listen": "tcp/127.0.0.1:7447",
+                                               "--connect": "tcp/127.0.0.1:7447"}) == 0
+    assert "tls" not in json.loads((tmp_path / "zenoh-router.json5").read_text())["transport"]["link"]
+    assert _write_compose_secrets(tmp_path) == 0
+    router = json.loads((tmp_path / "zenoh-router.json5").read_text())["transport"]["link"]
+    cert = Path(router["tls"]["listen_certificate"]).read_bytes()
+    client = json.loads((tmp_path / f"zenoh-{CC}.json5").read_text())["transport"]["link"]
+    ca = Path(client["tls"]["root_ca_certificate"]).read_bytes()
+    assert _verifies(cert, ca, "router") and not _verifies(cert, ca, "attacker.example")
+    assert router["protocols"] == client["protocols"] == ["tls"]
+    # --keep (every `up`): the same certificate while it serves; a new one for a new name
+    assert _write_compose_secrets(tmp_path) == 0
+    assert Path(router["tls"]["listen_certificate"]).read_bytes() == cert
+    assert _write_compose_secrets(tmp_path, **{"--connect": "tls/gateway.example:7447"}) == 0
+    renewed = Path(router["tls"]["listen_certificate"]).read_bytes()
+    ca = Path(client["tls"]["root_ca_certificate"]).read_bytes()
+    assert renewed != cert and _verifies(renewed, ca, "gateway.example")
+    # one that would run out within a run is made afresh
+    short = certificates.new_server(["gateway.example"], days=1)
+    TlsFiles.in_dir(tmp_path).write(short)
+    assert _write_compose_secrets(tmp_path, **{"--connect": "tls/gateway.example:7447"}) == 0
+    assert Path(router["tls"]["listen_certificate"]).read_bytes() not in (short.certificate, renewed)
+
+
+def test_the_secrets_service_refuses_plain_text_beyond_loopback(tmp_path: Path, capsys) -> None:
+    assert _write_compose_secrets(tmp_path, **{"--listen": "tcp/0.0.0.0:7447",
+                                               "--connect": "tcp/router:7447"}) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("secrets: error: ") and "beyond loopback" in err[0]
+    assert not (tmp_path / "zenoh-router.json5").exists()
+
+
+def test_compose_sends_plain_text_only_with_the_opt_out() -> None:
+    off = load_scenario(REPO / CONFIG, ["sil.tls=off"])
+    text = yaml.safe_load(compose_text(CONFIG, off))["services"]
+    assert _option(text[ROUTER]["command"], "--listen") == "tcp/0.0.0.0:7447"
+    assert _option(text[CC]["command"], "--connect") == "tcp/router:7447"
+    with pytest.raises(TlsPolicyError, match="give both tls/ or both tcp/"):
+        compose_text(CONFIG, load_scenario(REPO / CONFIG), router="tcp/router:7447")
 
 
 def test_local_graph_options() -> None:

@@ -36,9 +36,11 @@ def assert_same_metrics(batch: dict, sil: dict) -> None:
 
 @pytest.mark.parametrize("name", ["paper", "low_success", "link_blocking"])
 def test_lockstep_sil_reproduces_batch(tmp_path, name):
-    # the paper's run as `scc sil` runs it (a process per vehicle), the others four to a process
+    # the paper's run as `scc sil` runs it (a process per vehicle), the others four to a process;
+    # link_blocking's over TLS (sil.tls: on; docs/sil.md, "Security")
+    tls = name == "link_blocking"
     path, sc = ((CONFIGS / "paper.yaml", load_scenario(CONFIGS / "paper.yaml")) if name == "paper"
-                else grouped_config(tmp_path, name))
+                else grouped_config(tmp_path, name, sil={"tls": {"mode": "on"}} if tls else None))
     sil = run_sil(str(path), sc, slots=SLOTS, out=str(tmp_path / "run"))
     batch = engine.run(sc, slots=SLOTS, traces=True)
     tr = np.load(tmp_path / "run" / "traces.npz")
@@ -48,6 +50,8 @@ def test_lockstep_sil_reproduces_batch(tmp_path, name):
     np.testing.assert_allclose(tr["ils_err"], batch.traces["ils_err"], rtol=1e-9, atol=1e-9)
     assert_same_metrics(batch.metrics.data, sil)
     assert sil["sil"]["mode"] == "lockstep"
+    router_log = (tmp_path / "run" / "logs" / "router.log").read_text()
+    assert ("listening on tls/127.0.0.1:" in router_log) == tls, router_log   # its only listener
     link = sil["sil"]["link"]
     dropped = sum(v for k, v in link.items() if k.startswith("sense_dropped_"))
     assert link["sense_delivered"] + dropped == 3 * sil["schedules"]   # every part accounted for

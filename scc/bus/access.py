@@ -24,8 +24,9 @@ processes publish through declared publishers, which send only once the router h
 a matching subscriber.
 
 :func:`write_secrets` writes, into a directory of mode 0700, the router's configuration (users
-dictionary, ACL, listen endpoints, lease) and one client configuration per user (its
-credentials, mode 0600); every process takes its file with ``--zenoh-config``.
+dictionary, ACL, listen endpoints, lease, TLS certificate) and one client configuration per
+user (its credentials, the root CA it trusts, mode 0600); every process takes its file with
+``--zenoh-config``.
 """
 from __future__ import annotations
 
@@ -39,6 +40,7 @@ from pathlib import Path
 
 from scc import atomic
 from scc.bus.keys import Keys
+from scc.bus.tls import TlsFiles
 
 OPERATOR = "operator"
 LAUNCHER = "launcher"
@@ -142,13 +144,24 @@ class Secrets:
             raise ValueError(f"no Zenoh credentials for {user!r} in {self.directory}") from None
 
 
+def router_link(lease: int, tls: TlsFiles | None = None) -> dict:
+    """The router configuration's ``transport/link``: the lease, and its TLS certificate."""
+    return {"tx": {"lease": lease}, **(tls.router_link() if tls else {})}
+
+
+def _client_link(lease: int, tls: TlsFiles | None) -> dict:
+    return {"tx": {"lease": lease}, **(tls.client_link() if tls else {})}
+
+
 def _write_private(path: Path, obj: dict) -> None:
     atomic.write_text(path, json.dumps(obj, indent=1), private=True)
 
 
 def write_secrets(directory: Path, all_roles: Sequence[Role], listen: Sequence[str],
-                  lease: int, prefix: str = Keys().prefix) -> Secrets:
-    """A fresh password per user; the router's config (dictionary + ACL) and the clients'."""
+                  lease: int, prefix: str = Keys().prefix, tls: TlsFiles | None = None) -> Secrets:
+    """A fresh password per user; the router's config (dictionary + ACL) and the clients',
+    with the router's TLS certificate and the clients' trust in its CA if ``tls``
+    (:mod:`scc.bus.tls`)."""
     directory.mkdir(parents=True, exist_ok=True, mode=0o700)
     os.chmod(directory, 0o700)
     passwords = {role.user: secrets.token_urlsafe(24) for role in all_roles}
@@ -160,13 +173,13 @@ def write_secrets(directory: Path, all_roles: Sequence[Role], listen: Sequence[s
         "listen": {"endpoints": list(listen)},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "transport": {"auth": {"usrpwd": {"dictionary_file": str(dictionary)}},
-                      "link": {"tx": {"lease": lease}}},
+                      "link": router_link(lease, tls)},
         "access_control": acl(all_roles, prefix),
     })
     users = {}
     for user, pw in passwords.items():
         path = directory / f"zenoh-{user}.json5"
         _write_private(path, {"transport": {"auth": {"usrpwd": {"user": user, "password": pw}},
-                                            "link": {"tx": {"lease": lease}}}})
+                                            "link": _client_link(lease, tls)}})
         users[user] = path
     return Secrets(directory, router, users)

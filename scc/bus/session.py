@@ -140,7 +140,7 @@ def client_config(endpoint: ZenohEndpoint, timeout_s: float = DEFAULT_CONNECT_TI
 
 def router_config(listen: tuple[str, ...], config_file: str | None = None) -> zenoh.Config:
     """The Zenoh configuration of the embedded router listening on ``listen`` (on top of
-    ``config_file``: users, access control, lease)."""
+    ``config_file``: users, access control, lease, TLS)."""
     if not listen:
         raise ValueError("a router needs at least one listen endpoint")
     cfg = _base_config("router", config_file)
@@ -161,7 +161,8 @@ def open_session(endpoint: ZenohEndpoint = ZenohEndpoint(),
     except zenoh.ZError as exc:
         why = zenoh_reason(exc)
         if endpoint.config_file is not None:
-            why += " (a router refuses wrong or missing credentials like this)"
+            why += (" (a router refuses wrong or missing credentials like this, and a client "
+                    "refuses a TLS router whose certificate it does not trust)")
         raise ConnectionError(f"no Zenoh router at {endpoint.describe()}: {why}") from exc
 
 

@@ -29,11 +29,11 @@ CC = "cc"
 
 COMPOSE_IMAGE = "scc-uav-positioning:latest"
 ZENOHD_IMAGE = "eclipse/zenoh:1.10.2"
-ZENOHD_COMMAND = ("--listen", "tcp/0.0.0.0:7447", "--no-multicast-scouting")
-COMPOSE_ROUTER = "tcp/router:7447"
+COMPOSE_ROUTER = "router:7447"
+"""Where docker-compose's services reach the router (its service name: TLS's certificate names it)."""
 COMPOSE_SEED = 2
 """The seed of configs/paper.yaml: the compose run is the scenario as shipped."""
-COMPOSE_ROUTER_LISTEN = "tcp/0.0.0.0:7447"
+COMPOSE_ROUTER_LISTEN = "0.0.0.0:7447"
 """Inside the compose network only: no port is published to the host."""
 
 
@@ -138,12 +138,20 @@ def with_executable(services: Sequence[Service], executable: str = sys.executabl
     return [replace(s, argv=(executable, *s.argv[1:])) if s.argv[0] == PYTHON else s for s in services]
 
 
-def compose_graph(config_path: str, sc, seed: int = COMPOSE_SEED, router: str = COMPOSE_ROUTER,
+def compose_router(sc) -> tuple[str, str]:
+    """``(listen, connect)`` of docker-compose's router: it listens beyond loopback (on the
+    compose network, which may span hosts), so over TLS unless ``sil.tls: off``."""
+    protocol = "tcp" if sc.sil.tls.mode == "off" else "tls"
+    return f"{protocol}/{COMPOSE_ROUTER_LISTEN}", f"{protocol}/{COMPOSE_ROUTER}"
+
+
+def compose_graph(config_path: str, sc, seed: int = COMPOSE_SEED, router: str | None = None,
                   out_dir: str | None = None, realtime: bool = False,
                   slots: int | None = None) -> list[Service]:
     """The graph's services as docker-compose runs them: no embedded router (the zenohd image),
     the run directory under /runs; no secrets (:func:`scc.sil.compose.compose_services` adds
-    them)."""
+    them). ``router``: where they connect (default :func:`compose_router`'s)."""
+    router = router or compose_router(sc)[1]
     out = out_dir if out_dir is not None else f"/runs/{Path(config_path).stem}"
     endpoints = endpoints_of(sc)
     external = {uav for uav, _, _ in endpoints}

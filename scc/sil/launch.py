@@ -3,9 +3,9 @@ one vehicle process per UAV_A (or group), the evaluator and the CC as separate O
 wait for the run; stop everything.
 
 Security is on by default: the launcher writes the run's secrets (``<out>/secrets``, mode 0700:
-MAVLink signing keys, Zenoh credentials and the router's access control, see
-:mod:`scc.sil.secrets`) and every process gets its own. ``insecure=True`` (``--insecure``)
-runs without signing and without Zenoh authentication.
+MAVLink signing keys, Zenoh credentials and the router's access control, its TLS certificate
+when it listens on ``tls/``, see :mod:`scc.sil.secrets`) and every process gets its own.
+``insecure=True`` (``--insecure``) runs without signing, Zenoh authentication or TLS.
 """
 from __future__ import annotations
 
@@ -26,6 +26,8 @@ from ..events import VEHICLE_KINDS, lockstep_refusal
 from ..run_figure import draw_after_run
 from ..world import World
 from scc.bus import access
+from scc.bus.certificates import CertificateError
+from scc.bus.tls import TlsPlan, TlsPolicyError
 from scc.sil import secrets as run_secrets
 from .graph import CC, endpoints_of, external_sil_vehicles, process_graph, with_executable
 from .progress import RunProgress
@@ -139,9 +141,21 @@ def prepare_out(out_dir: Path, opts: RunOptions) -> None:
             shutil.rmtree(out_dir / sub, ignore_errors=True)
 
 
-def router_locator(sc: Scenario, router: str | None) -> str:
-    """Where the router listens: the caller's choice, ``sil.router_listen``, or a free port."""
-    return router or sc.sil.router_listen or f"tcp/127.0.0.1:{free_port()}"
+def router_locator(sc: Scenario, router: str | None, insecure: bool = False) -> str:
+    """Where the router listens: the caller's choice, ``sil.router_listen``, or a free loopback
+    port (``tls/`` under ``sil.tls: on`` or with a given certificate, else ``tcp/``: on loopback
+    TLS would only cost time)."""
+    tls_on = (sc.sil.tls.mode == "on" or sc.sil.tls.given) and not insecure
+    return router or sc.sil.router_listen or f"{'tls' if tls_on else 'tcp'}/127.0.0.1:{free_port()}"
+
+
+def router_tls(sc: Scenario, opts: RunOptions, locator: str) -> TlsPlan | None:
+    """The router's TLS for a run listening on ``locator`` (None: plain text), or exit 2 in one
+    line where the locator contradicts ``sil.tls`` (docs/sil.md, "Security")."""
+    try:
+        return run_secrets.tls_plan(sc, locator, locator, insecure=opts.insecure)
+    except TlsPolicyError as err:
+        raise SilError(f"sil: {err}", exit_code=2) from None
 
 
 def vehicle_event_refusal(sc: Scenario, realtime: bool) -> str | None:
@@ -180,16 +194,18 @@ def run_sil(config_path: str, sc: Scenario, slots: int | None = None, seed: int 
     why = (None if opts.realtime else lockstep_refusal(sc.events)) or vehicle_event_refusal(sc, opts.realtime)
     if why is not None:
         raise SilError(f"sil: {why}", exit_code=2)
+    locator = router_locator(sc, opts.router, opts.insecure)
+    router_tls(sc, opts, locator)                      # refused before anything is written
     out_dir = Path(opts.out or f"runs/sil-{sc.name}")
     lock = lock_out(out_dir)
     try:
-        return _run(config_path, sc, opts, out_dir)
+        return _run(config_path, sc, opts, out_dir, locator)
     finally:
         lock.close()
 
 
-def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path) -> dict:
-    """The run of :func:`run_sil` in the --out it holds."""
+def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path, locator: str) -> dict:
+    """The run of :func:`run_sil` in the --out it holds, its router on ``locator``."""
     try:
         prepare_out(out_dir, opts)
     except OSError as err:
@@ -200,7 +216,7 @@ def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path) -> dic
     except OSError as err:
         raise SilError(f"sil: --out {out_dir}: cannot write config.yaml ({err.strerror or err})",
                        exit_code=2) from None
-    services = run_services(str(resolved), sc, opts, out_dir, router_locator(sc, opts.router))
+    services = run_services(str(resolved), sc, opts, out_dir, locator)
     n = opts.slots or sc.slots
     budget = opts.timeout_s or (120 + sc.sil.flight_timeout_s
                                 + n * (sc.dynamics.slot_s * 1.5 if opts.realtime else 2.0))
@@ -227,8 +243,10 @@ def run_services(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path
                  locator: str) -> list[Service]:
     """The services of a run as the launcher starts them: the process graph with the run's
     options and, unless ``--insecure``, the run's secrets (written to ``--secrets`` or
-    ``OUT/secrets``): the router with its users and access control (``--config``), every
-    other process with its own credentials and keys."""
+    ``OUT/secrets``): the router with its users and access control (``--config``) and, when it
+    listens on ``tls/`` (:func:`router_tls`), its certificate; every other process with its own
+    credentials, keys and the CA it trusts."""
+    plan = router_tls(sc, opts, locator)
     endpoints = endpoints_of(sc)                       # real endpoints: not ours to start
     external = {uav for uav, _, _ in endpoints}
     uav_ids = [j for j in range(1, sc.n_uav + 1) if j not in external]
@@ -248,9 +266,11 @@ def run_services(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path
                 Keys(sc.sil.key_prefix), list(range(1, sc.n_uav + 1)), (locator,),
                 access.lease_ms(sc.sil.lockstep_timeout_s),
                 key_file=Path(sc.sil.signing_key_file) if sc.sil.signing_key_file else None,
-                keep=opts.secrets is not None)
+                keep=opts.secrets is not None, tls_plan=plan)
         except KeyFileError as err:
             raise SilError(f"sil: sil.signing_key_file: {err}", exit_code=2) from None
+        except CertificateError as err:
+            raise SilError(f"sil: {err}", exit_code=2) from None
     return with_executable(run_secrets.with_secrets(services, secrets))
 
 

@@ -11,24 +11,31 @@ directory of mode 0700:
 * ``gcs-passphrase``: the ground-station passphrase alone, one line, for the operator to enter
   in MAVProxy (``signing key PASSPHRASE``) or QGroundControl: the one key of ``scc sil --gcs``;
 * ``zenoh-router.json5`` (users dictionary, access control, lease) and one
-  ``zenoh-<service>.json5`` per process with its credentials (:mod:`scc.bus.access`).
+  ``zenoh-<service>.json5`` per process with its credentials (:mod:`scc.bus.access`);
+* when the router's links are TLS (:func:`tls_plan`, :mod:`scc.bus.tls`): the router's
+  certificate ``tls-router.pem`` and key ``tls-router.key`` (generated for the run by a CA whose
+  key is never written, or the given ones of ``sil.tls``) and ``tls-root-ca.pem``, which every
+  client configuration trusts.
 
 :func:`with_secrets` adds ``--zenoh-config`` and ``--key-file`` to each service's command line;
 the file names are the same locally and in the containers, only the directory differs.
 
-``python -m scc.sil.secrets --config CFG --out DIR [--keep]`` writes them for the graph of a
-scenario (docker-compose runs it before any other service; ``--keep`` leaves existing secrets).
+``python -m scc.sil.secrets --config CFG --out DIR [--listen L] [--connect C] [--keep]`` writes
+them for the graph of a scenario (docker-compose runs it before any other service; ``--keep``
+leaves existing secrets).
 """
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from scc.bus import access
+from scc.bus import access, tls
+from scc.bus.certificates import CertificateError
 from scc.bus.keys import Keys
 from scc.mavlink.signing import KeyFileError, KeyRing, new_passphrase, write_private
 from .supervisor import Service
@@ -69,10 +76,48 @@ class RunSecrets:
         return self.directory / GCS_PASSPHRASE_NAME
 
 
+def tls_plan(sc, listen: str, connect: str, *, insecure: bool = False) -> tls.TlsPlan | None:
+    """The router's TLS in a run of ``sc`` whose router listens on ``listen`` and whose
+    processes connect to ``connect`` (the same locator but in docker-compose), or None when its
+    links are plain text (``sil.tls``; ``--insecure``: off).
+
+    Raises:
+        tls.TlsPolicyError: the locators contradict ``sil.tls`` or each other.
+    """
+    cfg = sc.sil.tls
+    on = tls.wanted(listen, "off" if insecure else cfg.mode)
+    if tls.scheme(connect) != tls.scheme(listen):
+        raise tls.TlsPolicyError(f"the processes would connect to {connect} but the router "
+                                 f"listens on {listen}: give both tls/ or both tcp/")
+    if not on and cfg.given and not insecure:
+        raise tls.TlsPolicyError(f"sil.tls.certificate is given but the router would listen on "
+                                 f"{listen} in plain text: give tls/{listen.partition('/')[2]}")
+    if not on:
+        return None
+    given = (tls.GivenCertificate(Path(cfg.certificate), Path(cfg.private_key), Path(cfg.root_ca))
+             if cfg.given else None)
+    return tls.TlsPlan(tls.names_for(connect, cfg.names), given)
+
+
+def _router_link(router: Path) -> dict | None:
+    """The ``transport/link`` of a router configuration written before (None: none there)."""
+    try:
+        return json.loads(router.read_text())["transport"]["link"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def write(directory: Path, services: Sequence[Service], keys: Keys, uavs: Sequence[int],
           listen: Sequence[str], lease_ms: int, *, signing: bool = True, auth: bool = True,
-          key_file: Path | None = None, keep: bool = False) -> RunSecrets:
-    """Generate (or, with ``keep``, reuse) the secrets of a run of ``services``."""
+          key_file: Path | None = None, keep: bool = False,
+          tls_plan: tls.TlsPlan | None = None) -> RunSecrets:
+    """Generate (or, with ``keep``, reuse) the secrets of a run of ``services``; the router's
+    TLS certificate and the clients' trust in it with ``tls_plan``.
+
+    Raises:
+        KeyFileError: a bad ``key_file``.
+        CertificateError: a given certificate a client would refuse.
+    """
     directory.mkdir(parents=True, exist_ok=True, mode=0o700)
     directory.chmod(0o700)
     out = RunSecrets(directory, signing, auth)
@@ -93,9 +138,12 @@ def write(directory: Path, services: Sequence[Service], keys: Keys, uavs: Sequen
             if _signs(service.name):
                 KeyRing({j: ring.passphrases[j] for j in _uavs_of(service, uavs)},
                         ring.gcs if service.name == "cc" else None).write(out.keys(service.name))
-    reuse = keep and out.router().exists() and all(out.zenoh(n).exists() for n in names if n != ROUTER_SERVICE)
+    files = tls.prepare(directory, tls_plan, keep) if tls_plan is not None else None
+    reuse = (keep and _router_link(out.router()) == access.router_link(lease_ms, files)
+             and all(out.zenoh(n).exists() for n in names if n != ROUTER_SERVICE))
     if auth and not reuse:
-        access.write_secrets(directory, access.roles(services, keys), listen, lease_ms, keys.prefix)
+        access.write_secrets(directory, access.roles(services, keys), listen, lease_ms, keys.prefix,
+                             tls=files)
     return out
 
 
@@ -125,7 +173,7 @@ def with_secrets(services: Sequence[Service], secrets: RunSecrets | None,
 def main(argv: list[str] | None = None) -> int:
     """Write the secrets of a scenario's process graph (docker-compose's ``secrets`` service)."""
     from ..config import ConfigError, load_scenario
-    from .graph import COMPOSE_ROUTER_LISTEN, compose_graph, external_sil_vehicles
+    from .graph import compose_graph, compose_router, external_sil_vehicles
 
     ap = argparse.ArgumentParser(prog="python -m scc.sil.secrets", description=__doc__.splitlines()[0])
     ap.add_argument("--config", required=True)
@@ -135,19 +183,25 @@ def main(argv: list[str] | None = None) -> int:
                     help="after writing, mark DIR/ready and wait for SIGTERM (docker-compose's "
                          "secrets service: a one-shot container exiting would end an "
                          "--abort-on-container-exit run)")
-    ap.add_argument("--listen", default=COMPOSE_ROUTER_LISTEN,
-                    help=f"where the router listens (default {COMPOSE_ROUTER_LISTEN}, docker-compose's)")
+    ap.add_argument("--listen", help="where the router listens (default docker-compose's: "
+                                     "tls/0.0.0.0:7447, tcp/ with sil.tls: off)")
+    ap.add_argument("--connect", help="where the processes reach it, the name its TLS "
+                                      "certificate holds (default: --listen if given, else "
+                                      "docker-compose's tls/router:7447)")
     args = ap.parse_args(argv)
     (Path(args.out) / READY_NAME).unlink(missing_ok=True)
     try:
         sc = load_scenario(args.config)
+        compose_listen, compose_connect = compose_router(sc)
+        listen = args.listen or compose_listen
+        connect = args.connect or (args.listen or compose_connect)
         services = compose_graph(args.config, sc)
         services += external_sil_vehicles(sc)
         write(Path(args.out), services, Keys(sc.sil.key_prefix), list(range(1, sc.n_uav + 1)),
-              (args.listen,), access.lease_ms(sc.sil.lockstep_timeout_s),
+              (listen,), access.lease_ms(sc.sil.lockstep_timeout_s),
               key_file=Path(sc.sil.signing_key_file) if sc.sil.signing_key_file else None,
-              keep=args.keep)
-    except (ConfigError, KeyFileError, OSError) as err:
+              keep=args.keep, tls_plan=tls_plan(sc, listen, connect))
+    except (ConfigError, KeyFileError, CertificateError, tls.TlsPolicyError, OSError) as err:
         print(f"secrets: error: {err}", file=sys.stderr)
         return 2
     print(f"secrets written to {args.out}", file=sys.stderr, flush=True)
