@@ -321,3 +321,15 @@ def test_report_puts_each_scheme_above_the_causal_limit(quick):
         assert sym == pytest.approx(_metric(quick["results"], name, "symbols_rate"), abs=0.006)
     assert float(rows[mse_name("proposed", 2)][3]) > float(rows[mse_name("proposed", 12)][3])
 
+
+
+def test_committed_report_says_sil_and_batch_agree_and_names_no_machine():
+    """docs/reproduction/report.md (committed from a full-budget run): both Fig. 11 checks say
+    the SIL and the batch engine agree, it was run at the default budget, and no path of the
+    machine that ran it appears."""
+    text = (ROOT / "docs" / "reproduction" / "report.md").read_text()
+    sil = text.split("## SIL and batch engine (Fig. 11)")[1].split("\n## ")[0]
+    lines = [ln for ln in sil.splitlines() if ln.startswith("- ")]
+    assert len(lines) == 2 and all("the SIL and the batch engine agree" in ln for ln in lines)
+    assert "Mode: default" in text
+    assert "/tmp/" not in text and "/work/" not in text and "/home/" not in text
