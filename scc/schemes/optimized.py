@@ -75,21 +75,30 @@ def fill_ahead(cc, st, pl):
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def window_decision(sp, g_c, g_1, g_2, g_3):
+def window_options(sp):
+    """(P_req, max_success_rate, defer_cost_ratio, early_cost_ratio) of the scheme's options,
+    read once per slot: the loop's helper takes scalars (scc.schemes.allocation's rule on
+    reference counting)."""
+    return (sp.p_req, sp.values[MAX_SUCCESS_RATE], sp.values[DEFER_COST_RATIO],
+            sp.values[EARLY_COST_RATIO])
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def window_decision(p_req, p_max, defer_ratio, early_ratio, g_c, g_1, g_2, g_3):
     """(critical, P, ratio) of a UAV_A from its QoS ratios g(Q^c_t+1), g(Q^o_t+1..3) (the
-    module docstring): critical, sense at P = max(P_req, P_min) (eq. 49) at most
-    ``max_success_rate``; else sense at P_req iff the price is at most ratio x its mean (ratio 0:
-    never)."""
+    module docstring): critical, sense at P = max(P_req, P_min) (eq. 49) at most p_max
+    (``max_success_rate``); else sense at P_req iff the price is at most ratio x its mean
+    (defer_ratio in the last free slot, early_ratio one slot earlier, 0: never)."""
     if g_1 > 1.0:                                                      # critical
-        p = sp.p_req
+        p = p_req
         if g_1 > g_c:
             p = max(p, (g_1 - 1.0) / (g_1 - g_c))                     # eq. (49) exactly
-        return True, min(p, sp.values[MAX_SUCCESS_RATE]), 0.0
+        return True, min(p, p_max), 0.0
     if g_2 > 1.0:                                                      # last free slot
-        return False, sp.p_req, sp.values[DEFER_COST_RATIO]
+        return False, p_req, defer_ratio
     if g_3 > 1.0:                                                      # one slot earlier
-        return False, sp.p_req, sp.values[EARLY_COST_RATIO]
-    return False, sp.p_req, 0.0
+        return False, p_req, early_ratio
+    return False, p_req, 0.0
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -98,9 +107,10 @@ def plan(t, sp, cc, st, pl):
     phi, target, gamma, ahead = pl.phi, pl.target, pl.gamma, pl.ahead
     mean_cost = sp.table
     fill_ahead(cc, st, pl)
+    p_req, p_max, defer_ratio, early_ratio = window_options(sp)
     for j in range(phi.shape[0]):
-        critical, p, ratio = window_decision(sp, ahead[j, 0], ahead[j, 1], ahead[j, 2],
-                                             ahead[j, 3])
+        critical, p, ratio = window_decision(p_req, p_max, defer_ratio, early_ratio, ahead[j, 0],
+                                             ahead[j, 1], ahead[j, 2], ahead[j, 3])
         target[j] = sp.q_inv
         if critical:
             phi[j] = True

@@ -17,7 +17,7 @@ import numpy as np
 from ..models.blocklength import per_link_target, q_inverse
 from ..records import RadioModel
 from .allocation import allocate_nothing, allocate_split, price_samples
-from .optimized import fill_ahead, window_decision
+from .optimized import fill_ahead, window_decision, window_options
 
 LATTICE_POINTS = 8192
 """Points of the rank-1 lattice rule over the three links' |h|^2 ~ Exp(1) of the mean table."""
@@ -57,9 +57,10 @@ def plan(t, sp, cc, st, pl):
     phi, target, ahead = pl.phi, pl.target, pl.ahead
     mean_cost = sp.table
     fill_ahead(cc, st, pl)
+    p_req, p_max, defer_ratio, early_ratio = window_options(sp)
     for j in range(phi.shape[0]):
-        critical, p, ratio = window_decision(sp, ahead[j, 0], ahead[j, 1], ahead[j, 2],
-                                             ahead[j, 3])
+        critical, p, ratio = window_decision(p_req, p_max, defer_ratio, early_ratio, ahead[j, 0],
+                                             ahead[j, 1], ahead[j, 2], ahead[j, 3])
         target[j] = sp.q_inv            # the equal split's, for the record: the links differ
         phi[j] = critical or ratio > 0.0
         if phi[j]:
