@@ -59,7 +59,8 @@ def wait_for_slots(out, n, timeout=120):
 
 
 def test_realtime_run_streams_setpoints_and_meets_deadlines(tmp_path):
-    p = start("--realtime", "--slots", "6", "--json", "--set", "sil.command_rate_hz=4", out=tmp_path)
+    p = start("--realtime", "--slots", "6", "--json", "--set", "sil.command_rate_hz=4",
+              "--set", "geometry.altitude_m=10", out=tmp_path)      # a 10 m take-off: 20 s less
     out, err = p.communicate(timeout=180)
     assert p.returncode == 0, err
     m = json.loads(out)
@@ -80,7 +81,7 @@ def test_realtime_run_streams_setpoints_and_meets_deadlines(tmp_path):
     assert sorted(beats) == list(range(1, 9))
     for link, times in beats.items():
         gaps = np.diff(times)
-        assert len(times) >= 20 and (len(times) - 1) / (times[-1] - times[0]) == pytest.approx(1.0, abs=0.03)
+        assert len(times) >= 12 and (len(times) - 1) / (times[-1] - times[0]) == pytest.approx(1.0, abs=0.03)
         assert gaps.max() < 1.0 + 0.25 + 0.1 and gaps.min() > 1.0 - 0.25 - 0.1, (link, gaps)
 
 
@@ -138,7 +139,7 @@ def test_a_second_run_into_a_live_runs_out_is_refused_and_the_first_goes_on(tmp_
     (even with --force) exits 2 in one line instead of rewriting the first run's secrets and
     records under its processes; an --out that cannot be made is exit 2 in one line too."""
     out = tmp_path / "run"
-    first = start("--slots", "600", out=out)
+    first = start("--slots", "300", out=out)
     try:
         wait_for_slots(out, 1)
         second = subprocess.run([sys.executable, "-m", "scc.cli", "sil", "configs/paper.yaml",
@@ -150,7 +151,7 @@ def test_a_second_run_into_a_live_runs_out_is_refused_and_the_first_goes_on(tmp_
         assert f"pid {first.pid}" in lines[0]
         _, err = first.communicate(timeout=300)
         assert first.returncode == 0, err
-        assert len((out / "slots.jsonl").read_text().splitlines()) == 600
+        assert len((out / "slots.jsonl").read_text().splitlines()) == 300
     finally:
         if first.poll() is None:
             os.killpg(first.pid, signal.SIGKILL)

@@ -78,6 +78,7 @@ def free_tcp_port() -> int:
 def test_stock_autopilots_fly_the_mission_and_a_gcs_sees_the_fleet(tmp_path):
     p3, p5, p7, gcs_port = free_udp_port(), free_tcp_port(), free_udp_port(), free_udp_port()
     base = scenario_to_dict(load_scenario(CONFIGS / "paper.yaml"))
+    base["geometry"]["altitude_m"] = 10.0     # a real-time take-off to 10 m, not 50: 25 s less
     base["sil"]["vehicles"] = [
         {"uav": 3, "mavlink": f"udpin:127.0.0.1:{p3}"},          # the vehicle sends first
         {"uav": 5, "mavlink": f"tcp:127.0.0.1:{p5}"},            # the vehicle listens (tcpin)
