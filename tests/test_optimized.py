@@ -159,6 +159,7 @@ def test_optimized_spends_less_and_fails_less_than_proposed_over_long_runs(paper
     for scheme in ("proposed", "optimized"):
         ms = [engine.run(with_scheme(paper, scheme), slots=100_000, seed=s).metrics
               for s in (101, 102)]
-        sums[scheme] = (sum(m["symbols_rate"] for m in ms), sum(m["service_failure_rate"] for m in ms))
+        sums[scheme] = (sum(m["symbols_rate"] for m in ms),
+                        sum(m["service_failure_rate"] for m in ms))
     assert sums["optimized"][0] <= 0.8 * sums["proposed"][0]
     assert 0 < sums["optimized"][1] <= 0.9 * sums["proposed"][1]

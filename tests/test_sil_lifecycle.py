@@ -139,7 +139,7 @@ def test_a_second_run_into_a_live_runs_out_is_refused_and_the_first_goes_on(tmp_
     (even with --force) exits 2 in one line instead of rewriting the first run's secrets and
     records under its processes; an --out that cannot be made is exit 2 in one line too."""
     out = tmp_path / "run"
-    first = start("--slots", "300", out=out)
+    first = start("--slots", "300", "--set", "sil.vehicles_per_process=8", out=out)  # 1 process
     try:
         wait_for_slots(out, 1)
         second = subprocess.run([sys.executable, "-m", "scc.cli", "sil", "configs/paper.yaml",

@@ -9,9 +9,10 @@ reports do not all arrive leaves it critical. A sensing in slot t costs the thre
 blocklength at the target P_req^(1/3) each (eq. 52, 72, capped) under the slot's Rayleigh draws,
 known before the decision (CSI, eq. 69) and independent from slot to slot, and succeeds with the
 product of their P^(s) (eq. 37, 70); with ``exact_split`` the target is split over the links with
-the fewest symbols instead (:mod:`scc.models.link_split`, the ``split`` scheme's allocation). The long-run cost per slot is a renewal-reward ratio; with
-the price rho of a slot subtracted (Dinkelbach), h_n, the least expected cost minus rho times
-the time to the next success from a state with n free slots left, obeys
+the fewest symbols instead (:mod:`scc.models.link_split`, the ``split`` scheme's allocation).
+The long-run cost per slot is a renewal-reward ratio; with the price rho of a slot subtracted
+(Dinkelbach), h_n, the least expected cost minus rho times the time to the next success from a
+state with n free slots left, obeys
 
     h_0 = (E[c] - rho) / E[p]                               (critical: sense until a success)
     h_n = -rho + E[min(c + (1 - p) h_(n-1), h_(n-1))]       (free: sense iff c <= p h_(n-1))
@@ -53,7 +54,8 @@ class Prices:
     success: np.ndarray
 
     def __post_init__(self) -> None:
-        if self.symbols.shape != self.success.shape or self.symbols.ndim != 1 or not self.symbols.size:
+        s = self.symbols
+        if s.shape != self.success.shape or s.ndim != 1 or not s.size:
             raise ValueError("Prices: symbols and success must be 1-D arrays of one length")
         if np.any(self.success < 0.0) or np.any(self.success > 1.0) or self.success.mean() <= 0.0:
             raise ValueError("Prices: success probabilities must lie in [0, 1], not all 0")
