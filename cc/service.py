@@ -33,7 +33,8 @@ from scc.node import Context, ProcessError, flight_report, freeze_heap, timed_ou
 
 from .clock import HOUSEKEEPING_PERIOD_S, TimeSource, clock_for, next_sample
 from .counters import SilCounters
-from .fleet import Fleet, FleetError, FlightPlan, Phase, message_interval, request_message, set_mode
+from .fleet import Fleet, FleetError, Phase
+from .flight_plan import FlightPlan, message_interval, request_message, set_mode
 from .gcs import GcsOutput
 from .heartbeats import HeartbeatSchedule
 from .inbox import Inbox

@@ -11,7 +11,8 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from cc.fleet import Fleet, FlightPlan
+from cc.fleet import Fleet
+from cc.flight_plan import FlightPlan
 from cc.gcs import GcsOutput
 from cc.links import VehicleLinks, together
 from cc.service import ControlCentre

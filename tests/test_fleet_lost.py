@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from cc.fleet import Fleet, FlightPlan, Phase
+from cc.fleet import Fleet, Phase
+from cc.flight_plan import FlightPlan
 from scc.flavours.ardupilot import ARDUPILOT
 from scc.mavlink.geodesy import Origin
 from scc.mavlink.heartbeat import send_heartbeat

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from cc.fleet import Fleet, FlightPlan, Phase
+from cc.fleet import Fleet, Phase
+from cc.flight_plan import FlightPlan
 from scc.bus.protocol import Tick
 from scc.config import load_scenario, scenario_from_dict, scenario_to_dict
 from scc.events import REBOOT_DEFAULT_S, Event
