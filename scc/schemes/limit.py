@@ -35,7 +35,7 @@ from scipy.optimize import brentq
 
 from ..models.blocklength import per_link_target, q_inverse
 from ..models.scheduling import qos_ratio
-from ..models.stability import open_loop_moment_ahead
+from ..models.stability import advance, open_loop_moment_ahead, propagate
 from ..records import CcModel
 from ..world import World
 from .. import streams
@@ -82,14 +82,14 @@ def free_window(cc: CcModel, j: int) -> int | None:
     if n == 0:
         return None
     h, s2 = cc.served_h[j, :n], cc.served_sigma2[j, :n]
-    xbar = np.zeros(6)                                # stays 0 under A^(c) (eq. 13)
-    e = cc.a @ cc.r_eta[j] @ cc.a.T + cc.q_w          # E after the success's slot (eq. 15)
+    xbar, e = np.zeros(6), np.zeros((6, 6))          # x_bar stays 0 under A^(c) (eq. 13)
+    advance(cc.a, cc.a_pred, cc.q_w, cc.r_eta[j], True, np.zeros(6), xbar, e)   # the success's slot
     work, out = np.zeros((6, 6)), np.zeros((2, 2))
     for k in range(LONGEST_WINDOW + 1):
         open_loop_moment_ahead(cc.a, cc.a_pred, cc.q_w, xbar, e, 1, work, out)
         if qos_ratio(h, s2, out) > 1.0:
             return k
-        e = cc.a @ e @ cc.a.T + cc.q_w
+        propagate(cc.a, cc.a_pred, cc.q_w, xbar, e)
     raise ValueError(f"UAV_A {j + 1} is not critical within {LONGEST_WINDOW} slots of a sensing")
 
 
