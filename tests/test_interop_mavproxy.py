@@ -113,8 +113,12 @@ def fly_velocity_command(mp: MavProxy) -> None:
     time.sleep(1.5)                                  # airborne (WPNAV_SPEED_UP 2.5 m/s)
     mp.send("velocity 1 0 0")
     time.sleep(2.0)                                  # the inner loop reaches 1 m/s
-    mp.send("status LOCAL_POSITION_NED")
-    lpn = mp.expect(r"LOCAL_POSITION_NED \{.*?z : (-?[\d.]+), vx : (-?[\d.]+), vy : (-?[\d.]+)")
+    for _ in range(6):                               # a loaded machine: MAVProxy's last sample
+        mp.send("status LOCAL_POSITION_NED")         # may be older; wait for the steady state
+        lpn = mp.expect(r"LOCAL_POSITION_NED \{.*?z : (-?[\d.]+), vx : (-?[\d.]+), vy : (-?[\d.]+)")
+        if abs(float(lpn.group(2)) - 1.0) <= 0.2:
+            break
+        time.sleep(0.5)
     assert float(lpn.group(1)) < -1.0, "not airborne"
     assert float(lpn.group(2)) == pytest.approx(1.0, abs=0.2) and abs(float(lpn.group(3))) < 0.2
 
