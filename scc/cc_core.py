@@ -31,10 +31,11 @@ class CcCore:
     """The CC of one run: state, scheme, records and tally (see the module docstring)."""
 
     def __init__(self, world: World, scheme: str | None = None,
-                 scenario: Scenario | None = None) -> None:
+                 scenario: Scenario | None = None, count_at: tuple[float, ...] = ()) -> None:
         """The CC of `scenario` (default: the world's) under `scheme` (default: its
         scheme.name); the world must be built from a scenario with the same geometry, radio
-        and dynamics."""
+        and dynamics. `count_at`: further MSE_req thresholds to count the service failures at
+        (:mod:`scc.tally`), only for a scheme that never reads MSE_req."""
         sc = world.scenario if scenario is None else scenario
         sc = sc if scheme is None else with_scheme(sc, scheme)
         self.world = world
@@ -43,7 +44,10 @@ class CcCore:
         self.params: SchemeParams = parameters(sc, world)
         self.model: CcModel = CcModel.build(world, self.spec.controlled)
         self.state = CcState.initial(world.n_uav)
-        self.tally = Tally.zeros(world.n_uav, world.n_ue)
+        if count_at and self.spec.reads_mse_req:
+            raise ValueError(f"scheme {self.spec.name!r} reads MSE_req: its failures cannot be "
+                             f"counted at other thresholds from one run")
+        self.tally = Tally.zeros(world.n_uav, world.n_ue, tuple(count_at))
         self.last_plan = Plan.alloc(world, self.spec.lookahead)
         self.last_close = Close.alloc(world.n_uav)
         self._row = trace.allocate(1, world)
@@ -95,9 +99,11 @@ class CcCore:
         trace.record_slot(0, self.last_plan, self.last_close, blocked, self._row_record)
         return {k: self._row[k][0].copy() for k in trace.CC_ROW}
 
-    def metrics(self, slots: int, seed: int, errors: dict | None = None) -> dict:
-        """The run's metrics (the JSON of `scc sim`); `errors` as in :func:`scc.tally.totals`."""
-        t = totals(self.tally, slots, self.scenario.dynamics.slot_s, errors)
+    def metrics(self, slots: int, seed: int, errors: dict | None = None,
+                at: int | None = None) -> dict:
+        """The run's metrics (the JSON of `scc sim`); `errors` and `at` (the k-th threshold of
+        count_at) as in :func:`scc.tally.totals`."""
+        t = totals(self.tally, slots, self.scenario.dynamics.slot_s, errors, at)
         return Metrics.from_totals(t, scheme=self.name, seed=seed, scenario=self.scenario.name).data
 
     def warm_up(self) -> None:

@@ -77,6 +77,7 @@ class Result:
     metrics: Metrics
     traces: dict[str, np.ndarray] | None = None
     world: World | None = field(default=None, repr=False)
+    metrics_at: list[Metrics] = field(default_factory=list)   # one per threshold of count_at
 
 
 _INLINE = dict(cache=True, inline="always", error_model="numpy")
@@ -146,8 +147,13 @@ def run_chunk(t0, n, sp, cc, truth, ue, draws, keep, blocked, x, st, pl, cl, tal
 
 def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
         scheme: str | None = None, traces: bool = False, chunk: int = 4096,
-        progress: Callable[[int, int], None] | None = None, world: World | None = None) -> Result:
-    """Run `sc` (with optional slot/seed/scheme overrides) and return its metrics (and traces)."""
+        progress: Callable[[int, int], None] | None = None, world: World | None = None,
+        count_at: tuple[float, ...] = ()) -> Result:
+    """Run `sc` (with optional slot/seed/scheme overrides) and return its metrics (and traces).
+
+    `count_at`: further MSE_req thresholds; ``metrics_at[k]`` is then the run's metrics with
+    the service failures counted at count_at[k], what a run of the scenario at that MSE_req
+    gives (allowed only for a scheme that never reads MSE_req, :mod:`scc.tally`)."""
     n_total = sc.slots if slots is None else int(slots)
     if n_total < 1:
         raise ValueError(f"a run needs at least one slot (got {n_total})")
@@ -157,7 +163,7 @@ def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
         raise ConfigError(f"{sc.name}: {refused}")
     w = world or World.build(sc)
     faults = SensingFaults(w, seed)
-    core = CcCore(w, scheme, scenario=sc)
+    core = CcCore(w, scheme, scenario=sc, count_at=tuple(count_at))
     truth = Truth.build(w, core.spec.controlled)
     ue = UeModel.build(w)
     rs = RunStreams.for_world(w, seed)
@@ -180,7 +186,8 @@ def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
         if progress is not None:
             progress(done, n_total)
     metrics = Metrics(core.metrics(n_total, seed))
+    metrics_at = [Metrics(core.metrics(n_total, seed, at=k)) for k in range(len(count_at))]
     merged = None
     if traces:
         merged = {k: np.concatenate([t[k] for t in all_traces]) for k in trace.ALL}
-    return Result(metrics, merged, w)
+    return Result(metrics, merged, w, metrics_at)

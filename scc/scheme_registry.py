@@ -22,6 +22,8 @@ class SchemeSpec:
     summary: str
     options: Mapping[str, float] = field(default_factory=dict)   # ``scheme.options`` and defaults
     lookahead: int = 0          # slots of open-loop look-ahead of the state it needs (Plan.ahead)
+    reads_mse_req: bool = True  # False: its decisions never read MSE_req, so a run is the same
+                                # at any MSE_req and only its failure count depends on it
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "options", MappingProxyType(dict(self.options)))
@@ -33,9 +35,12 @@ WINDOW_OPTIONS = {"defer_cost_ratio": 1.5, "early_cost_ratio": 0.8, "max_success
 
 REGISTRY: tuple[SchemeSpec, ...] = (
     SchemeSpec("proposed", True, "the paper's co-design: sense when kappa_j >= 0 (eq. 50-52)"),
-    SchemeSpec("continuous", True, "every UAV_A sensed in every slot (Sec. V-B)"),
-    SchemeSpec("periodic", True, "every UAV_A sensed every periodic_interval_slots (Sec. V-C)"),
-    SchemeSpec("none", False, "the conventional system: no sensing, no control (Sec. V-A)"),
+    SchemeSpec("continuous", True, "every UAV_A sensed in every slot (Sec. V-B)",
+               reads_mse_req=False),
+    SchemeSpec("periodic", True, "every UAV_A sensed every periodic_interval_slots (Sec. V-C)",
+               reads_mse_req=False),
+    SchemeSpec("none", False, "the conventional system: no sensing, no control (Sec. V-A)",
+               reads_mse_req=False),
     SchemeSpec("optimized", True, "sense when the channels are cheap, before the QoS needs it",
                WINDOW_OPTIONS, lookahead=3),
     SchemeSpec("split", True, "optimized, each sensing's target split over its three links "

@@ -4,6 +4,11 @@ One :class:`Tally` per run; :func:`count_plan` counts a slot's schedule, symbols
 successes and service failures (a UE-slot whose E{MSE} for the next slot, eq. 38, exceeds
 MSE_req); :func:`count_errors` the UEs' realised ILS errors of a slot. :func:`totals` turns them
 into :class:`scc.metrics.Totals`.
+
+A run whose scheme never reads MSE_req (``SchemeSpec.reads_mse_req`` false) is the same run at
+any MSE_req: only its service failures depend on the threshold. Such a run can count them at
+further thresholds at once (``Tally.zeros(..., count_at=...)``, ``totals(..., at=k)``), which is
+how the reproduction runs one trajectory for a whole MSE_req sweep of those schemes.
 """
 from __future__ import annotations
 
@@ -24,11 +29,16 @@ class Tally(NamedTuple):
     symbols: np.ndarray         # (N_A,) float
     failures: np.ndarray        # (M,) int64: UE-slots with E{MSE} > MSE_req
     stats: np.ndarray           # (5,) max E{MSE}, cap hits, max ILS error, sum err^2, err count
+    count_at: np.ndarray        # (K,) further MSE_req thresholds the failures are counted at
+    failures_at: np.ndarray     # (K, M) int64: UE-slots with E{MSE} > count_at[k]
 
     @classmethod
-    def zeros(cls, n_uav: int, n_ue: int) -> "Tally":
+    def zeros(cls, n_uav: int, n_ue: int, count_at: tuple[float, ...] = ()) -> "Tally":
+        """Zero counters; `count_at`: further thresholds to count the failures at."""
+        k = len(count_at)
         return cls(np.zeros(n_uav, np.int64), np.zeros(n_uav, np.int64), np.zeros(n_uav),
-                   np.zeros(n_ue, np.int64), np.zeros(5))
+                   np.zeros(n_ue, np.int64), np.zeros(5), np.array(count_at, dtype=float),
+                   np.zeros((k, n_ue), np.int64))
 
 
 _INLINE = dict(cache=True, inline="always", error_model="numpy")
@@ -43,13 +53,17 @@ def slot_symbols(theta, j):
 @numba.njit(**_INLINE)
 def count_plan(ty, pl, success, mse_req):
     """Count one slot: schedules, symbols and cap hits of the plan, successful sensings, and
-    the UEs whose expected MSE for the next slot exceeds mse_req."""
+    the UEs whose expected MSE for the next slot exceeds mse_req (and each of ty.count_at)."""
     exp_mse, phi, theta, cap_hit = pl.exp_mse, pl.phi, pl.theta, pl.cap_hit
     failures, stats, schedules, symbols, successes = (ty.failures, ty.stats, ty.schedules,
                                                       ty.symbols, ty.successes)
+    count_at, failures_at = ty.count_at, ty.failures_at
     for m in range(exp_mse.shape[0]):
         if exp_mse[m] > mse_req:
             failures[m] += 1
+        for k in range(count_at.shape[0]):
+            if exp_mse[m] > count_at[k]:
+                failures_at[k, m] += 1
         if exp_mse[m] > stats[MAX_EXP_MSE]:
             stats[MAX_EXP_MSE] = exp_mse[m]
     for j in range(phi.shape[0]):
@@ -74,14 +88,17 @@ def count_errors(ty, err):
         stats[ERR_COUNT] += 1
 
 
-def totals(ty: Tally, slots: int, slot_s: float, errors: dict | None = None) -> Totals:
+def totals(ty: Tally, slots: int, slot_s: float, errors: dict | None = None,
+           at: int | None = None) -> Totals:
     """The run's :class:`~scc.metrics.Totals`; `errors` (max_position_error, sum_err2,
-    err_count) replaces the error counters when the UEs are evaluated elsewhere (SIL)."""
+    err_count) replaces the error counters when the UEs are evaluated elsewhere (SIL); `at`
+    = k: the service failures counted at the threshold ty.count_at[k] instead of MSE_req."""
+    failures = ty.failures if at is None else ty.failures_at[at]
     err = errors or {"max_position_error": ty.stats[MAX_ERR], "sum_err2": ty.stats[SUM_ERR2],
                      "err_count": ty.stats[ERR_COUNT]}
     return Totals(slots=slots, slot_s=slot_s, schedules=ty.schedules.copy(),
                   successes=ty.successes.copy(), symbols=ty.symbols.copy(),
-                  failures_per_ue=ty.failures.copy(), max_expected_mse=float(ty.stats[MAX_EXP_MSE]),
+                  failures_per_ue=failures.copy(), max_expected_mse=float(ty.stats[MAX_EXP_MSE]),
                   max_position_error=float(err["max_position_error"]),
                   cap_hits=int(ty.stats[CAP_HITS]), sum_err2=float(err["sum_err2"]),
                   err_count=int(err["err_count"]))

@@ -283,6 +283,21 @@ def test_optimized_column_is_the_optimized_schemes_own_run(quick):
     assert opt["metrics"]["symbols_rate"] < 0.85 * prop["metrics"]["symbols_rate"]
 
 
+def test_shared_sweep_points_are_their_own_runs(quick):
+    """A continuous or periodic sweep point taken from its sweep's shared run (one run counted
+    at every MSE_req, scc.reproduce.sharing) has exactly the metrics its own run gives, rerun
+    here, and its result names the run it shares; a proposed point runs alone."""
+    r = quick["results"]
+    by_name = {e.name: e for e in quick["plan"]}
+    for name in (mse_name("periodic", 3), mse_name("continuous", 12),
+                 mse_name("periodic", 12) + "__printedB"):
+        shared = r[name]["shared_run"]
+        assert name in shared["experiments"] and len(shared["experiments"]) > 1
+        own = [run_unit(u)["metrics"] for u in by_name[name].units(DEFAULT_CONFIGS)]
+        assert r[name]["metrics"] == combine_rates(own), name
+    assert "shared_run" not in r[mse_name("proposed", 3)]
+
+
 def test_default_budget_is_the_papers():
     """Sec. V-D: 10^6 slots per sweep point by default, 10^4 with --quick."""
     assert Budget.for_mode(False).sweep_slots == 10**6

@@ -77,6 +77,8 @@ class Unit:
     producer: str = BATCH
     config_path: str = ""               # SIL only: the scenario file it came from
     sil_out: str = ""                   # SIL only: where the SIL writes logs, traces, tlog
+    count_at: tuple[float, ...] = ()    # a shared run: the MSE_req of each experiment it serves
+    serves: tuple[str, ...] = ()        # ... and those experiments, in order (.sharing)
 
 
 @dataclass(frozen=True)
@@ -292,8 +294,10 @@ def run_batch_unit(unit: Unit) -> dict:
     from .. import engine
     sc = scenario_from_dict(unit.config, unit.experiment)
     res = engine.run(sc, slots=unit.slots, seed=unit.seed, scheme=unit.scheme,
-                     traces=unit.series)
+                     traces=unit.series, count_at=unit.count_at)
     out = {"metrics": res.metrics.data, "serving": res.world.serving.tolist()}
+    if unit.count_at:
+        out["metrics_at"] = [m.data for m in res.metrics_at]
     if unit.series:
         out["series"] = _series_payload(res.traces)
     return out
@@ -383,6 +387,8 @@ def combine(exp: Experiment, parts: list[dict]) -> dict:
         if exp.name.endswith(SEEDS):
             result["seed_series"] = [p["series"] for p in parts]
     result["compute_s"] = float(sum(p.get("wall_s", 0.0) for p in parts))
+    if "shared_run" in parts[0]:
+        result["shared_run"] = parts[0]["shared_run"]
     if "sil_out" in parts[0]:
         result["sil_out"] = parts[0]["sil_out"]
     return result

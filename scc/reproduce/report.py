@@ -157,6 +157,8 @@ def seeds_section(results: dict[str, dict], experiments: list[Experiment]) -> st
     for exp in experiments:
         res = results.get(exp.name)
         status = "finished" if res else "missing"
+        if res and "shared_run" in res:
+            status += f" (in the run of {res['shared_run']['run']})"
         seeds = ", ".join(map(str, exp.seeds))
         chunks = f"{len(exp.seeds)} × {exp.chunk_slots:,}" if len(exp.seeds) > 1 else \
             f"{exp.slots:,}"
@@ -166,7 +168,10 @@ def seeds_section(results: dict[str, dict], experiments: list[Experiment]) -> st
             "Each sweep point of 10^6 slots (10^4 with --quick, N with --sweep-slots N) runs as independent chunks with "
             "consecutive seeds (scenario seed + k); each chunk starts at rest at the HPs, and the "
             "chunks' counts are summed (all metrics are rates). The same seeds are used at "
-            "every sweep point (common random numbers). The resolved scenario of every "
+            "every sweep point (common random numbers). The continuous and periodic schemes "
+            "never read MSE_req, so the points of their MSE_req sweeps that differ only in it "
+            "are one run whose failures are counted at each point's MSE_req (the status names "
+            "that run): exactly the numbers each point's own run gives. The resolved scenario of every "
             "experiment is in `configs/`.\n\n"
             + table(["experiment", "figure", "producer", "scheme", "slots", "seeds", "config",
                      "status"], rows) + "\n")

@@ -23,6 +23,7 @@ from .executors import Executor, LocalPool, make_pool
 from .experiments import (BATCH, SIL, Budget, Experiment, Unit, combine, plan, run_unit,
                           scenario_seeds, unit_cost_s)
 from .progress import Lane, Progress
+from .sharing import parts_of, plan_units
 from .signals import sigterm_as_interrupt
 from .store import Store, atomic_write_text
 
@@ -92,22 +93,26 @@ def result_record(exp: Experiment, parts: list[dict], config: dict) -> dict:
 
 
 class Scheduler:
-    """Submits units, gathers their outputs per experiment, saves each finished experiment."""
+    """Submits units, gathers their outputs per experiment, saves each finished experiment
+    (a shared run's output is a part of each experiment it serves, :mod:`.sharing`)."""
 
-    def __init__(self, experiments: list[Experiment], units: dict[str, list[Unit]], store: Store,
-                 progress: Progress, summary: RunSummary) -> None:
+    def __init__(self, experiments: list[Experiment], units: list[Unit],
+                 configs: dict[str, dict], store: Store, progress: Progress,
+                 summary: RunSummary) -> None:
         self.experiments = {e.name: e for e in experiments}
         self.units = units
+        self.configs = configs
         self.store = store
         self.progress = progress
         self.summary = summary
-        self.parts: dict[str, list[dict | None]] = {n: [None] * len(u) for n, u in units.items()}
+        self.parts: dict[str, list[dict | None]] = {e.name: [None] * len(e.seeds)
+                                                    for e in experiments}
 
     def submit_all(self, pool_factory: Callable[[], Executor]) -> tuple[dict, list[Executor]]:
         lanes: list[Executor] = []
         futures: dict[cf.Future, Unit] = {}
-        sil = [u for us in self.units.values() for u in us if u.producer == SIL]
-        batch = [u for us in self.units.values() for u in us if u.producer == BATCH]
+        sil = [u for u in self.units if u.producer == SIL]
+        batch = [u for u in self.units if u.producer == BATCH]
         if sil:
             lane = LocalPool(1)
             lanes.append(lane)
@@ -121,21 +126,27 @@ class Scheduler:
         return futures, lanes
 
     def on_done(self, unit: Unit, fut: cf.Future) -> None:
-        name = unit.experiment
         try:
             out = fut.result()
         except Exception as err:               # noqa: BLE001 - reported, the others go on
             self.progress.advance(unit.producer, unit_cost_s(unit))
-            self.summary.failed[name] = f"{type(err).__name__}: {err}"
-            self.progress.note(f"FAILED {name} (unit {unit.index}): {type(err).__name__}: {err}")
+            for name in unit.serves or (unit.experiment,):
+                self.summary.failed[name] = f"{type(err).__name__}: {err}"
+            self.progress.note(f"FAILED {unit.experiment} (unit {unit.index}): "
+                               f"{type(err).__name__}: {err}")
             return
         self.progress.advance(unit.producer, unit_cost_s(unit), out.get("wall_s"))
+        for name, part in parts_of(unit, out):
+            self.take(name, unit.index, part)
+
+    def take(self, name: str, index: int, part: dict) -> None:
+        """Chunk `index` of experiment `name`; the experiment is saved once it has every one."""
         if name in self.summary.failed:
             return
-        self.parts[name][unit.index] = out
+        self.parts[name][index] = part
         if all(p is not None for p in self.parts[name]):
             exp = self.experiments[name]
-            rec = result_record(exp, self.parts[name], self.units[name][0].config)
+            rec = result_record(exp, self.parts[name], self.configs[name])
             self.store.save_result(rec)
             self.summary.finished.append(name)
             self.progress.experiment_done(name, summary_line(rec["metrics"]), rec["compute_s"])
@@ -171,24 +182,25 @@ def run(opts: RunOptions, stream=None) -> RunSummary:
     stream = stream or sys.stderr
     store, experiments = prepare(opts)
     summary = RunSummary(planned=[e.name for e in experiments])
-    todo = []
+    todo, configs = [], {}
     for exp in experiments:
-        store.write_config(exp, exp.resolved_config(opts.configs_dir))
+        configs[exp.name] = exp.resolved_config(opts.configs_dir)
+        store.write_config(exp, configs[exp.name])
         if opts.resume and store.finished(exp):
             summary.skipped.append(exp.name)
         else:
             todo.append(exp)
-    units = {e.name: e.units(opts.configs_dir, store.sil_dir.resolve()) for e in todo}
+    units = plan_units(todo, configs, opts.configs_dir, store.sil_dir.resolve())
     progress = Progress(lanes=_lanes(opts, units), n_experiments=len(todo), stream=stream)
     if summary.skipped:
         progress.note(f"resume: {len(summary.skipped)} of {len(experiments)} experiments already "
                       f"finished in {store.results_dir}, skipped")
     where = f"Dask cluster {opts.cluster}" if opts.cluster else \
         f"{_pool_size(opts, units)} local worker(s)"
-    progress.note(f"reproduce: {len(todo)} experiment(s), {sum(map(len, units.values()))} "
+    progress.note(f"reproduce: {len(todo)} experiment(s), {len(units)} "
                   f"unit(s) on {where}; results in {store.results_dir}")
     try:
-        Scheduler(todo, units, store, progress, summary).run(
+        Scheduler(todo, units, configs, store, progress, summary).run(
             lambda: make_pool(_pool_size(opts, units), opts.cluster))
     except KeyboardInterrupt:
         summary.wall_s = time.monotonic() - t0
@@ -202,17 +214,16 @@ def run(opts: RunOptions, stream=None) -> RunSummary:
     return summary
 
 
-def _lanes(opts: RunOptions, units: dict[str, list[Unit]]) -> dict[str, Lane]:
+def _lanes(opts: RunOptions, units: list[Unit]) -> dict[str, Lane]:
     """The pool lane and the SIL lane with their estimated costs (for the ETA)."""
     lanes = {BATCH: Lane(0.0, _pool_size(opts, units)), SIL: Lane(0.0, 1)}
-    for us in units.values():
-        for u in us:
-            lanes[u.producer].total_cost += unit_cost_s(u)
+    for u in units:
+        lanes[u.producer].total_cost += unit_cost_s(u)
     return lanes
 
 
-def _pool_size(opts: RunOptions, units: dict[str, list[Unit]]) -> int:
-    n_batch = sum(1 for us in units.values() for u in us if u.producer == BATCH)
+def _pool_size(opts: RunOptions, units: list[Unit]) -> int:
+    n_batch = sum(1 for u in units if u.producer == BATCH)
     return max(1, min(opts.workers or os.cpu_count() or 1, n_batch))
 
 

@@ -1,0 +1,68 @@
+"""Experiments that share one run: the MSE_req sweep points of a scheme that never reads MSE_req.
+
+A scheme whose decisions never read MSE_req (``SchemeSpec.reads_mse_req`` false: continuous,
+periodic, none) flies the same trajectories, senses in the same slots and spends the same symbols
+at any MSE_req; only its service failures (UE-slots whose E{MSE}, eq. 38, exceeds MSE_req) depend
+on the threshold. The batch experiments that agree in everything but MSE_req (a sweep of Fig.
+12a-14a, and its printed-B variant) are therefore one run counted at every member's threshold
+(:mod:`scc.tally`): each member's metrics are exactly what its own run gives, and the runs that
+are not made are about a fifth of the reproduction's slots. The members share their random
+numbers (each point is still the rate over its 10^6 slots, and the curve is monotone in MSE_req
+as the true one is); docs/performance.md, "Reproduction".
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+from ..scheme_registry import spec
+from .experiments import BATCH, Experiment, Unit
+
+MSE_OVERRIDE = "positioning.mse_req_m2="
+
+
+def family_key(exp: Experiment) -> str | None:
+    """What `exp` shares a run with others on (everything but its MSE_req), or None when its
+    run is its own: a SIL run, a run whose traces are kept, a scheme that reads MSE_req."""
+    if exp.producer != BATCH or exp.series or spec(exp.scheme).reads_mse_req:
+        return None
+    rest = [o for o in exp.overrides if not o.startswith(MSE_OVERRIDE)]
+    return json.dumps([exp.scenario, rest, exp.scheme, exp.slots, list(exp.seeds)])
+
+
+def plan_units(experiments: list[Experiment], configs: dict[str, dict], configs_dir: Path,
+               sil_root: Path | None = None) -> list[Unit]:
+    """The units that run `experiments` (in their order; `configs`: name -> resolved scenario):
+    each experiment's own units, except that a family of two or more members runs once, as the
+    units of its first member counting the failures at every member's MSE_req
+    (``Unit.count_at``, with ``Unit.serves`` naming the members in the same order)."""
+    families: dict[str, list[Experiment]] = {}
+    for exp in experiments:
+        key = family_key(exp)
+        if key is not None:
+            families.setdefault(key, []).append(exp)
+    out: list[Unit] = []
+    for exp in experiments:
+        members = families.get(family_key(exp) or "", [exp])
+        if members[0] is not exp:
+            continue                       # run by its family's first member
+        units = exp.units(configs_dir, sil_root)
+        if len(members) > 1:
+            count_at = tuple(float(configs[m.name]["positioning"]["mse_req_m2"]) for m in members)
+            units = [replace(u, count_at=count_at, serves=tuple(m.name for m in members))
+                     for u in units]
+        out += units
+    return out
+
+
+def parts_of(unit: Unit, out: dict) -> list[tuple[str, dict]]:
+    """(experiment, its part) for what `unit` returned: its own, or one per member it serves,
+    each with the metrics at that member's threshold and an equal share of the wall time."""
+    if not unit.serves:
+        return [(unit.experiment, out)]
+    share = out.get("wall_s", 0.0) / len(unit.serves)
+    common = {k: v for k, v in out.items() if k != "metrics_at"}
+    return [(name, {**common, "metrics": out["metrics_at"][k], "wall_s": share,
+                     "shared_run": {"run": unit.experiment, "experiments": list(unit.serves)}})
+            for k, name in enumerate(unit.serves)]
