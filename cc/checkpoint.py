@@ -12,8 +12,9 @@ files on disk agree with the checkpoint):
 ``slots.jsonl``        one JSON line per slot (the run's record; the checkpoint keeps its length)
 ``cc.rows``            the slot's trace row (``traces.npz`` at the end), fixed-size records
 ``cc.ue_errors``       every UE's realised error per slot, as the evaluator sends them
-``cc.checkpoint.npz``  the model state (x_bar and E of every UAV_A, eq. 13-14), the tally, the
-                       counters, the clocks and the lengths of the three files above
+``cc.checkpoint``      the model state (x_bar and E of every UAV_A, eq. 13-14), the tally, the
+                       counters, the clocks and the lengths of the three files above, in one
+                       buffer (:func:`encode`: a JSON header, the arrays' raw bytes, a CRC-32)
 
 A resumed CC truncates ``slots.jsonl`` and ``cc.rows`` to the lengths the checkpoint gives (a
 slot written after the checkpoint is written again, identically: the other processes answer a
@@ -27,6 +28,9 @@ from __future__ import annotations
 
 import json
 import os
+import struct
+import zlib
+from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,11 +38,15 @@ import numpy as np
 
 from scc import atomic
 
-CHECKPOINT = "cc.checkpoint.npz"
-PREVIOUS = "cc.checkpoint.prev.npz"
+CHECKPOINT = "cc.checkpoint"
+PREVIOUS = "cc.checkpoint.prev"
 ROWS = "cc.rows"
 UE_ERRORS = "cc.ue_errors"
-FORMAT = 1
+FORMAT = 2
+"""2: one buffer of :func:`encode` (1 was an ``.npz``: a zip archive per slot, most of the cost
+of a slot's commit)."""
+MAGIC = b"SCC-CKPT"
+_HEAD = struct.Struct("<8sII")           # magic, header bytes, CRC-32 of everything after
 
 
 class CheckpointError(ValueError):
@@ -123,8 +131,48 @@ class RowLayout:
         return out
 
 
+def encode(arrays: dict[str, np.ndarray], meta: dict) -> bytes:
+    """A checkpoint as one buffer: :data:`MAGIC`, the header's length and the CRC-32 of the rest,
+    then a JSON header (``meta`` with the format, and each array's name, dtype and shape), then
+    the arrays' bytes in that order (C order)."""
+    blobs, index = [], []
+    for name, value in arrays.items():
+        a = np.ascontiguousarray(value)
+        index.append([name, a.dtype.str, list(a.shape)])
+        blobs.append(a.tobytes())
+    header = json.dumps({"meta": {**meta, "format": FORMAT}, "arrays": index},
+                        separators=(",", ":")).encode()
+    body = header + b"".join(blobs)
+    return _HEAD.pack(MAGIC, len(header), zlib.crc32(body)) + body
+
+
+def decode(data: bytes) -> tuple[dict[str, np.ndarray], dict]:
+    """The arrays and the meta of :func:`encode`'s buffer; ValueError naming what is wrong (not
+    a checkpoint, torn, a format of another version)."""
+    if len(data) < _HEAD.size or data[:len(MAGIC)] != MAGIC:
+        raise ValueError("no checkpoint header")
+    _, n_header, crc = _HEAD.unpack_from(data)
+    body = memoryview(data)[_HEAD.size:]
+    if n_header > len(body) or zlib.crc32(body) != crc:
+        raise ValueError("checksum mismatch (a torn or damaged file)")
+    header = json.loads(bytes(body[:n_header]))
+    arrays, i = {}, n_header
+    for name, dtype, shape in header["arrays"]:
+        dt = np.dtype(dtype)
+        if dt.hasobject:
+            raise ValueError(f"array {name}: dtype {dtype} holds objects")
+        n = dt.itemsize * int(np.prod(shape, dtype=np.int64))
+        if i + n > len(body):
+            raise ValueError(f"array {name}: {n} bytes, {len(body) - i} left")
+        arrays[name] = np.frombuffer(body[i:i + n], dtype=dt).reshape(shape).copy()
+        i += n
+    if i != len(body):
+        raise ValueError(f"{len(body) - i} bytes after the last array")
+    return arrays, header["meta"]
+
+
 def write(path: Path, arrays: dict[str, np.ndarray], meta: dict, durable: bool = True) -> None:
-    """Replace the checkpoint at `path` with `arrays` and the JSON `meta`.
+    """Replace the checkpoint at `path` with `arrays` and the JSON `meta` (:func:`encode`).
 
     Durable: atomically (temporary file, fsync, rename over `path`, fsync of the folder).
     Else (every slot between durable ones) without fsync and without renaming over a file:
@@ -132,18 +180,24 @@ def write(path: Path, arrays: dict[str, np.ndarray], meta: dict, durable: bool =
     about 1-2 ms, most of a lockstep slot's CPU in the CC). The new file is written beside,
     `path` becomes :data:`PREVIOUS` and the new file `path`: a crash of the CC at any instant
     leaves `path` or, between the two renames, :data:`PREVIOUS` whole (:func:`find`)."""
-    meta_bytes = np.frombuffer(json.dumps({**meta, "format": FORMAT}).encode(), np.uint8)
+    data = encode(arrays, meta)
     if durable:
-        atomic.replace_file(path, lambda f: np.savez(f, meta=meta_bytes, **arrays))
+        atomic.replace_file(path, lambda f: f.write(data))
         fsync_dir(path.parent)
         return
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, meta=meta_bytes, **arrays)
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+    try:
+        left = memoryview(data)
+        while left:
+            left = left[os.write(fd, left):]
+    finally:
+        os.close(fd)
     previous = path.with_name(PREVIOUS)
-    previous.unlink(missing_ok=True)
-    if path.exists():
-        os.rename(path, previous)
+    with suppress(FileNotFoundError):
+        os.unlink(previous)
+    with suppress(FileNotFoundError):
+        os.rename(path, previous)               # the first write of a run has none
     os.rename(tmp, path)
 
 
@@ -159,10 +213,8 @@ def find(out: Path) -> Path | None:
 def read(path: Path) -> tuple[dict[str, np.ndarray], dict]:
     """The arrays and the meta of the checkpoint at `path`."""
     try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files if k != "meta"}
-            meta = json.loads(bytes(z["meta"]).decode())
-    except (OSError, ValueError, KeyError) as err:
+        arrays, meta = decode(path.read_bytes())
+    except (OSError, ValueError, KeyError, TypeError) as err:
         raise CheckpointError(f"{path}: not a readable checkpoint ({err})") from None
     if meta.get("format") != FORMAT:
         raise CheckpointError(f"{path}: checkpoint format {meta.get('format')!r}, expected {FORMAT}")

@@ -175,6 +175,27 @@ def test_a_checkpoint_of_another_run_is_refused(tmp_path):
         checkpoint.read(path)
 
 
+def test_a_checkpoint_keeps_every_array_exactly_and_a_torn_or_damaged_one_is_refused(tmp_path):
+    """The checkpoint's own format (cc.checkpoint.encode): dtypes, shapes and values back as
+    written; a file cut short (a CC killed in the write) or with one byte changed is refused,
+    never read as a different state."""
+    path = tmp_path / checkpoint.CHECKPOINT
+    arrays = {"xbar": np.arange(12.0).reshape(2, 6) / 7, "counts": np.arange(5, dtype=np.int64),
+              "empty": np.zeros(0), "e": np.ones((2, 6, 6), dtype=np.float32)}
+    checkpoint.write(path, arrays, {"slot": 7, "fleet": {"1": {"out_s": 0.5}}}, durable=False)
+    back, meta = checkpoint.read(path)
+    assert meta["slot"] == 7 and meta["fleet"] == {"1": {"out_s": 0.5}} and set(back) == set(arrays)
+    for name, value in arrays.items():
+        assert back[name].dtype == value.dtype and back[name].shape == value.shape
+        np.testing.assert_array_equal(back[name], value)
+    data = path.read_bytes()
+    for bad in (data[:-1], data[:len(data) // 2], data[:-3] + bytes([data[-3] ^ 1]) + data[-2:],
+                data[:20] + bytes([data[20] ^ 0x40]) + data[21:]):
+        path.write_bytes(bad)
+        with pytest.raises(checkpoint.CheckpointError, match="not a readable checkpoint"):
+            checkpoint.read(path)
+
+
 def test_a_record_file_keeps_what_the_checkpoint_counted(tmp_path):
     f = checkpoint.RecordFile(tmp_path / "r", 3)
     for i in range(5):

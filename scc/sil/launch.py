@@ -83,7 +83,7 @@ class RunOptions:
 
 
 RUN_FILES = ("metrics.json", "traces.npz", "slots.jsonl", "cc.tlog", "processes.json", "config.yaml",
-             "cc.checkpoint.npz", "cc.checkpoint.prev.npz", "cc.rows", "cc.ue_errors")
+             "cc.checkpoint", "cc.checkpoint.prev", "cc.rows", "cc.ue_errors")
 """What a run leaves in its --out directory (with logs/ and, unless --secrets, secrets/)."""
 
 
