@@ -152,9 +152,10 @@ class SilClock(ABC):
         return slot_ms(t, sub, self.subs, self.slot_s)
 
     # ---- publishing and waiting ----------------------------------------------------------
-    def tick(self, slot: int, sub: int = 0, final: bool = False) -> None:
-        """Publish a clock tick (through the link emulator, after every command sent before)."""
-        self.bus.put(self.clock_key, protocol.Tick(slot, sub, final).encode())
+    def tick(self, slot: int, sub: int = 0, final: bool = False, resend: bool = False) -> None:
+        """Publish a clock tick (through the link emulator, after every command sent before);
+        ``resend``: see :class:`~scc.bus.protocol.Tick`."""
+        self.bus.put(self.clock_key, protocol.Tick(slot, sub, final, resend).encode())
 
     def pump(self, timeout: float, what: str, until: Callable[[], bool]) -> None:
         """Handle messages (and housekeeping) until ``until()`` holds; after ``timeout`` s of

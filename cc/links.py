@@ -66,6 +66,7 @@ class VehicleLinks:
         self._seq = 0
         self._lock = threading.RLock()
         self._pending: list[tuple[int, bytes, bytes | None]] | None = None
+        self._holder: int | None = None             # the thread whose bundle is open
 
     @property
     def seq(self) -> int:
@@ -93,11 +94,11 @@ class VehicleLinks:
             if self._pending is not None:
                 yield
                 return
-            self._pending = []
+            self._pending, self._holder = [], threading.get_ident()
             try:
                 yield
             finally:
-                entries, self._pending = self._pending, None
+                entries, self._pending, self._holder = self._pending, None, None
                 if entries:
                     self._bus.put(self._key, protocol.LinkBundle(tuple(entries)).encode())
 
@@ -110,14 +111,18 @@ class VehicleLinks:
             if self._pending is not None:
                 raise RuntimeError("VehicleLinks.collect inside an open bundle")
             entries: list[tuple[int, bytes, bytes | None]] = []
-            self._pending = entries
+            self._pending, self._holder = entries, threading.get_ident()
             try:
                 yield entries
             finally:
-                self._pending = None
+                self._pending, self._holder = None, None
 
     def _out(self, j: int, frames: bytes, attachment: bytes | None) -> None:
-        """One datagram for vehicle j: into the open bundle, or a bundle of its own."""
+        """One datagram for vehicle j: into the open bundle (this thread's), or a bundle of its
+        own."""
+        if self._holder == threading.get_ident():          # a round's datagrams: no new block
+            self._pending.append((j, frames, attachment))
+            return
         with self.bundle():
             self._pending.append((j, frames, attachment))
 
@@ -125,10 +130,11 @@ class VehicleLinks:
         """Run ``build`` with link j's MAVLink object at the shared sequence number; send what
         it packed as one datagram (with ``attachment`` for the radio, if given) and log it."""
         link = self.links[j]
+        mav = link.mav
         with self._lock:
-            link.mav.seq = self._seq
-            run_builder(build, link.mav)
-            self._seq = link.mav.seq
+            mav.seq = self._seq
+            build(mav)
+            self._seq = mav.seq
             self.tlog.write(link.flush(attachment))
 
     def forward(self, j: int, msg: Message) -> None:

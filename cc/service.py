@@ -178,7 +178,7 @@ class ControlCentre:
     def run_slot(self, t: int) -> None:
         """Slot t: channel state, plan, requests, reports, close, command, record."""
         clock = self.clock
-        clock.tick(t)
+        clock.tick(t, resend=self.resumed and t == self.start_slot)   # errors the dead CC lost
         csi = self.inbox.csi
         clock.pump(self.sc.sil.lockstep_timeout_s, f"channel state of slot {t}", lambda: t in csi)
         c0 = clock.perf()

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 _LINK_MASK = ~3
+_STAMP = struct.Struct(">Q").pack
 FLUSH_BYTES = 64 * 1024
 FLUSH_S = 0.25
 
@@ -30,12 +31,13 @@ class TlogWriter:
     def write(self, frames: list[bytes]) -> None:
         if not frames:
             return
-        now = struct.pack(">Q", int(time.time() * 1e6) & _LINK_MASK)
+        now = _STAMP(int(time.time() * 1e6) & _LINK_MASK)
         with self._lock:
+            pending = self._pending
             for f in frames:
-                self._pending += now
-                self._pending += f
-            if len(self._pending) >= FLUSH_BYTES or time.monotonic() - self._flushed_at >= FLUSH_S:
+                pending += now
+                pending += f
+            if len(pending) >= FLUSH_BYTES or time.monotonic() - self._flushed_at >= FLUSH_S:
                 self._flush()
 
     def _flush(self) -> None:

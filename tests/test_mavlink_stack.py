@@ -120,6 +120,76 @@ def test_signing_refusals_are_counted_by_their_reason_never_as_crc_or_framing():
     assert set(vehicle.counters) == set(PARSE_ERRORS)
 
 
+def _parsed_state(rx: Receiver, msgs: list) -> tuple:
+    """What a feed gave and every counter it moved (the receiver's and pymavlink's)."""
+    mav, signing = rx.mav, rx.mav.signing
+    return ([(m.get_type(), bytes(m.get_msgbuf()), m.get_seq(), m.get_srcSystem()) for m in msgs],
+            rx.counters, rx.received, mav.total_packets_received, mav.total_bytes_received,
+            mav.total_receive_errors, mav.buf_len(), dict(signing.stream_timestamps),
+            signing.timestamp, signing.goodsig_count, signing.badsig_count, signing.sig_count)
+
+
+@pytest.mark.parametrize("signed", [True, False])
+def test_whole_frames_decoded_at_once_give_what_the_byte_parser_gives(signed, monkeypatch):
+    """Receiver.feed cuts a datagram of whole MAVLink 2 frames at their lengths and decodes
+    each; it must give the messages, refusals and counters pymavlink's parse_buffer gives, on
+    good datagrams and on every kind of damage (random byte flips, cuts, junk, MAVLink 1,
+    unknown ids, replays, other keys)."""
+    import random
+
+    from scc.mavlink import receive
+    rng = random.Random(7)
+    sender, stranger = Node(255, 190), Node(255, 190)
+    fast, slow = Receiver(make_mav(3, 1)), Receiver(make_mav(3, 1))
+    if signed:
+        for node in (sender, stranger):
+            node.sign(KEY if node is sender else OTHER_KEY)
+        from scc.mavlink.signing import now_timestamp, secure
+        start = now_timestamp()                      # one signing clock for both receivers
+        for rx in (fast, slow):
+            secure(rx.mav, KEY, timestamp=start)
+    v1 = Node(255, 190)
+
+    def datagram() -> bytes:
+        for _ in range(rng.randint(1, 4)):
+            pick = rng.random()
+            if pick < 0.5:
+                setpoints.send_accel_target(sender.mav, 3, rng.randint(0, 10**6), 0.5, -0.25)
+            elif pick < 0.8:
+                commands.send_arm(sender.mav, 3, True)
+            else:
+                commands.send_arm(stranger.mav, 3, True)
+                sender.mav.file.frames.extend(stranger.take())
+        data = bytearray(sender.take_bytes())
+        kind = rng.random()
+        if kind < 0.15:
+            data[rng.randrange(len(data))] ^= 1 << rng.randrange(8)
+        elif kind < 0.25:
+            data = data[:rng.randrange(len(data))]
+        elif kind < 0.3:
+            data = bytearray(b"\x00junk") + data
+        elif kind < 0.35:
+            v1.mav.send(v1.mav.command_long_encode(3, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0),
+                        force_mavlink1=True)
+            data += v1.take_bytes()
+        elif kind < 0.4:
+            data += craft_v2_frame(60000, b"\x01\x02\x03\x04", crc_extra=0)
+        elif kind < 0.45:
+            data[2] |= 0x02                                   # an incompat flag nobody knows
+        return bytes(data)
+
+    sent_before: list[bytes] = []
+    for _ in range(400):
+        data = datagram() if not sent_before or rng.random() > 0.1 else rng.choice(sent_before)
+        sent_before.append(data)
+        got_fast = fast.feed(data)
+        with monkeypatch.context() as m:
+            m.setattr(receive, "whole_frames", lambda data: None)
+            got_slow = slow.feed(data)
+        assert _parsed_state(fast, got_fast) == _parsed_state(slow, got_slow)
+    assert fast.received > 100 and sum(fast.counters.values()) > 50
+
+
 def test_mavlink1_is_refused_on_a_signed_link():
     cc, vehicle = signed_pair()
     v1 = Node(255, 190)

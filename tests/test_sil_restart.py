@@ -74,6 +74,28 @@ def test_a_killed_cc_resumes_from_its_checkpoint_and_the_run_equals_the_batch_en
     np.testing.assert_array_equal(tr["pos_err"], batch.traces["pos_err"])  # nor a position error
     log = (out / "logs" / "cc.log").read_text()
     assert "restart 1 of 3" in log and "cc: resumed after slot" in log
+    # the resumed CC's first tick asked the evaluator for the errors the dead CC may have lost
+    resumed_at = int(log.split("cc: resumed after slot ")[1].split()[0]) + 1
+    assert f"ue_sim: a resumed CC at slot {resumed_at}: sent the errors of slots" in (
+        out / "logs" / "evaluator.log").read_text()
+
+
+def test_the_evaluator_sends_errors_again_on_a_repeated_slot_or_a_resumed_ccs_first_tick():
+    """A resumed CC either repeats a slot (its checkpoint is older than its last tick) or
+    starts after its checkpoint with ``resend``: errors of the slots in between went to the CC
+    that died and must come again. An ordinary tick, a sub-tick or the flight phase's must not
+    (every slot's errors sent four times over)."""
+    from scc.bus.protocol import Tick
+    from ue_sim.__main__ import resends
+    tick = Tick.decode(Tick(13, resend=True).encode(), "clock")
+    assert tick == Tick(13, 0, False, True)
+    assert resends(tick, last_tick=12) and resends(Tick(12), last_tick=12)
+    assert resends(Tick(5), last_tick=12)
+    assert not resends(Tick(13), last_tick=12) and not resends(Tick(12, sub=3), last_tick=12)
+    assert not resends(Tick(-1), last_tick=-1) and not resends(Tick(-1, sub=0), last_tick=4)
+    assert b"resend" not in Tick(13).encode()                 # the usual tick stays as it was
+    with pytest.raises(Exception, match="resend must be true or false"):
+        Tick.decode(b'{"slot": 3, "final": false, "resend": 1}', "clock")
 
 
 def test_a_killed_vehicle_process_restarts_and_its_vehicle_rejoins(tmp_path):

@@ -16,7 +16,15 @@ from scc.node import freeze_heap, get, parser, run_main, setup
 from .evaluator import UeEvaluator
 
 RESEND_SLOTS = 4
-"""How many of the last slots' errors the evaluator sends again when a slot repeats."""
+"""How many of the last slots' errors the evaluator sends again when a slot repeats or a
+resumed CC asks (:class:`~scc.bus.protocol.Tick` ``resend``)."""
+
+
+def resends(tick: protocol.Tick, last_tick: int) -> bool:
+    """Whether ``tick`` (not final) asks for the last slots' errors again: a resumed CC repeats
+    a slot, or starts after its checkpoint and says so (``resend``): errors sent to the CC that
+    died may never have been recorded."""
+    return tick.sub == 0 and (0 <= tick.slot <= last_tick or tick.resend)
 
 
 def serve(args):
@@ -39,9 +47,12 @@ def serve(args):
                 tick = protocol.Tick.decode(data, key)
                 if tick.final:
                     final_slot = tick.slot
-                elif tick.sub == 0 and 0 <= tick.slot <= last_tick:   # a resumed CC repeats a slot
+                elif resends(tick, last_tick):
                     for slot, (errors, pos) in sorted(recent.items()):
                         ctx.bus.put(k.eval_errors(), protocol.UeErrors(slot, errors, pos).encode())
+                    if tick.resend:
+                        print(f"ue_sim: a resumed CC at slot {tick.slot}: sent the errors of "
+                              f"slots {sorted(recent)} again", file=sys.stderr, flush=True)
                 last_tick = max(last_tick, tick.slot)
             else:
                 j = k.parse_truth_key(key)

@@ -102,23 +102,30 @@ def _dumps(obj: Any) -> bytes:
 class Tick:
     """A SIL clock tick: sim time ``slot * dt + sub * dt / subs`` into the mission; ``final``
     ends the run. Slot -1 is the flight phase before the mission (lockstep only): its ticks
-    count ``sub`` up from 0, one per ``dt / subs`` of sim time."""
+    count ``sub`` up from 0, one per ``dt / subs`` of sim time. ``resend`` (a resumed CC's
+    first tick): the evaluator sends the errors of its last slots again, since those it sent
+    to the CC that died may never have been recorded."""
 
     slot: int
     sub: int = 0
     final: bool = False
+    resend: bool = False
 
     def encode(self) -> bytes:
-        return _dumps({"slot": self.slot, "sub": self.sub, "final": self.final})
+        obj = {"slot": self.slot, "sub": self.sub, "final": self.final}
+        if self.resend:
+            obj["resend"] = True
+        return _dumps(obj)
 
     @classmethod
     def decode(cls, data: bytes, where: str) -> "Tick":
         obj = _object(data, where, ("slot", "final"))
-        final = obj["final"]
-        if not isinstance(final, bool):
-            raise ProtocolError(f"{where}: final must be true or false, got {final!r}")
+        final, resend = obj["final"], obj.get("resend", False)
+        for name, flag in (("final", final), ("resend", resend)):
+            if not isinstance(flag, bool):
+                raise ProtocolError(f"{where}: {name} must be true or false, got {flag!r}")
         return cls(_int(obj["slot"], where, "slot", -1), _int(obj.get("sub", 0), where, "sub", 0, 10**9),
-                   final)
+                   final, resend)
 
 
 def subticks(command_rate_hz: float, slot_s: float) -> int:

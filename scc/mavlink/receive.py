@@ -12,6 +12,14 @@ With ``datagram=True`` (each Zenoh sample or UDP datagram holds whole frames) by
 parser after a :meth:`Receiver.feed` are a truncated frame: dropped and counted as ``bad_frame``
 so that they cannot swallow the next datagram. With ``datagram=False`` (a TCP byte stream)
 partial frames are kept for the next feed.
+
+A datagram that is exactly a run of whole MAVLink 2 frames (the usual case: what a node sent
+together) is cut at the frame lengths its headers give (:func:`whole_frames`) and each frame
+handed to pymavlink's ``MAVLink.decode``, which is what ``parse_buffer`` does for it after
+walking the bytes one parser step at a time; anything else (a MAVLink 1 frame, bytes before a
+start marker, bad incompat flags, a truncated frame, a partial frame waiting) takes
+``parse_buffer`` itself. Messages, refusals and pymavlink's counters come out the same either way
+(``tests/test_mavlink_stack.py``).
 """
 from __future__ import annotations
 
@@ -26,6 +34,28 @@ PARSE_ERRORS = ("bad_crc", "unsigned", "bad_signature", "replayed", "unknown_id"
 SIGNING_REJECTS = ("bad_signature", "replayed")
 _REASONS = (("invalid MAVLink CRC", "bad_crc"), ("Invalid signature", "signature"))
 _HEADER_V1 = mavlink2.HEADER_LEN_V1 + 2
+_V2 = mavlink2.PROTOCOL_MARKER_V2
+_SIGNED = mavlink2.MAVLINK_IFLAG_SIGNED
+_V2_OVERHEAD = mavlink2.HEADER_LEN_V2 + 2                 # header and CRC around the payload
+_SIGNATURE = mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN
+
+
+def whole_frames(data: bytes) -> list[bytearray] | None:
+    """``data`` cut into its MAVLink 2 frames when it is exactly a run of them, each a
+    ``bytearray`` (what ``MAVLink.decode`` takes); None for anything else (the parser's)."""
+    frames, i, n = [], 0, len(data)
+    while i < n:
+        if data[i] != _V2 or i + 3 > n:
+            return None
+        flags = data[i + 2]
+        if flags & ~_SIGNED:
+            return None
+        end = i + _V2_OVERHEAD + data[i + 1] + (_SIGNATURE if flags else 0)
+        if end > n:
+            return None
+        frames.append(bytearray(data[i:end]))
+        i = end
+    return frames
 
 
 def classify(msg: Message) -> str | None:
@@ -68,6 +98,7 @@ class Receiver:
         self.mav = mav
         self.datagram = datagram
         self._refused = _refusal_types(mav, keep_unknown)
+        self._dialect = sys.modules[type(mav).__module__]
         self._counts: dict[str, int] = {name: 0 for name in PARSE_ERRORS}
         self.received = 0
 
@@ -75,7 +106,10 @@ class Receiver:
         """Parse ``data``; return the good messages in order, count the rest."""
         mav = self.mav
         try:
-            parsed = mav.parse_buffer(bytes(data)) or []
+            frames = (whole_frames(data) if self.datagram and mav.robust_parsing
+                      and mav.buf_len() == 0 else None)
+            parsed = (mav.parse_buffer(bytes(data)) or [] if frames is None
+                      else self._decode(frames, len(data)))
         except Exception:  # noqa: BLE001 - hostile input must never take the process down
             parsed = []
             self._counts["bad_frame"] += 1
@@ -89,6 +123,24 @@ class Receiver:
             self._count_refused(parsed)
         self.received += len(good)
         return good
+
+    def _decode(self, frames: list[bytearray], size: int) -> list[Message]:
+        """Whole frames through ``MAVLink.decode`` as ``parse_buffer`` takes them: a frame it
+        refuses is ``MAVLink_bad_data`` with its reason, pymavlink's counters move alike."""
+        mav, dialect = self.mav, self._dialect
+        mav.total_bytes_received += size
+        parsed = []
+        for frame in frames:
+            try:
+                msg = mav.decode(frame)
+            except dialect.MAVError as reason:
+                msg = dialect.MAVLink_bad_data(frame, reason.message)
+                mav.total_receive_errors += 1
+            mav.total_packets_received += 1
+            parsed.append(msg)
+        if frames:
+            mav.expected_length = _V2_OVERHEAD
+        return parsed
 
     def _count_refused(self, parsed: list[Message]) -> None:
         """Count the refused messages among ``parsed`` by reason."""
