@@ -87,6 +87,12 @@ expect: null
 sil:
   key_prefix: scc
   router_listen: null
+  tls:
+    mode: auto
+    names: []
+    certificate: null
+    private_key: null
+    root_ca: null
   signing_key_file: null
   autopilot: ardupilot
   command_rate_hz: 10.0
