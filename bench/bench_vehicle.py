@@ -1,6 +1,7 @@
 """Per-vehicle cost of the simulated autopilot: CPU per vehicle-second and memory per vehicle.
 
     python bench/bench_vehicle.py [--vehicles 50] [--seconds 30] [--flavour ardupilot]
+    python bench/bench_vehicle.py --lockstep [--vehicles 8] [--seconds 300] [--repeat 5]
 
 Runs N clocked SIL vehicles in one process, as one vehicle process of the SIL hosts them
 (``sil.vehicles_per_process``), armed in GUIDED/OFFBOARD with one acceleration target per 1 s
@@ -9,6 +10,12 @@ slot, polled every 20 ms (the SIL loop's pace), ticked once per slot; then N fre
 are the CPU the vehicle code itself costs. Reports CPU per vehicle per second of flight, the
 share of one core that 500 vehicles would need, and the RSS added per vehicle (tracemalloc
 and ``ru_maxrss``).
+
+``--lockstep`` instead plays what a lockstep SIL slot asks of one vehicle on ``configs/paper.yaml``
+(``sil.command_rate_hz`` sub-slots): the slot's tick, a signed HEARTBEAT request, then each
+sub-tick followed by its signed acceleration target, and reports the best of ``--repeat`` runs as
+``lockstep vehicle N us CPU per vehicle-slot`` (the vehicle's side of ``bench/bench_sil.py``
+without the processes, the bus and the radio).
 """
 from __future__ import annotations
 
@@ -19,16 +26,23 @@ import tracemalloc
 
 import numpy as np
 
+from pymavlink.dialects.v20 import ardupilotmega as M
+
 from scc import flavours
+from scc.bus import protocol
 from scc.config import load_scenario
 from scc.flavours import flavour as flavour_named
 from scc.mavlink import commands, setpoints
 from scc.mavlink.ids import CC_COMPONENT_ID, CC_SYSTEM_ID
 from scc.mavlink.node import Node
+from scc.mavlink.signing import key_of
 from scc.world import World
 from uav_sim.vehicle import SimVehicle
 
 POLL_S = 0.02
+LOCKSTEP_WALL_S = 1 / 60
+"""--lockstep: wall time per slot (a lockstep run's pace): the wall-clock telemetry streams send
+what they would in the SIL, not one of each per slot."""
 
 
 def world_for(n: int) -> World:
@@ -72,6 +86,39 @@ def mission(vehicles: list[SimVehicle], cc: Node, flavour: str, seconds: int) ->
     return time.process_time() - cpu0
 
 
+def lockstep(world: World, flavour: str, n: int, seconds: int) -> float:
+    """CPU seconds of ``seconds`` lockstep slots of ``n`` signed vehicles (see the docstring)."""
+    key = key_of("benchmark passphrase")
+    cc = Node(CC_SYSTEM_ID, CC_COMPONENT_ID)
+    cc.sign(key)
+    vehicles = [SimVehicle(world, j, 2, flavour=flavour, boot_wall_s=0.0) for j in range(1, n + 1)]
+    for v in vehicles:
+        v.sign_with(key)
+    fl = flavour_named(flavour)
+    c = fl.command(fl.mission_mode)
+    subs = protocol.subticks(world.scenario.sil.command_rate_hz, world.scenario.dynamics.slot_s)
+    for v in vehicles:
+        v.handle(sent(cc, setpoints.send_accel_target, v.sysid, 0, 0.0, 0.0), 0.0)
+        v.handle(sent(cc, commands.send_arm, v.sysid, True), 0.0)
+        v.handle(sent(cc, commands.send_mode_command, v.sysid, c.base_mode, c.main, c.sub), 0.0)
+        v.tick(0, 0.0)
+        v.process.take(0)
+    heartbeat = M.MAVLINK_MSG_ID_HEARTBEAT
+    frames = [[(sent(cc, commands.send_command_long, v.sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, heartbeat),
+                [sent(cc, setpoints.send_accel_target, v.sysid, v.slot_ms(t), 0.1, -0.1)
+                 for _ in range(1, subs)]) for v in vehicles] for t in range(1, seconds + 1)]
+    cpu0 = time.process_time()                      # the CC's packing above is not counted
+    for t, slot in enumerate(frames, start=1):
+        wall = t * LOCKSTEP_WALL_S
+        for v, (request, targets) in zip(vehicles, slot):
+            v.tick(t, float(t))
+            v.handle(request, wall)
+            for sub, target in enumerate(targets, start=1):
+                v.tick(t, t + sub / subs)
+                v.handle(target, wall)
+    return time.process_time() - cpu0
+
+
 def free_run(vehicles: list[SimVehicle], cc: Node, flavour: str, seconds: int) -> float:
     """Standalone vehicles flying a velocity target (take-off first); CPU seconds."""
     wall = 0.0
@@ -99,8 +146,17 @@ def main() -> None:
     ap.add_argument("--vehicles", type=int, default=50)
     ap.add_argument("--seconds", type=int, default=30)
     ap.add_argument("--flavour", default="ardupilot", choices=flavours.names())
+    ap.add_argument("--lockstep", action="store_true", help="the lockstep slot's cost per vehicle")
+    ap.add_argument("--repeat", type=int, default=5, help="--lockstep: runs, the best reported")
     args = ap.parse_args()
     world = world_for(args.vehicles)
+    if args.lockstep:
+        lockstep(world, args.flavour, 1, 5)                              # warm-up
+        best = min(lockstep(world, args.flavour, args.vehicles, args.seconds)
+                   for _ in range(args.repeat))
+        print(f"lockstep vehicle {best / (args.vehicles * args.seconds) * 1e6:.1f} us CPU per "
+              f"vehicle-slot")
+        return
     cc = Node(CC_SYSTEM_ID, CC_COMPONENT_ID)
     # warm-up: load the compiled step and the ZOH of the sub-step once (not per vehicle)
     mission([SimVehicle(world, 1, 2, flavour=args.flavour, boot_wall_s=0.0)], cc, args.flavour, 2)

@@ -487,6 +487,28 @@ def test_type_mask_bits_read_as_each_autopilot_reads_them(paper_world, gcs, name
     assert v.autopilot.counters["unsupported_type_mask"] == (0 if flies else 1)
 
 
+@pytest.mark.parametrize("name", FLAVOURS)
+def test_one_autopilot_reads_each_mask_of_a_changing_stream_as_its_own(paper_world, gcs, name):
+    """The masks of MASKS in turn, twice, to one autopilot: each counted as that mask reads
+    (a reading kept for the wrong mask, or the first mask's reading reused, miscounts), and a
+    non-finite value only in a field the mask ignores does not refuse it."""
+    v = vehicle(paper_world, name)
+    refused, wall = 0, BOOT
+    for mask, ardupilot, px4 in MASKS + MASKS:
+        flies = {"ardupilot": ardupilot, "px4": px4}[name]
+        wall += 0.05
+        v.handle(target(gcs, mask, pos=(1.0, 2.0, -3.0), vel=(1.0, 0.0, 0.0), acc=(0.5, 0.0, 0.0)), wall)
+        refused += not flies
+        assert v.autopilot.counters["unsupported_type_mask"] == refused, hex(mask)
+    nan = math.nan
+    v.handle(target(gcs, ACC_MASK, pos=(nan, nan, nan), vel=(nan, nan, nan), acc=(0.5, 0.0, 0.0)), wall + 0.05)
+    v.handle(target(gcs, 0x0DC7, pos=(nan, nan, nan), vel=(1.0, 0.0, 0.0), acc=(nan, nan, nan)), wall + 0.1)
+    assert v.autopilot.counters["non_finite"] == 0
+    v.handle(target(gcs, 0x0DC7, pos=(0.0, 0.0, 0.0), vel=(1.0, nan, 0.0), acc=(0.0, 0.0, 0.0)), wall + 0.15)
+    v.handle(target(gcs, 0x0DF8, pos=(0.0, 0.0, nan), vel=(0.0, 0.0, 0.0), acc=(0.0, 0.0, 0.0)), wall + 0.2)
+    assert v.autopilot.counters["non_finite"] == 2
+
+
 def test_mavproxy_velocity_flies_north_and_px4_flies_a_velocity_at_a_held_height(quiet_world, gcs):
     v, wall = flying(quiet_world, gcs, "ardupilot", height=5.0)
     v.handle(target(gcs, 0x0FC7, vel=(1.0, 0.0, 0.0), frame=M.MAV_FRAME_BODY_NED), wall)

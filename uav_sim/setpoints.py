@@ -53,18 +53,54 @@ class LocalTarget:
     time_boot_ms: int
 
 
-def target_refusal(msg, flavour: Flavour, accel_limit: float) -> tuple[str, str] | TargetAxes:
-    """(counter, STATUSTEXT) for a local target the autopilot cannot fly, else the axes it flies."""
+#: The fields of a local target per group of :class:`TargetAxes` (finite when flown).
+_GROUP_FIELDS = (("position_xy", ("x", "y")), ("position_z", ("z",)),
+                 ("velocity_xy", ("vx", "vy")), ("velocity_z", ("vz",)),
+                 ("acceleration_xy", ("afx", "afy")))
+
+
+@dataclass(frozen=True)
+class MaskReading:
+    """A ``type_mask`` as the flavour reads it: the axes flown (or the refusal) and the fields
+    of the target those axes fly."""
+
+    axes: TargetAxes | TargetRefusal
+    fields: tuple[str, ...]
+
+    @classmethod
+    def of(cls, flavour: Flavour, type_mask: int) -> "MaskReading":
+        axes = flavour.target_axes(type_mask)
+        if isinstance(axes, TargetRefusal):
+            return cls(axes, ())
+        return cls(axes, tuple(f for group, names in _GROUP_FIELDS if getattr(axes, group)
+                               for f in names))
+
+
+class MaskReadings:
+    """The flavour's reading of each type mask seen, computed once per mask
+    (:meth:`~scc.flavours.base.Flavour.target_axes` is a function of the mask alone, and a
+    setpoint stream repeats one mask; a uint16 mask bounds the table at 65536 entries)."""
+
+    def __init__(self, flavour: Flavour) -> None:
+        self.flavour = flavour
+        self._seen: dict[int, MaskReading] = {}
+
+    def __call__(self, type_mask: int) -> MaskReading:
+        reading = self._seen.get(type_mask)
+        if reading is None:
+            reading = self._seen[type_mask] = MaskReading.of(self.flavour, type_mask)
+        return reading
+
+
+def target_refusal(msg, reading: MaskReading, accel_limit: float) -> tuple[str, str] | TargetAxes:
+    """(counter, STATUSTEXT) for a local target the autopilot cannot fly, else the axes it
+    flies (``reading``: its type mask as the flavour reads it)."""
     if msg.coordinate_frame not in FRAMES:
         return "unsupported_frame", f"Setpoint ignored: unsupported coordinate_frame {msg.coordinate_frame}"
-    axes = flavour.target_axes(msg.type_mask)
+    axes = reading.axes
     if isinstance(axes, TargetRefusal):
         return axes.reason, axes.text
-    used = ((axes.position_xy, ("x", "y")), (axes.position_z, ("z",)),
-            (axes.velocity_xy, ("vx", "vy")), (axes.velocity_z, ("vz",)),
-            (axes.acceleration_xy, ("afx", "afy")))
-    values = [getattr(msg, f) for u, names in used if u for f in names]
-    if not all(math.isfinite(v) for v in values):
+    if not all(math.isfinite(getattr(msg, f)) for f in reading.fields):
         return "non_finite", "Setpoint ignored: non-finite value"
     if axes.acceleration_xy:
         norm = math.hypot(msg.afx, msg.afy)
@@ -96,11 +132,12 @@ class SetpointIntake:
 
     def __init__(self, core: Component, modes: ModeMachine) -> None:
         self.core, self.modes = core, modes
+        self.masks = MaskReadings(core.flavour)
 
     def on_local(self, msg: Message | LocalTarget, now: float, wall: float) -> None:
         """SET_POSITION_TARGET_LOCAL_NED: position, velocity or acceleration targets (yaw ignored)."""
         core = self.core
-        axes = target_refusal(msg, core.flavour, core.params["accel_limit_mps2"])
+        axes = target_refusal(msg, self.masks(msg.type_mask), core.params["accel_limit_mps2"])
         if not isinstance(axes, TargetAxes):
             reason, text = axes
             core.count(reason)
