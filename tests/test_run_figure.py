@@ -1,4 +1,4 @@
-"""The picture of a run (scc/run_figure.py, `scc plot`): where the event bands and the raster's
+"""The picture of a run (scc/run_figure/, `scc plot`): where the event bands and the raster's
 markers are on the time axis (hand-derived), how long runs are binned, and that a figure never
 costs a run its data or exit code. (That `scc sim --out` writes run.png, a PNG of the figure's
 size, is checked by tests/test_cli.py's run of it.)"""

@@ -20,7 +20,7 @@ from matplotlib.colors import LogNorm  # noqa: E402
 from . import analysis as an  # noqa: E402
 from .experiments import SWEEP_LAMBDA, SWEEP_P_REQ, SWEEP_RMSE_M, SWEEP_SCHEMES  # noqa: E402
 from .headline import UAV, UE, UE1_UAVS  # noqa: E402
-from ..run_figure import outcome_handles, outcome_markers, outcomes  # noqa: E402
+from ..run_figure.outcomes import outcome_handles, outcome_markers, outcomes  # noqa: E402
 
 DPI = 130
 COLORS = {"proposed": "tab:blue", "continuous": "tab:green", "periodic": "tab:orange",
