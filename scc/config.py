@@ -1,8 +1,9 @@
 """Scenario configuration: every parameter of the paper (Sec. V) and of MODEL_NOTES as a named,
 validated field. Units are in the field names (``_m``, ``_s``, ``_dbm``, ``_m2`` ...).
 
-Loading goes through :func:`load_scenario`, which applies ``--set dotted.key=value`` overrides
-and turns every validation problem into a :class:`ConfigError` naming the field.
+Loading goes through :func:`load_scenario`: the file read by :mod:`scc.scenario_file` (strict
+YAML over its ``base:``), ``--set dotted.key=value`` overrides applied, and every validation
+problem turned into a :class:`~scc.schema.ConfigError` naming the field.
 """
 from __future__ import annotations
 
@@ -10,20 +11,16 @@ import copy
 import ipaddress
 import re
 from pathlib import Path
-from types import UnionType
-from typing import Any, Literal, Union, get_args, get_origin
+from typing import Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from . import scheme_registry as registry
 from .events import Event, check_events
 from .expectations import Expect
+from .scenario_file import parse_value, read_mapping
+from .schema import ConfigError
 from .schema import Strict as _Strict
-
-
-class ConfigError(ValueError):
-    """A scenario file or override is invalid; the message names the field and the problem."""
 
 
 MAX_UAVS = 1000
@@ -373,44 +370,6 @@ def _format_error(err: ValidationError, source: str) -> str:
     return f"{source}: {loc}: {msg}" if loc else f"{source}: {msg}"
 
 
-MAX_CONFIG_BYTES = 1 << 20
-
-
-class _Loader(yaml.SafeLoader):
-    """YAML without aliases (an alias bomb expands to gigabytes) and without duplicate keys
-    (the second silently wins in plain YAML)."""
-
-    def compose_node(self, parent, index):
-        if self.check_event(yaml.AliasEvent):
-            mark = self.peek_event().start_mark
-            raise yaml.YAMLError(f"aliases (*name) are not supported (line {mark.line + 1})")
-        return super().compose_node(parent, index)
-
-    def construct_mapping(self, node, deep=False):
-        seen = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            try:
-                duplicate = key in seen
-            except TypeError:
-                raise yaml.YAMLError(f"unhashable mapping key (line {key_node.start_mark.line + 1})") from None
-            if duplicate:
-                raise yaml.YAMLError(f"duplicate key {key!r} (line {key_node.start_mark.line + 1})")
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
-def _yaml(text: str) -> Any:
-    return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
-
-
-def _parse_value(text: str) -> Any:
-    try:
-        return _yaml(text)
-    except yaml.YAMLError:
-        return text
-
-
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
     """Apply ``dotted.key=value`` overrides (values parsed as YAML) to a nested dict."""
     data = copy.deepcopy(data)
@@ -424,7 +383,7 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
             if not isinstance(node.get(p, {}), dict):
                 raise ConfigError(f"--set {key}: {p} is not a section")
             node = node.setdefault(p, {})
-        node[parts[-1]] = _parse_value(value)
+        node[parts[-1]] = parse_value(value)
     return data
 
 
@@ -435,64 +394,15 @@ def scenario_from_dict(data: dict, source: str = "config") -> Scenario:
         raise ConfigError(_format_error(err, source)) from None
 
 
-def _deep_merge(base: dict, top: dict) -> dict:
-    """``top`` over ``base``: mappings merged key by key, anything else (lists too) replaced."""
-    out = dict(base)
-    for key, value in top.items():
-        out[key] = (_deep_merge(out[key], value) if isinstance(value, dict)
-                    and isinstance(out.get(key), dict) else value)
-    return out
-
-
-MAX_BASE_DEPTH = 4
-
-
-def _read_mapping(path: Path, depth: int = 0) -> dict:
-    """The YAML mapping of ``path`` over the files its ``base:`` names (relative to it)."""
-    data = _read_yaml(path)
-    base = data.pop("base", None)
-    if base is None:
-        return data
-    if not isinstance(base, str):
-        raise ConfigError(f"{path}: base: expected the path of a scenario file, got {base!r}")
-    if depth >= MAX_BASE_DEPTH:
-        raise ConfigError(f"{path}: base: more than {MAX_BASE_DEPTH} files deep (a cycle?)")
-    return _deep_merge(_read_mapping(path.parent / base, depth + 1), data)
-
-
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     """Read a YAML scenario (over the file its ``base:`` names, if any: a scenario file holds
     what differs from its base), apply overrides, validate. Raises ConfigError with one clear
     line."""
     path = Path(path)
-    data = _read_mapping(path)
+    data = read_mapping(path)
     if overrides:
         data = apply_overrides(data, overrides)
     return scenario_from_dict(data, str(path) + (" with --set" if overrides else ""))
-
-
-def _read_yaml(path: Path) -> dict:
-    """The top-level mapping of YAML file ``path``; ConfigError naming it otherwise."""
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_CONFIG_BYTES + 1)
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: is a directory, not a scenario file") from None
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read ({err.strerror})") from None
-    if len(raw) > MAX_CONFIG_BYTES:
-        raise ConfigError(f"{path}: larger than {MAX_CONFIG_BYTES} bytes; not a scenario file")
-    try:
-        data = _yaml(raw.decode("utf-8"))
-    except UnicodeDecodeError as err:
-        raise ConfigError(f"{path}: not UTF-8 text (byte {err.start})") from None
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML ({str(err).splitlines()[0]})") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: top level must be a mapping")
-    return data
 
 
 def with_scheme(sc: Scenario, name: str) -> Scenario:

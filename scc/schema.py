@@ -1,11 +1,16 @@
 """The strict base of every scenario section: unknown fields refused, NaN and infinities
-refused, no silent coercion (pydantic models, frozen)."""
+refused, no silent coercion (pydantic models, frozen); and :class:`ConfigError`, what any problem
+with a scenario (its file, a field, an override) raises."""
 from __future__ import annotations
 
 from types import UnionType
 from typing import Any, Union, get_args, get_origin
 
 from pydantic import BaseModel, ConfigDict, field_validator
+
+
+class ConfigError(ValueError):
+    """A scenario file or override is invalid; the message names the field and the problem."""
 
 
 def _kinds(annotation: Any) -> set[type]:

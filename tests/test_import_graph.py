@@ -19,7 +19,7 @@ TOP_ONLY = ("scc.engine", "scc.reproduce", "scc.cli")    # what no process packa
 # (the paper's models alone at the bottom, with the atomic file writer their cache uses): a module
 # imports only from its own layer or below (within a layer, the graph has no circle).
 LAYERS = (
-    ("scc", "scc.atomic", "scc.schema", "scc.models", "scc.models.geometry", "scc.models.channel",
+    ("scc", "scc.atomic", "scc.schema", "scc.scenario_file", "scc.models", "scc.models.geometry", "scc.models.channel",
      "scc.models.blocklength", "scc.models.dynamics", "scc.models.sensing", "scc.models.stability",
      "scc.models.positioning", "scc.models.scheduling", "scc.models.burst",
      "scc.models.link_split"),
