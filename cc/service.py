@@ -2,9 +2,10 @@
 
 :class:`ControlCentre` tells a run's story; each concern is a part of its own:
 
-1. **Connect and fly** (:mod:`cc.fleet`): every link's autopilot is identified from its
-   HEARTBEAT (ArduPilot or PX4), armed, taken off and flown to its hovering point with standard
-   commands and position targets; the CC sends its own HEARTBEAT (MAV_TYPE_GCS) at 1 Hz.
+1. **Connect and fly** (:mod:`cc.fleet`, what is sent when: :mod:`cc.fleet_commands`): every
+   link's autopilot is identified from its HEARTBEAT (ArduPilot or PX4), armed, taken off and
+   flown to its hovering point with standard commands and position targets; the CC sends its
+   own HEARTBEAT (MAV_TYPE_GCS) at 1 Hz.
 2. **Slots**: per slot the clock (:mod:`cc.clock`, lockstep or real time) starts the slot, the
    slot round (:mod:`cc.slot_round`) plans it from the channel state (CcCore.plan), the
    allocation and the sensing requests go out, the reports are taken until the radio ends the
@@ -23,52 +24,28 @@ import queue
 import sys
 from pathlib import Path
 
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-
 from scc.cc_core import CcCore
 from scc.mavlink.geodesy import Origin
 from scc.mavlink.ids import Message
 from scc.mavlink.signing import KeyRing
-from scc.node import Context, ProcessError, flight_report, freeze_heap, timed_out
+from scc.node import Context, ProcessError, freeze_heap
 
 from .clock import HOUSEKEEPING_PERIOD_S, TimeSource, clock_for, next_sample
 from .counters import SilCounters
-from .fleet import Fleet, FleetError, Phase
-from .flight_plan import FlightPlan, message_interval, request_message, set_mode
+from .fleet import Fleet, FleetError
+from .fleet_commands import FleetCommands
+from .flight_plan import FlightPlan
 from .gcs import GcsOutput
 from .heartbeats import HeartbeatSchedule
 from .inbox import Inbox
-from .links import VehicleLinks, together
+from .links import VehicleLinks
 from .recorder import Recorder, RunState, sil_section
 from .slot_round import SensingRequests, SlotRound
 from .streaming import SetpointStream
 from .tlog import TlogWriter
 
-FLIGHT_REPORT_S = 10.0
-"""How often the CC says on stderr which vehicles the flight phase still waits for ..."""
-FLIGHT_PROGRESS_S = 0.5
-"""... and, at most this often, whenever the number of ready vehicles changed (the launcher's
-progress display reads these lines, :func:`scc.node.flight_report`)."""
-POSITION_STREAM_S = 0.2
-"""Real time: the GLOBAL_POSITION_INT interval the CC asks for during the flight phase ..."""
-POSITION_REPORTS_PER_S = 500.0
-"""... or longer, so that the whole fleet sends at most this many position reports per second
-(a 500-vehicle fleet at 5 Hz would put 2500 a second on the radio)."""
-MISSION_THINNED = (mavlink2.MAVLINK_MSG_ID_SYS_STATUS, mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
-                   mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-                   mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
-"""The streams sil.mission_telemetry_interval_s slows down during the slots."""
 FLEET_STEP_S = 0.2
 """Housekeeping steps the flight phase and the mission watch of every vehicle this often."""
-
-GROUND_TRUTH_INTERVAL_S = 0.1
-"""How often the CC asks an external SITL for its ground truth (the flavour's truth_msg_id)."""
-
-END_MISSION_WAIT_S = 5.0
-
-REFRESH_WAIT_S = 1.0
-"""Lockstep flight phase: how long a round of ticks waits for a vehicle's answers (see
-:meth:`ControlCentre.refresh_views`)."""
 
 EXIT_VEHICLE_LOST = 3
 """Exit code of the CC (and of ``scc sil``) when a vehicle was lost, unless allowed."""
@@ -97,12 +74,12 @@ class ControlCentre:
                            report=lambda line: print(line, file=sys.stderr, flush=True))
         self.gcs = (GcsOutput(gcs, self.from_gcs, ring.gcs_key() if ring is not None else None)
                     if gcs else None)
-        self.external_autopilots = [v.uav for v in sc.sil.vehicles if v.mavlink and v.clock == "wall"]
         self.round = SlotRound(self.core, self.tally)
         self.setpoints = SetpointStream(self.links, self.fleet, sc.sil.command_rate_hz,
                                         self.clock.wall, self.clock.now, lambda: ctx.bus.closed)
         self.inbox = Inbox(w, k, self.links, self.round, self.fleet, self.recorder, self.tally,
                            self.gcs, self.clock.wall)
+        self.commands = FleetCommands(self.links, self.fleet, self.clock, sc.sil, ctx.bus)
         self.q: queue.SimpleQueue = queue.SimpleQueue()
         for key in (k.cc_rx(), k.link_csi(), k.link_slot_done(), k.link_stats(), k.eval_errors(),
                     k.eval_summary(), k.uav_stats_all()):
@@ -111,12 +88,9 @@ class ControlCentre:
         self.gcs_beats = HeartbeatSchedule()         # the ground station's, on the wall clock
         self.last_housekeeping = -HOUSEKEEPING_PERIOD_S
         self.last_fleet_step = -FLEET_STEP_S
-        self.last_report = self.clock.wall()
-        self.reported_ready: int | None = None        # ready vehicles in the last flight report
         self.in_mission = self.mission_over = False
         self.resumes = 0
         self.fleet_restore: dict = {}
-        self.unanswered: dict[int, float] = {}   # flight phase: since when (wall) a vehicle is silent
         self.clock.attach(self)
         if self.resumed:
             self._restore()
@@ -139,16 +113,17 @@ class ControlCentre:
                   file=sys.stderr, flush=True)
             return finished
         try:
-            self.connect()
+            self.commands.connect()
             if self.resumed:
                 self.rejoin()
             else:
                 self.clock.fly(self.sc.sil.flight_timeout_s)
-                self.report_flight(self.clock.wall(), final=True)
+                self.commands.report_flight(self.clock.wall(), final=True)
                 self.setpoints.set_targets(self.clock.initial_targets(self.w.n_uav))
         except FleetError as err:
             raise ProcessError(str(err)) from None
-        self.thin_telemetry()
+        if self.gcs is None:              # a ground station watching keeps its streams
+            self.commands.thin_telemetry()
         self.in_mission = True
         freeze_heap()                     # the flight phase's state: never scanned in a slot
         self.clock.start_mission(self.start_slot, self.resumed)
@@ -211,21 +186,9 @@ class ControlCentre:
         self.recorder.commit(t, self.core, self.tally, state, self.tlog, self.clock.wall(), final)
 
     def end_mission(self) -> None:
-        """Leave every vehicle hovering in its flavour's hold mode (LOITER / AUTO.LOITER), as a
-        ground station would, and wait (a few seconds at most) until they say they are."""
-        views = {j: v for j, v in self.fleet.views.items() if v.flavour is not None and v.sysid is not None}
-        self.setpoints.set_targets(None)                   # no more acceleration targets
-        with self.links.bundle():
-            for j, view in views.items():
-                self.links.send(j, set_mode(view, view.flavour.hold_mode))
-                self.links.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
-        try:
-            self.clock.pump(END_MISSION_WAIT_S, "",
-                            lambda: all(v.mode == v.flavour.hold_mode for v in views.values()))
-        except ProcessError:
-            held = sum(v.mode == v.flavour.hold_mode for v in views.values())
-            print(f"cc: {held} of {len(views)} vehicles confirmed their hold mode at the end",
-                  file=sys.stderr, flush=True)
+        """No more acceleration targets; every vehicle left hovering in its hold mode."""
+        self.setpoints.set_targets(None)
+        self.commands.hold()
 
     def finish(self, slots: int) -> dict:
         """metrics.json and traces.npz (by the recorder); the telemetry log closed."""
@@ -257,39 +220,6 @@ class ControlCentre:
             self.fleet.rejoin(j, self.fleet_restore.get(str(j), {}), now)
         self.clock.rejoin()
 
-    # ---- connect and fly ------------------------------------------------------------------
-    def connect(self) -> None:
-        """Wait for every vehicle's HEARTBEAT; ask for position telemetry for the flight."""
-        self.clock.pump(self.sc.sil.connect_timeout_s, "a HEARTBEAT from every UAV_A",
-                        lambda: all(v.flavour is not None for v in self.fleet.views.values()))
-        with self.links.bundle():
-            if self.clock.streams_positions:
-                for j, view in self.fleet.views.items():
-                    self.links.send(j, message_interval(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-                                                        self.position_interval_s()))
-            for j in self.external_autopilots:  # their SITL's ground truth, for the bridge's tap
-                view = self.fleet.views[j]
-                msg_id = view.flavour.truth_msg_id
-                self.links.send(j, message_interval(view, msg_id, GROUND_TRUTH_INTERVAL_S))
-
-    def position_interval_s(self) -> float:
-        """The GLOBAL_POSITION_INT interval of the flight phase (see POSITION_REPORTS_PER_S)."""
-        return max(POSITION_STREAM_S, self.w.n_uav / POSITION_REPORTS_PER_S)
-
-    def thin_telemetry(self) -> None:
-        """From slot 0 the CC needs only HEARTBEAT (the mission watch) from a vehicle: with
-        ``sil.mission_telemetry_interval_s`` set (and no ground station attached) it asks each
-        for its status and position streams at that interval."""
-        interval = self.sc.sil.mission_telemetry_interval_s
-        if interval is None or self.gcs is not None:
-            return
-        with self.links.bundle():
-            for j, view in self.fleet.views.items():
-                if view.sysid is not None:               # the five requests in one datagram
-                    self.links.send(j, together(*(message_interval(view, msg_id, interval)
-                                                  for msg_id in MISSION_THINNED)))
-        self.clock.settle()
-
     # ---- what the clock drives (cc.clock.Paced) -------------------------------------------------
     def all_ready(self) -> bool:
         return self.fleet.all_ready()
@@ -320,53 +250,13 @@ class ControlCentre:
         self.setpoints.targets_ready()
 
     def step_fleet(self) -> None:
-        """One step of every vehicle's flight phase or mission watch."""
-        now, wall = self.clock.now(), self.clock.wall()
-        with self.links.bundle():
-            for j, view in self.fleet.views.items():
-                for build in self.fleet.step(view, now, wall):
-                    self.links.send(j, build)
+        self.commands.step()
 
     def refresh_views(self) -> None:
-        """Lockstep: ask every vehicle not ready for its HEARTBEAT and position, wait for both,
-        at most REFRESH_WAIT_S: an autopilot that does not answer may be rebooting, and only
-        the ticks that go on without it move its sim time to the end of its reboot. A vehicle
-        declared lost (:mod:`cc.fleet`) is asked, not awaited; one silent for
-        ``sil.lockstep_timeout_s`` of wall time before that ends the run, named, as a wait that
-        long did."""
-        want = {j: v for j, v in self.fleet.views.items() if v.phase is not Phase.READY}
-        seen = {j: (v.last_heartbeat, id(v.position)) for j, v in want.items()}
-        with self.links.bundle():
-            for j, view in want.items():
-                self.links.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
-                self.links.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
-
-        def answered(j: int, v) -> bool:
-            return v.last_heartbeat != seen[j][0] and id(v.position) != seen[j][1]
-        awaited = {j: v for j, v in want.items() if not v.lost}     # a lost one is asked, not awaited
-        timeout = self.sc.sil.lockstep_timeout_s
-        try:
-            self.clock.pump(REFRESH_WAIT_S, "", lambda: all(answered(j, v) for j, v in awaited.items()))
-        except ProcessError:
-            pass
-        wall = self.clock.wall()
-        for j, view in awaited.items():
-            if answered(j, view):
-                self.unanswered.pop(j, None)
-            elif wall - self.unanswered.setdefault(j, wall - REFRESH_WAIT_S) >= timeout:
-                raise timed_out(timeout, f"UAV_A {j}'s HEARTBEAT and GLOBAL_POSITION_INT answers",
-                                self.ctx.bus)
+        self.commands.refresh()
 
     def poll_heartbeats(self) -> None:
-        """Lockstep: ask every vehicle for its HEARTBEAT each slot, so the mission watch sees a
-        mode change within a slot of sim time however fast the run goes (housekeeping HEARTBEATs
-        come on the wall clock)."""
-        with self.links.bundle():
-            for j, view in self.fleet.views.items():
-                self.links.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
-                if view.phase not in (Phase.READY, Phase.REENGAGING, Phase.CONNECTING):
-                    # flying the phase again (a restarted vehicle): where it is, for the next step
-                    self.links.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
+        self.commands.poll_heartbeats()
 
     def handle(self, timeout: float) -> None:
         """Housekeeping, then one received sample (waiting at most ``timeout`` s for it)."""
@@ -401,19 +291,6 @@ class ControlCentre:
         if ((self.clock.fleet_on_wall_clock or self.in_mission) and not self.mission_over
                 and wall - self.last_fleet_step >= FLEET_STEP_S):
             self.last_fleet_step = wall
-            self.step_fleet()
+            self.commands.step()
         if not self.in_mission:
-            self.report_flight(wall)
-
-    def report_flight(self, wall: float, final: bool = False) -> None:
-        """The flight phase on stderr: every FLIGHT_REPORT_S, when the number of ready vehicles
-        changed (at most every FLIGHT_PROGRESS_S), and at its end (``final``)."""
-        views = self.fleet.views.values()
-        ready = sum(v.phase is Phase.READY for v in views)
-        since = wall - self.last_report
-        if not (final or since >= FLIGHT_REPORT_S
-                or (ready != self.reported_ready and since >= FLIGHT_PROGRESS_S)):
-            return
-        self.last_report, self.reported_ready = wall, ready
-        print(flight_report(ready, len(views), self.fleet.waiting_for()), file=sys.stderr,
-              flush=True)
+            self.commands.report_flight(wall)

@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import pytest
 
 from cc.fleet import Phase
-from cc.service import FLIGHT_PROGRESS_S, FLIGHT_REPORT_S, ControlCentre
+from cc.fleet_commands import FLIGHT_PROGRESS_S, FLIGHT_REPORT_S, FleetCommands
 from scc import cli
 from scc.node import CC_READY, flight_report, read_flight_report
 from scc.sil import launch, progress
@@ -147,14 +147,14 @@ def test_the_ccs_flight_report_is_what_the_display_reads():
 
 
 def test_the_cc_reports_the_flight_when_the_count_changes(capsys):
-    """ControlCentre.report_flight: a line when the number of ready vehicles changed (not more
+    """FleetCommands.report_flight: a line when the number of ready vehicles changed (not more
     often than FLIGHT_PROGRESS_S), every FLIGHT_REPORT_S regardless, and at the end."""
     views = {1: SimpleNamespace(phase=Phase.TAKEOFF), 2: SimpleNamespace(phase=Phase.TRANSIT)}
     cc = SimpleNamespace(fleet=SimpleNamespace(views=views, waiting_for=lambda: "UAV_A 1 ..."),
                          last_report=0.0, reported_ready=None)
 
     def report(wall, final=False):
-        ControlCentre.report_flight(cc, wall, final)
+        FleetCommands.report_flight(cc, wall, final)
         return [read_flight_report(ln) for ln in capsys.readouterr().err.splitlines()]
     assert report(FLIGHT_PROGRESS_S / 2) == []                 # too soon after the last
     assert report(FLIGHT_PROGRESS_S) == [(0, 2, "UAV_A 1 ...")]
