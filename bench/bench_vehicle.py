@@ -60,19 +60,23 @@ def sent(cc: Node, send, *args) -> bytes:
     return cc.take_bytes()
 
 
-def mission(vehicles: list[SimVehicle], cc: Node, flavour: str, seconds: int) -> float:
-    """Clocked vehicles in the mission mode; CPU seconds of the whole run."""
+def engage(vehicles: list[SimVehicle], cc: Node, flavour: str) -> None:
+    """Clocked vehicles armed in the mission mode on a zero acceleration target, at slot 0."""
     fl = flavour_named(flavour)
     c = fl.command(fl.mission_mode)
-    wall = 0.0
     for v in vehicles:
-        v.handle(sent(cc, setpoints.send_accel_target, v.sysid, 0, 0.0, 0.0), wall)
-        v.handle(sent(cc, commands.send_arm, v.sysid, True), wall)
-        v.handle(sent(cc, commands.send_mode_command, v.sysid, c.base_mode, c.main, c.sub), wall)
+        v.handle(sent(cc, setpoints.send_accel_target, v.sysid, 0, 0.0, 0.0), 0.0)
+        v.handle(sent(cc, commands.send_arm, v.sysid, True), 0.0)
+        v.handle(sent(cc, commands.send_mode_command, v.sysid, c.base_mode, c.main, c.sub), 0.0)
         v.tick(0, 0.0)
-    steps = int(1 / POLL_S)
-    for v in vehicles:
         v.process.take(0)                       # the first 4096-slot chunk is drawn lazily
+
+
+def mission(vehicles: list[SimVehicle], cc: Node, flavour: str, seconds: int) -> float:
+    """Clocked vehicles in the mission mode; CPU seconds of the whole run."""
+    engage(vehicles, cc, flavour)
+    wall = 0.0
+    steps = int(1 / POLL_S)
     cpu0 = time.process_time()
     for t in range(1, seconds + 1):
         for v in vehicles:
@@ -94,15 +98,8 @@ def lockstep(world: World, flavour: str, n: int, seconds: int) -> float:
     vehicles = [SimVehicle(world, j, 2, flavour=flavour, boot_wall_s=0.0) for j in range(1, n + 1)]
     for v in vehicles:
         v.sign_with(key)
-    fl = flavour_named(flavour)
-    c = fl.command(fl.mission_mode)
+    engage(vehicles, cc, flavour)
     subs = protocol.subticks(world.scenario.sil.command_rate_hz, world.scenario.dynamics.slot_s)
-    for v in vehicles:
-        v.handle(sent(cc, setpoints.send_accel_target, v.sysid, 0, 0.0, 0.0), 0.0)
-        v.handle(sent(cc, commands.send_arm, v.sysid, True), 0.0)
-        v.handle(sent(cc, commands.send_mode_command, v.sysid, c.base_mode, c.main, c.sub), 0.0)
-        v.tick(0, 0.0)
-        v.process.take(0)
     heartbeat = M.MAVLINK_MSG_ID_HEARTBEAT
     frames = [[(sent(cc, commands.send_command_long, v.sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, heartbeat),
                 [sent(cc, setpoints.send_accel_target, v.sysid, v.slot_ms(t), 0.1, -0.1)

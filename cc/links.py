@@ -36,16 +36,11 @@ FrameBuilder = Callable[[Mav], None]
 commands.send_arm(mav, ...)``: they end in the link's outbox, in packing order."""
 
 
-def run_builder(build: FrameBuilder, mav: Mav) -> None:
-    """Run ``build``: its frames end in ``mav``'s outbox, in packing order."""
-    build(mav)
-
-
 def together(*builds: FrameBuilder) -> FrameBuilder:
     """One builder of the frames of ``builds``, in order: they go out as one datagram."""
     def build_all(mav: Mav) -> None:
         for build in builds:
-            run_builder(build, mav)
+            build(mav)
     return build_all
 
 

@@ -6,7 +6,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from cc.links import run_builder, together
+from cc.links import together
 from scc.mavlink import commands, ids, ranging, setpoints
 from scc.mavlink.node import Node, make_mav
 from scc.mavlink.outbox import Outbox, OutboxError, outbox_of
@@ -246,7 +246,7 @@ def test_builders_keep_their_order_and_the_shared_sequence_in_one_datagram():
     mav = make_mav(255, 190)
     arm = lambda m: commands.send_arm(m, 3, True)                        # noqa: E731
     target = lambda m: setpoints.send_accel_target(m, 3, 0, 0.1, 0.0)    # noqa: E731
-    run_builder(together(target, arm, target), mav)
+    together(target, arm, target)(mav)
     frames = outbox_of(mav).take()
     msgs = [m for f in frames for m in Receiver(make_mav(1, 1)).feed(f)]
     assert [(m.get_type(), m.get_seq()) for m in msgs] == [
