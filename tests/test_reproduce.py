@@ -286,11 +286,14 @@ def test_optimized_column_is_the_optimized_schemes_own_run(quick):
 def test_shared_sweep_points_are_their_own_runs(quick):
     """A continuous or periodic sweep point taken from its sweep's shared run (one run counted
     at every MSE_req, scc.reproduce.sharing) has exactly the metrics its own run gives, rerun
-    here, and its result names the run it shares; a proposed point runs alone."""
+    here, and its result names the run it shares; so does the Fig. 12b point that is the same
+    computation as a Fig. 12a one (the paper's lambda and P_req); a proposed point at another
+    MSE_req runs alone."""
     r = quick["results"]
     by_name = {e.name: e for e in quick["plan"]}
+    assert mse_name("proposed", 10) in r[lp_name(0.8, 0.95)]["shared_run"]["experiments"]
     for name in (mse_name("periodic", 3), mse_name("continuous", 12),
-                 mse_name("periodic", 12) + "__printedB"):
+                 mse_name("periodic", 12) + "__printedB", lp_name(0.8, 0.95)):
         shared = r[name]["shared_run"]
         assert name in shared["experiments"] and len(shared["experiments"]) > 1
         own = [run_unit(u)["metrics"] for u in by_name[name].units(DEFAULT_CONFIGS)]

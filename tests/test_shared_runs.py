@@ -78,7 +78,8 @@ def _experiments():
 
 def test_the_mse_sweeps_of_the_schemes_that_ignore_mse_req_share_one_run():
     """Default plan: continuous and periodic sweeps (and their printed-B pair) run once each;
-    the proposed sweep, the lambda x P_req grid, the traced and SIL runs run their own."""
+    the proposed sweep and the lambda x P_req grid run their own points except the one they
+    have in common (the paper's MSE_req, lambda and P_req); the traced and SIL runs their own."""
     exps = _experiments()
     configs = {e.name: e.resolved_config(DEFAULT_CONFIGS) for e in exps}
     units = plan_units(exps, configs, DEFAULT_CONFIGS)
@@ -90,16 +91,31 @@ def test_the_mse_sweeps_of_the_schemes_that_ignore_mse_req_share_one_run():
                                                    for r in range(2, 13))
     assert by_lead["fig12a_periodic_r02__printedB"] == ("fig12a_periodic_r02__printedB",
                                                         "fig12a_periodic_r12__printedB")
-    assert len(shared) == 4
+    assert by_lead["fig12a_proposed_r10"] == ("fig12a_proposed_r10", "fig12b_lam080_p095")
+    assert len(shared) == 5
     u = shared["fig12a_continuous_r02"]
     assert u.count_at == tuple(float(r * r) for r in range(2, 13))
+    assert shared["fig12a_proposed_r10"].count_at == ()     # proposed reads MSE_req
     # every other experiment runs as its own units, and nothing runs twice
     run_names = {u.experiment for u in units}
     served = {n for s in by_lead.values() for n in s}
     assert served | run_names == {e.name for e in exps}
     assert not (served - set(by_lead)) & run_names
-    assert all(family_key(e) is None for e in exps
-               if e.scheme in ("proposed", "optimized") or e.series)
+    assert all(family_key(e, configs[e.name]) is None for e in exps if e.series)
+
+
+def test_a_scheme_that_reads_mse_req_shares_only_an_identical_scenario():
+    """Two proposed points that differ only in MSE_req never share; the same point under
+    two names does, and so does a continuous pair that differs only in MSE_req."""
+    def key(scheme, overrides):
+        exp = Experiment("x", "Fig", "paper", overrides, scheme, 10, (1,), False)
+        return family_key(exp, exp.resolved_config(DEFAULT_CONFIGS))
+    at = "positioning.mse_req_m2="
+    assert key("proposed", (at + "100",)) == key("proposed", ("scheme.scaling_factor=0.8",))
+    assert key("proposed", (at + "100",)) != key("proposed", (at + "81",))
+    assert key("optimized", (at + "100",)) != key("proposed", (at + "100",))
+    assert key("continuous", (at + "100",)) == key("continuous", (at + "81",))
+    assert key("continuous", (at + "100",)) != key("continuous", ("scheme.success_rate=0.9",))
 
 
 def test_a_lone_member_runs_its_own_units():
@@ -123,3 +139,13 @@ def test_parts_of_a_shared_run_give_each_experiment_its_thresholds_metrics():
     assert parts["a"]["wall_s"] == parts["b"]["wall_s"] == 1.0
     assert "metrics_at" not in parts["b"]
     assert parts["b"]["shared_run"] == {"run": "a", "experiments": ["a", "b"]}
+
+
+def test_parts_of_an_identical_pair_give_each_the_runs_own_metrics():
+    exp = Experiment("a", "Fig", "paper", (), "proposed", 10, (1,), False)
+    from dataclasses import replace
+    unit = replace(exp.units(DEFAULT_CONFIGS)[0], serves=("a", "b"))
+    out = {"metrics": {"m": 7}, "wall_s": 3.0, "serving": [[1]]}
+    parts = dict(parts_of(unit, out))
+    assert parts["a"]["metrics"] == parts["b"]["metrics"] == {"m": 7}
+    assert parts["a"]["wall_s"] == 1.5

@@ -9,6 +9,10 @@ on the threshold. The batch experiments that agree in everything but MSE_req (a 
 are not made are about a fifth of the reproduction's slots. The members share their random
 numbers (each point is still the rate over its 10^6 slots, and the curve is monotone in MSE_req
 as the true one is); docs/performance.md, "Reproduction".
+
+Experiments whose resolved scenarios are equal in everything, MSE_req included (the Fig. 12a point
+at the paper's MSE_req and the Fig. 12b point at the paper's lambda and P_req), are the same
+computation whatever the scheme reads: they share one run too, each taking its metrics.
 """
 from __future__ import annotations
 
@@ -22,34 +26,40 @@ from .experiments import BATCH, Experiment, Unit
 MSE_OVERRIDE = "positioning.mse_req_m2="
 
 
-def family_key(exp: Experiment) -> str | None:
-    """What `exp` shares a run with others on (everything but its MSE_req), or None when its
-    run is its own: a SIL run, a run whose traces are kept, a scheme that reads MSE_req."""
-    if exp.producer != BATCH or exp.series or spec(exp.scheme).reads_mse_req:
+def family_key(exp: Experiment, config: dict) -> str | None:
+    """What `exp` (`config`: its resolved scenario) shares a run with others on, or None when
+    its run is its own (a SIL run, a run whose traces are kept): the resolved scenario, the
+    scheme, slots and seeds, less MSE_req for a scheme that never reads it."""
+    if exp.producer != BATCH or exp.series:
         return None
-    rest = [o for o in exp.overrides if not o.startswith(MSE_OVERRIDE)]
-    return json.dumps([exp.scenario, rest, exp.scheme, exp.slots, list(exp.seeds)])
+    scenario = json.loads(json.dumps(config))
+    if not spec(exp.scheme).reads_mse_req:
+        scenario["positioning"].pop("mse_req_m2")
+    scenario.pop("seed", None)
+    scenario.pop("slots", None)
+    return json.dumps([scenario, exp.scheme, exp.slots, list(exp.seeds)], sort_keys=True)
 
 
 def plan_units(experiments: list[Experiment], configs: dict[str, dict], configs_dir: Path,
                sil_root: Path | None = None) -> list[Unit]:
     """The units that run `experiments` (in their order; `configs`: name -> resolved scenario):
     each experiment's own units, except that a family of two or more members runs once, as the
-    units of its first member counting the failures at every member's MSE_req
-    (``Unit.count_at``, with ``Unit.serves`` naming the members in the same order)."""
+    units of its first member (``Unit.serves`` naming the members in order), counting the
+    failures at every member's MSE_req (``Unit.count_at``) when the scheme never reads it."""
+    keys = {exp.name: family_key(exp, configs[exp.name]) for exp in experiments}
     families: dict[str, list[Experiment]] = {}
     for exp in experiments:
-        key = family_key(exp)
-        if key is not None:
-            families.setdefault(key, []).append(exp)
+        if keys[exp.name] is not None:
+            families.setdefault(keys[exp.name], []).append(exp)
     out: list[Unit] = []
     for exp in experiments:
-        members = families.get(family_key(exp) or "", [exp])
+        members = families.get(keys[exp.name] or "", [exp])
         if members[0] is not exp:
             continue                       # run by its family's first member
         units = exp.units(configs_dir, sil_root)
         if len(members) > 1:
-            count_at = tuple(float(configs[m.name]["positioning"]["mse_req_m2"]) for m in members)
+            count_at = () if spec(exp.scheme).reads_mse_req else tuple(
+                float(configs[m.name]["positioning"]["mse_req_m2"]) for m in members)
             units = [replace(u, count_at=count_at, serves=tuple(m.name for m in members))
                      for u in units]
         out += units
@@ -58,11 +68,13 @@ def plan_units(experiments: list[Experiment], configs: dict[str, dict], configs_
 
 def parts_of(unit: Unit, out: dict) -> list[tuple[str, dict]]:
     """(experiment, its part) for what `unit` returned: its own, or one per member it serves,
-    each with the metrics at that member's threshold and an equal share of the wall time."""
+    each with the metrics at that member's threshold (the run's own when all members share
+    one) and an equal share of the wall time."""
     if not unit.serves:
         return [(unit.experiment, out)]
     share = out.get("wall_s", 0.0) / len(unit.serves)
     common = {k: v for k, v in out.items() if k != "metrics_at"}
-    return [(name, {**common, "metrics": out["metrics_at"][k], "wall_s": share,
+    return [(name, {**common, "metrics": out["metrics_at"][k] if unit.count_at else out["metrics"],
+                     "wall_s": share,
                      "shared_run": {"run": unit.experiment, "experiments": list(unit.serves)}})
             for k, name in enumerate(unit.serves)]
