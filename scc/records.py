@@ -139,7 +139,7 @@ class Truth(NamedTuple):
 
     @classmethod
     def build(cls, w: World, controlled: bool) -> "Truth":
-        sc, p, s = w.scenario, w.plant, w.scenario.sensing
+        p, s = w.plant, w.scenario.sensing
         return cls(p.a, p.b if controlled else np.zeros_like(p.b), p.q_w_chol, w.hps,
                    np.ascontiguousarray(w.beacons[w.triples]), float(np.sqrt(s.range_variance_m2)),
                    float(s.velocity_std_mps), float(s.acceleration_std_mps2))

@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from scc.config import load_scenario
-from scc.expectations import Bound, Expect, equal_traces, evaluate, reengaged_within
+from scc.expectations import Bound, equal_traces, evaluate, reengaged_within
 from scc.events import Event
 from scc.testing import check_scenario
 from tests.conftest import CONFIGS, ROOT

@@ -149,7 +149,7 @@ def test_a_flight_phase_that_makes_no_progress_is_lost_within_vehicle_lost_s(cas
     assert view.lost and view.losses == 1, view
     assert t - stuck_at[case] == pytest.approx(LOST_S, abs=1.0)
     phase = {"mode refused": "mode", "arming refused": "arming", "stalled climb": "takeoff"}[case]
-    assert len(lines) == 1 and lines[0].startswith(f"cc: UAV_A 1 lost: no progress for ")
+    assert len(lines) == 1 and lines[0].startswith("cc: UAV_A 1 lost: no progress for ")
     assert f" in {phase} (" in lines[0]
     assert fleet.all_ready()                        # the flight phase waits no longer for it
     summary = fleet.summary()

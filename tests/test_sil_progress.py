@@ -120,7 +120,7 @@ def test_the_line_follows_a_slots_jsonl_being_written(tmp_path, monkeypatch):
         for t in range(20):
             append(path, slot_lines(t, 1))
             time.sleep(0.01)
-    with RunProgress(tmp_path, 20, "paper", stream=term, width=200) as p:
+    with RunProgress(tmp_path, 20, "paper", stream=term, width=200):
         writer = threading.Thread(target=write)
         writer.start()
         writer.join()

@@ -1,6 +1,7 @@
 """The CC's slot kernels (CcCore.plan / CcCore.close) against hand-derived values on hand-built
 states, the channel's gain distribution and path loss, rates with a slot that is not 1 s, which
 slots a blocking window blocks, and the sensing success the allocation delivers."""
+import itertools
 import subprocess
 import sys
 
@@ -12,7 +13,7 @@ from scc import engine
 from scc.models.blocklength import blocklength, success_probability
 from scc.cc_core import CcCore
 from scc.config import load_scenario
-from scc.models.positioning import expected_mse, projected_variance
+from scc.models.positioning import projected_variance
 from scc.link_faults import SensingFaults
 from scc.world import World
 from tests.conftest import CONFIGS, ROOT
@@ -44,8 +45,8 @@ def _core_with_state(w, xbar, e, scheme="proposed"):
 def test_plan_matches_hand_computed_moments_allocation_and_expected_mse(paper, paper_world):
     """cc_plan: gamma (eq. 69), Q^(c|o) (eq. 29-30 as m m^T + A E A^T + Q_w etc.), kappa
     (eq. 50) and phi (eq. 51), theta of eq. (72) at P_req^(1/3) per link, P^(c) = product of
-    the three links' P^(s) (eq. 37, 70) = P_req, and each UE's E{MSE} (eq. 38) from the
-    independent positioning.expected_mse."""
+    the three links' P^(s) (eq. 37, 70) = P_req, and each UE's E{MSE} (eq. 38) summed here
+    over its 2^3 sensing events (eq. 39), not by the model's event_sum."""
     w, p = paper_world, paper_world.plant
     xbar, e = _hand_state(w, np.random.default_rng(5))
     gains = np.linspace(0.4, 2.5, w.n_beacon)           # unequal: each link its own SNR
@@ -54,8 +55,6 @@ def test_plan_matches_hand_computed_moments_allocation_and_expected_mse(paper, p
     np.testing.assert_allclose(pl.gamma, w.mean_snr * gains, rtol=1e-15)
     lam2 = paper.scheme.scaling_factor ** 2
     q_inv = stats.norm.isf(1.0 - P_REQ ** (1.0 / 3.0))
-    d_cl = np.empty(w.n_uav)
-    d_ol = np.empty(w.n_uav)
     for j in range(w.n_uav):
         m = p.a_cl @ xbar[j]
         qo = (np.outer(m, m) + p.a @ e[j] @ p.a.T + p.q_w)[:2, :2]
@@ -83,7 +82,14 @@ def test_plan_matches_hand_computed_moments_allocation_and_expected_mse(paper, p
         serv = w.serving[m]
         dc = [projected_variance(w.ue_h[m, i], pl.qc[j]) for i, j in enumerate(serv)]
         do = [projected_variance(w.ue_h[m, i], pl.qo[j]) for i, j in enumerate(serv)]
-        want = expected_mse(w.ue_s[m], w.ue_base[m], np.array(dc), np.array(do), pl.p_cl[serv])
+        weight = (w.ue_s[m] ** 2).sum(axis=0)           # |S_:,i|^2 (eq. 36)
+        want = 0.0                                       # eq. (37-39), every event by hand
+        for event in itertools.product((True, False), repeat=len(serv)):
+            prob = np.prod([pl.p_cl[j] if cl else 1.0 - pl.p_cl[j]
+                            for j, cl in zip(serv, event)])
+            mse = w.ue_base[m] + sum(weight[i] * (dc[i] if cl else do[i])
+                                     for i, cl in enumerate(event))
+            want += prob * mse
         assert pl.exp_mse[m] == pytest.approx(want, rel=1e-12)
 
 

@@ -170,7 +170,7 @@ def test_a_critical_faded_sensing_meets_the_eq49_target_the_equal_split_misses(p
         pl = core.plan(0, gains)
         plans[scheme] = (bool(pl.phi[UAV]), float(pl.p_cl[UAV]), pl.theta[UAV].copy(),
                          pl.cap_hit[UAV].copy())
-    (on_o, p_o, th_o, hit_o), (on_s, p_s, th_s, hit_s) = plans["optimized"], plans["split"]
+    (on_o, p_o, _, hit_o), (on_s, p_s, th_s, hit_s) = plans["optimized"], plans["split"]
     assert on_o and on_s
     assert hit_o[2] and p_o < want - 1e-4
     assert p_s == pytest.approx(want, abs=1e-9) and not hit_s.any() and th_s[2] < CAP
