@@ -5,7 +5,8 @@ sensors, ML estimation, Rayleigh draws, blocklength, success draws) from the nam
 :mod:`scc.streams`, calling the per-role slot functions of :mod:`scc.slot` (inlined into one compiled loop).
 Random numbers are drawn per chunk of slots straight into preallocated stream-major buffers
 (one contiguous (chunk, width) block per stream), so memory stays flat in the number of slots
-when traces are off.
+when traces are off. Runs that draw the same streams (the same seed and stream layout: a sweep's
+points) can share each chunk's draws (:func:`run_many`), every one still exactly its own run.
 """
 from __future__ import annotations
 
@@ -145,6 +146,94 @@ def run_chunk(t0, n, sp, cc, truth, ue, draws, keep, blocked, x, st, pl, cl, tal
             record_errors(s, err, pos, tr)
 
 
+@dataclass(frozen=True)
+class Member:
+    """One run of :func:`run_many`: a scenario under one scheme (None: the scenario's),
+    `count_at` as in :func:`run`, an optional prebuilt world."""
+
+    scenario: Scenario
+    scheme: str | None = None
+    count_at: tuple[float, ...] = ()
+    world: World | None = None
+
+
+def stream_layout(w: World) -> tuple[int, int, int, int]:
+    """What the run's streams are (:meth:`RunStreams.for_world`): UAV_A, UAV_B, UEs, serving."""
+    return w.n_uav, w.n_beacon, w.n_ue, int(w.serving.shape[1])
+
+
+class _Flight:
+    """One member's own state in a run: its world, faults, CC model and state, truth, UEs,
+    true states and traces; it flies the slots it is given the draws of."""
+
+    def __init__(self, m: Member, seed: int, traces: bool) -> None:
+        sc = m.scenario
+        refused = batch_refusal(sc.events)
+        if refused is not None:
+            raise ConfigError(f"{sc.name}: {refused}")
+        self.w = m.world or World.build(sc)
+        self.faults = SensingFaults(self.w, seed)
+        self.core = CcCore(self.w, m.scheme, scenario=sc, count_at=tuple(m.count_at))
+        self.truth = Truth.build(self.w, self.core.spec.controlled)
+        self.ue = UeModel.build(self.w)
+        self.x = np.zeros((self.w.n_uav, 6))
+        self.count_at = tuple(m.count_at)
+        self.traces: list[dict[str, np.ndarray]] | None = [] if traces else None
+
+    def fly(self, done: int, n: int, draws: Draws, dummy) -> None:
+        """Slots done .. done+n-1 on `draws` (the run's draws of those slots)."""
+        keep, blocked = self.faults.keep(done, n), self.faults.blocked(done, n)
+        tr = trace.allocate(n, self.w) if self.traces is not None else None
+        core = self.core
+        run_chunk(done, n, core.params, core.model, self.truth, self.ue, draws, keep, blocked,
+                  self.x, core.state, core.last_plan, core.last_close, core.tally,
+                  trace.record(tr) if tr is not None else dummy)
+        if tr is not None:
+            self.traces.append(tr)
+
+    def result(self, n_total: int, seed: int) -> Result:
+        core = self.core
+        metrics = Metrics(core.metrics(n_total, seed))
+        metrics_at = [Metrics(core.metrics(n_total, seed, at=k)) for k in range(len(self.count_at))]
+        merged = None
+        if self.traces is not None:
+            merged = {k: np.concatenate([t[k] for t in self.traces]) for k in trace.ALL}
+        return Result(metrics, merged, self.w, metrics_at)
+
+
+def run_many(members: list[Member], slots: int, seed: int, traces: bool = False,
+             chunk: int = 4096, progress: Callable[[int, int], None] | None = None) -> list[Result]:
+    """Run every member for `slots` slots with run seed `seed` on one set of draws: the named
+    streams depend only on the seed and the stream layout (:func:`stream_layout`), so members
+    that share it (another scheme, lambda, P_req, MSE_req, discretisation) draw the same
+    numbers, and each chunk of slots is drawn once and flown by every member in turn. Each
+    result is exactly what :func:`run` of that member gives; the draws, a quarter of a paper
+    run's time, are paid once. A member whose layout differs is a ValueError."""
+    if slots < 1:
+        raise ValueError(f"a run needs at least one slot (got {slots})")
+    if not members:
+        raise ValueError("run_many needs at least one member")
+    flights = [_Flight(m, seed, traces) for m in members]
+    layout = stream_layout(flights[0].w)
+    for m, f in zip(members, flights):
+        if stream_layout(f.w) != layout:
+            raise ValueError(f"{m.scenario.name}: streams of (UAV_A, UAV_B, UEs, serving) "
+                             f"{stream_layout(f.w)} cannot share the draws of {layout}")
+    rs = RunStreams.for_world(flights[0].w, seed)
+    bufs = rs.buffers(max(1, min(chunk, slots)))
+    dummy = trace.record(trace.allocate(1, flights[0].w), on=False)
+    done = 0
+    while done < slots:
+        n = min(chunk, slots - done)
+        draws = Draws(*rs.fill(bufs, n))
+        for f in flights:
+            f.fly(done, n, draws, dummy)
+        done += n
+        if progress is not None:
+            progress(done, slots)
+    return [f.result(slots, seed) for f in flights]
+
+
 def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
         scheme: str | None = None, traces: bool = False, chunk: int = 4096,
         progress: Callable[[int, int], None] | None = None, world: World | None = None,
@@ -155,39 +244,6 @@ def run(sc: Scenario, slots: int | None = None, seed: int | None = None,
     the service failures counted at count_at[k], what a run of the scenario at that MSE_req
     gives (allowed only for a scheme that never reads MSE_req, :mod:`scc.tally`)."""
     n_total = sc.slots if slots is None else int(slots)
-    if n_total < 1:
-        raise ValueError(f"a run needs at least one slot (got {n_total})")
     seed = sc.seed if seed is None else int(seed)
-    refused = batch_refusal(sc.events)
-    if refused is not None:
-        raise ConfigError(f"{sc.name}: {refused}")
-    w = world or World.build(sc)
-    faults = SensingFaults(w, seed)
-    core = CcCore(w, scheme, scenario=sc, count_at=tuple(count_at))
-    truth = Truth.build(w, core.spec.controlled)
-    ue = UeModel.build(w)
-    rs = RunStreams.for_world(w, seed)
-    x = np.zeros((w.n_uav, 6))
-    all_traces: list[dict[str, np.ndarray]] = []
-    bufs = rs.buffers(max(1, min(chunk, n_total)))
-    dummy = trace.record(trace.allocate(1, w), on=False)
-    done = 0
-    while done < n_total:
-        n = min(chunk, n_total - done)
-        draws = Draws(*rs.fill(bufs, n))
-        keep, blocked = faults.keep(done, n), faults.blocked(done, n)
-        tr = trace.allocate(n, w) if traces else None
-        run_chunk(done, n, core.params, core.model, truth, ue, draws, keep, blocked, x, core.state,
-                  core.last_plan, core.last_close, core.tally,
-                  trace.record(tr) if traces else dummy)
-        if traces:
-            all_traces.append(tr)
-        done += n
-        if progress is not None:
-            progress(done, n_total)
-    metrics = Metrics(core.metrics(n_total, seed))
-    metrics_at = [Metrics(core.metrics(n_total, seed, at=k)) for k in range(len(count_at))]
-    merged = None
-    if traces:
-        merged = {k: np.concatenate([t[k] for t in all_traces]) for k in trace.ALL}
-    return Result(metrics, merged, w, metrics_at)
+    return run_many([Member(sc, scheme, tuple(count_at), world)], n_total, seed, traces,
+                    chunk, progress)[0]

@@ -134,7 +134,7 @@ def test_parts_of_a_shared_run_give_each_experiment_its_thresholds_metrics():
     unit = replace(unit, count_at=(4.0, 9.0), serves=("a", "b"))
     out = {"metrics": {"m": 0}, "metrics_at": [{"m": 4}, {"m": 9}], "wall_s": 2.0,
            "serving": [[1]]}
-    parts = dict(parts_of(unit, out))
+    parts = {name: part for name, _, part in parts_of(unit, out)}
     assert parts["a"]["metrics"] == {"m": 4} and parts["b"]["metrics"] == {"m": 9}
     assert parts["a"]["wall_s"] == parts["b"]["wall_s"] == 1.0
     assert "metrics_at" not in parts["b"]
@@ -146,6 +146,6 @@ def test_parts_of_an_identical_pair_give_each_the_runs_own_metrics():
     from dataclasses import replace
     unit = replace(exp.units(DEFAULT_CONFIGS)[0], serves=("a", "b"))
     out = {"metrics": {"m": 7}, "wall_s": 3.0, "serving": [[1]]}
-    parts = dict(parts_of(unit, out))
+    parts = {name: part for name, _, part in parts_of(unit, out)}
     assert parts["a"]["metrics"] == parts["b"]["metrics"] == {"m": 7}
     assert parts["a"]["wall_s"] == 1.5

@@ -82,6 +82,30 @@ class Unit:
 
 
 @dataclass(frozen=True)
+class DrawGroup:
+    """Batch units that draw the same random numbers (one run seed, slots and stream layout:
+    :func:`scc.engine.stream_layout`), run in one worker on one set of draws
+    (:func:`scc.engine.run_many`, :mod:`.sharing`); each member's output is exactly what its
+    own unit gives."""
+
+    members: tuple[Unit, ...]
+    producer: str = BATCH
+
+    @property
+    def experiment(self) -> str:
+        return self.members[0].experiment
+
+    @property
+    def index(self) -> int:
+        return self.members[0].index
+
+    @property
+    def serves(self) -> tuple[str, ...]:
+        """Every experiment the group's members produce (a shared member serves several)."""
+        return tuple(n for u in self.members for n in (u.serves or (u.experiment,)))
+
+
+@dataclass(frozen=True)
 class Experiment:
     """One entry of Sec. V: a scenario variant under one scheme, run as one or more units."""
 
@@ -289,18 +313,33 @@ def _series_payload(traces: dict[str, np.ndarray]) -> dict:
     return out
 
 
-def run_batch_unit(unit: Unit) -> dict:
-    """A batch-engine run of the unit's scenario; traces when unit.series (Fig. 5-11)."""
-    from .. import engine
-    sc = scenario_from_dict(unit.config, unit.experiment)
-    res = engine.run(sc, slots=unit.slots, seed=unit.seed, scheme=unit.scheme,
-                     traces=unit.series, count_at=unit.count_at)
+def _batch_output(unit: Unit, res) -> dict:
+    """What a batch unit returns from its engine result."""
     out = {"metrics": res.metrics.data, "serving": res.world.serving.tolist()}
     if unit.count_at:
         out["metrics_at"] = [m.data for m in res.metrics_at]
     if unit.series:
         out["series"] = _series_payload(res.traces)
     return out
+
+
+def run_batch_unit(unit: Unit) -> dict:
+    """A batch-engine run of the unit's scenario; traces when unit.series (Fig. 5-11)."""
+    from .. import engine
+    sc = scenario_from_dict(unit.config, unit.experiment)
+    res = engine.run(sc, slots=unit.slots, seed=unit.seed, scheme=unit.scheme,
+                     traces=unit.series, count_at=unit.count_at)
+    return _batch_output(unit, res)
+
+
+def run_batch_group(group: DrawGroup) -> list[dict]:
+    """The members of `group` on one set of draws; each member's :func:`run_batch_unit` output."""
+    from .. import engine
+    units = group.members
+    members = [engine.Member(scenario_from_dict(u.config, u.experiment), u.scheme, u.count_at)
+               for u in units]
+    results = engine.run_many(members, units[0].slots, units[0].seed)
+    return [_batch_output(u, res) for u, res in zip(units, results)]
 
 
 def run_sil_unit(unit: Unit) -> dict:
@@ -322,11 +361,14 @@ def run_sil_unit(unit: Unit) -> dict:
             "series": _series_payload(traces), "sil_out": unit.sil_out}
 
 
-def run_unit(unit: Unit) -> dict:
+def run_unit(unit: Unit | DrawGroup) -> dict:
     """Entry point of a worker (process pool, Dask worker or the SIL thread): the unit's output
-    and the wall time it took there."""
+    (a group's: its members' outputs, ``members``) and the wall time it took there."""
     t0 = time.perf_counter()
-    out = run_sil_unit(unit) if unit.producer == SIL else run_batch_unit(unit)
+    if isinstance(unit, DrawGroup):
+        out = {"members": run_batch_group(unit)}
+    else:
+        out = run_sil_unit(unit) if unit.producer == SIL else run_batch_unit(unit)
     out["wall_s"] = time.perf_counter() - t0
     return out
 
@@ -394,8 +436,11 @@ def combine(exp: Experiment, parts: list[dict]) -> dict:
     return result
 
 
-def unit_cost_s(unit: Unit) -> float:
-    """A rough cost in seconds, for the ETA (SIL: ~20 s per 120 slots on 2 cores)."""
+def unit_cost_s(unit: Unit | DrawGroup) -> float:
+    """A rough cost in seconds, for the ETA (SIL: ~20 s per 120 slots on 2 cores; a group:
+    its members' sum, less the draws they share)."""
+    if isinstance(unit, DrawGroup):
+        return 0.8 * sum(unit_cost_s(u) for u in unit.members)
     if unit.producer == SIL:
         return 0.15 * unit.slots
     rate = 55_000.0 if unit.scheme == "continuous" else 90_000.0

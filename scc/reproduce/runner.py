@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import Callable
 
 from .executors import Executor, LocalPool, make_pool
-from .experiments import (BATCH, SIL, Budget, Experiment, Unit, combine, plan, run_unit,
-                          scenario_seeds, unit_cost_s)
+from .experiments import (BATCH, SIL, Budget, DrawGroup, Experiment, Unit, combine, plan,
+                          run_unit, scenario_seeds, unit_cost_s)
 from .progress import Lane, Progress
-from .sharing import parts_of, plan_units
+from .sharing import group_units, parts_of, plan_units
 from .signals import sigterm_as_interrupt
 from .store import Store, atomic_write_text
 
@@ -96,7 +96,7 @@ class Scheduler:
     """Submits units, gathers their outputs per experiment, saves each finished experiment
     (a shared run's output is a part of each experiment it serves, :mod:`.sharing`)."""
 
-    def __init__(self, experiments: list[Experiment], units: list[Unit],
+    def __init__(self, experiments: list[Experiment], units: list[Unit | DrawGroup],
                  configs: dict[str, dict], store: Store, progress: Progress,
                  summary: RunSummary) -> None:
         self.experiments = {e.name: e for e in experiments}
@@ -110,7 +110,7 @@ class Scheduler:
 
     def submit_all(self, pool_factory: Callable[[], Executor]) -> tuple[dict, list[Executor]]:
         lanes: list[Executor] = []
-        futures: dict[cf.Future, Unit] = {}
+        futures: dict[cf.Future, Unit | DrawGroup] = {}
         sil = [u for u in self.units if u.producer == SIL]
         batch = [u for u in self.units if u.producer == BATCH]
         if sil:
@@ -125,7 +125,7 @@ class Scheduler:
             futures.update({pool.submit(run_unit, u): u for u in batch})
         return futures, lanes
 
-    def on_done(self, unit: Unit, fut: cf.Future) -> None:
+    def on_done(self, unit: Unit | DrawGroup, fut: cf.Future) -> None:
         try:
             out = fut.result()
         except Exception as err:               # noqa: BLE001 - reported, the others go on
@@ -136,8 +136,8 @@ class Scheduler:
                                f"{type(err).__name__}: {err}")
             return
         self.progress.advance(unit.producer, unit_cost_s(unit), out.get("wall_s"))
-        for name, part in parts_of(unit, out):
-            self.take(name, unit.index, part)
+        for name, index, part in parts_of(unit, out):
+            self.take(name, index, part)
 
     def take(self, name: str, index: int, part: dict) -> None:
         """Chunk `index` of experiment `name`; the experiment is saved once it has every one."""
@@ -190,7 +190,7 @@ def run(opts: RunOptions, stream=None) -> RunSummary:
             summary.skipped.append(exp.name)
         else:
             todo.append(exp)
-    units = plan_units(todo, configs, opts.configs_dir, store.sil_dir.resolve())
+    units = group_units(plan_units(todo, configs, opts.configs_dir, store.sil_dir.resolve()))
     progress = Progress(lanes=_lanes(opts, units), n_experiments=len(todo), stream=stream)
     if summary.skipped:
         progress.note(f"resume: {len(summary.skipped)} of {len(experiments)} experiments already "
@@ -214,7 +214,7 @@ def run(opts: RunOptions, stream=None) -> RunSummary:
     return summary
 
 
-def _lanes(opts: RunOptions, units: list[Unit]) -> dict[str, Lane]:
+def _lanes(opts: RunOptions, units: list[Unit | DrawGroup]) -> dict[str, Lane]:
     """The pool lane and the SIL lane with their estimated costs (for the ETA)."""
     lanes = {BATCH: Lane(0.0, _pool_size(opts, units)), SIL: Lane(0.0, 1)}
     for u in units:
@@ -222,7 +222,7 @@ def _lanes(opts: RunOptions, units: list[Unit]) -> dict[str, Lane]:
     return lanes
 
 
-def _pool_size(opts: RunOptions, units: list[Unit]) -> int:
+def _pool_size(opts: RunOptions, units: list[Unit | DrawGroup]) -> int:
     n_batch = sum(1 for u in units if u.producer == BATCH)
     return max(1, min(opts.workers or os.cpu_count() or 1, n_batch))
 

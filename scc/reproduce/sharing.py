@@ -13,6 +13,13 @@ as the true one is); docs/performance.md, "Reproduction".
 Experiments whose resolved scenarios are equal in everything, MSE_req included (the Fig. 12a point
 at the paper's MSE_req and the Fig. 12b point at the paper's lambda and P_req), are the same
 computation whatever the scheme reads: they share one run too, each taking its metrics.
+
+Runs that are not the same computation still draw the same random numbers when they have the
+same run seed, slots and stream layout (the named streams depend on nothing else): the chunks of
+every sweep point with seed 2 draw what the others with seed 2 draw. Such units run in groups of
+:data:`DRAW_GROUP` on one set of draws (:class:`DrawGroup`, :func:`scc.engine.run_many`), a
+quarter of each run's compute paid once per group; each member's metrics are still exactly its
+own run's.
 """
 from __future__ import annotations
 
@@ -20,10 +27,15 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+from ..config import scenario_from_dict
 from ..scheme_registry import spec
-from .experiments import BATCH, Experiment, Unit
+from .experiments import BATCH, DrawGroup, Experiment, Unit
 
 MSE_OVERRIDE = "positioning.mse_req_m2="
+DRAW_GROUP = 6
+"""Units per :class:`DrawGroup`: the draws paid once for six runs (about 0.79 of their time
+one by one, bench/bench_shared_draws.py), in units of about ten seconds that two workers still
+share out evenly at the end of a run."""
 
 
 def family_key(exp: Experiment, config: dict) -> str | None:
@@ -66,15 +78,60 @@ def plan_units(experiments: list[Experiment], configs: dict[str, dict], configs_
     return out
 
 
-def parts_of(unit: Unit, out: dict) -> list[tuple[str, dict]]:
-    """(experiment, its part) for what `unit` returned: its own, or one per member it serves,
-    each with the metrics at that member's threshold (the run's own when all members share
-    one) and an equal share of the wall time."""
+def _layout(config: dict) -> tuple[int, int, int, int]:
+    """The stream layout (:func:`scc.engine.stream_layout`) of a resolved scenario."""
+    g = scenario_from_dict(config).geometry
+    n_ue = len(g.ue_positions_m) if g.ue_positions_m is not None else g.ue_count
+    return (len(g.hovering_points_m), g.beacon_count, n_ue,
+            int(config["positioning"]["serving_uavs"]))
+
+
+def draw_key(unit: Unit, layouts: dict[str, tuple]) -> str | None:
+    """What `unit` shares its draws on (seed, slots, stream layout), or None: a SIL run or a
+    run whose traces are kept (short runs) runs alone. `layouts` caches the layout per config."""
+    if unit.producer != BATCH or unit.series:
+        return None
+    config = {k: v for k, v in unit.config.items() if k != "seed"}
+    ckey = json.dumps(config, sort_keys=True)
+    if ckey not in layouts:
+        layouts[ckey] = _layout(unit.config)
+    return json.dumps([unit.seed, unit.slots, layouts[ckey]])
+
+
+def group_units(units: list[Unit], size: int = DRAW_GROUP) -> list[Unit | DrawGroup]:
+    """`units` with those that share their draws (:func:`draw_key`) gathered, in their order,
+    into groups of up to `size`, each where its first member was; a group of one stays a unit."""
+    layouts: dict[str, tuple] = {}
+    open_group: dict[str, list[Unit]] = {}
+    slots: list[Unit | list[Unit]] = []
+    for u in units:
+        key = draw_key(u, layouts)
+        if key is None:
+            slots.append(u)
+            continue
+        members = open_group.get(key)
+        if members is None or len(members) == size:
+            members = open_group[key] = []
+            slots.append(members)
+        members.append(u)
+    return [x if isinstance(x, Unit) else (DrawGroup(tuple(x)) if len(x) > 1 else x[0])
+            for x in slots]
+
+
+def parts_of(unit: Unit | DrawGroup, out: dict) -> list[tuple[str, int, dict]]:
+    """(experiment, chunk index, its part) for what `unit` returned: its own; one per member it
+    serves, each with the metrics at that member's threshold (the run's own when all members
+    share one); a group's, those of each member. Wall time is shared out equally."""
+    if isinstance(unit, DrawGroup):
+        share = out.get("wall_s", 0.0) / len(unit.members)
+        return [part for member, o in zip(unit.members, out["members"])
+                for part in parts_of(member, {**o, "wall_s": share})]
     if not unit.serves:
-        return [(unit.experiment, out)]
+        return [(unit.experiment, unit.index, out)]
     share = out.get("wall_s", 0.0) / len(unit.serves)
     common = {k: v for k, v in out.items() if k != "metrics_at"}
-    return [(name, {**common, "metrics": out["metrics_at"][k] if unit.count_at else out["metrics"],
-                     "wall_s": share,
-                     "shared_run": {"run": unit.experiment, "experiments": list(unit.serves)}})
+    return [(name, unit.index,
+             {**common, "metrics": out["metrics_at"][k] if unit.count_at else out["metrics"],
+              "wall_s": share,
+              "shared_run": {"run": unit.experiment, "experiments": list(unit.serves)}})
             for k, name in enumerate(unit.serves)]
