@@ -4,6 +4,8 @@ in (scheme, lambda, P_req, MSE_req, discretisation, thresholds counted), and onl
 the same numbers (seed, slots, stream layout) are grouped."""
 from __future__ import annotations
 
+import concurrent.futures as cf
+import io
 import json
 from dataclasses import replace
 
@@ -13,8 +15,10 @@ import pytest
 from scc import engine, trace
 from scc.config import load_scenario
 from scc.reproduce.experiments import (BATCH, Budget, DrawGroup, Experiment, Unit, plan, run_unit,
-                                       scenario_seeds)
-from scc.reproduce.runner import DEFAULT_CONFIGS
+                                       scenario_seeds, unit_cost_s)
+from scc.reproduce.progress import Lane, Progress
+from scc.reproduce.runner import DEFAULT_CONFIGS, RunSummary, Scheduler
+from scc.reproduce.store import Store
 from scc.reproduce.sharing import DRAW_GROUP, group_units, parts_of, plan_units
 from tests.conftest import CONFIGS
 
@@ -144,3 +148,45 @@ def test_a_group_of_one_stays_a_unit_and_a_lone_chunk_is_not_grouped():
     twin = replace(u, experiment="d")
     assert group_units([u, twin, traced]) == [DrawGroup((u, twin)), traced]
     assert json.dumps(DrawGroup((u, twin)).serves) == '["a", "d"]'
+
+
+class _Threads:
+    """The runner's Executor protocol on one thread (where the units run is not what the
+    scheduler's failure handling under test depends on)."""
+
+    workers = 1
+
+    def __init__(self) -> None:
+        self._pool = cf.ThreadPoolExecutor(1)
+
+    def submit(self, fn, *args):
+        return self._pool.submit(fn, *args)
+
+    def close(self, cancel: bool = False) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=cancel)
+
+
+def test_a_failing_member_of_a_group_fails_alone(tmp_path):
+    """A group whose one member the batch engine refuses (a SIL-only event) fails as a group;
+    its members then run again one by one, so only that member's experiment fails, named with
+    its reason, and the other's result is its own run's."""
+    good = Experiment("good", "Fig", "paper", (), "proposed", 300, (1,), False)
+    bad = Experiment("bad", "Fig", "paper", ("events=[{at_s: 1, vehicle_crash: {uav: 1}}]",),
+                     "proposed", 300, (1,), False)
+    exps = [good, bad]
+    configs = {e.name: e.resolved_config(DEFAULT_CONFIGS) for e in exps}
+    units = group_units(plan_units(exps, configs, DEFAULT_CONFIGS))
+    assert len(units) == 1 and isinstance(units[0], DrawGroup)
+    store = Store(tmp_path)
+    store.make_dirs()
+    log = io.StringIO()
+    progress = Progress(lanes={BATCH: Lane(unit_cost_s(units[0]), 1)}, n_experiments=2,
+                        stream=log)
+    summary = RunSummary(planned=["good", "bad"])
+    Scheduler(exps, units, configs, store, progress, summary).run(_Threads)
+    assert summary.finished == ["good"], log.getvalue()
+    assert list(summary.failed) == ["bad"] and "vehicle_crash" in summary.failed["bad"]
+    assert "they run again alone" in log.getvalue()
+    assert store.load_result("good")["metrics"] == run_unit(units[0].members[0])["metrics"]
+    lane = progress.lanes[BATCH]
+    assert lane.done_cost == pytest.approx(lane.total_cost)     # the bar ends full, not beyond

@@ -107,6 +107,7 @@ class Scheduler:
         self.summary = summary
         self.parts: dict[str, list[dict | None]] = {e.name: [None] * len(e.seeds)
                                                     for e in experiments}
+        self._batch_pool: Executor | None = None
 
     def submit_all(self, pool_factory: Callable[[], Executor]) -> tuple[dict, list[Executor]]:
         lanes: list[Executor] = []
@@ -123,21 +124,43 @@ class Scheduler:
             if BATCH in self.progress.lanes:
                 self.progress.lanes[BATCH].workers = pool.workers
             futures.update({pool.submit(run_unit, u): u for u in batch})
+            self._batch_pool = pool
         return futures, lanes
 
-    def on_done(self, unit: Unit | DrawGroup, fut: cf.Future) -> None:
+    def on_done(self, unit: Unit | DrawGroup, fut: cf.Future) -> list[Unit]:
+        """Take a finished unit's output; returns the units to run again: the members of a
+        group that failed, each alone, so that one member's failure is not its neighbours'."""
         try:
             out = fut.result()
         except Exception as err:               # noqa: BLE001 - reported, the others go on
-            self.progress.advance(unit.producer, unit_cost_s(unit))
-            for name in unit.serves or (unit.experiment,):
-                self.summary.failed[name] = f"{type(err).__name__}: {err}"
-            self.progress.note(f"FAILED {unit.experiment} (unit {unit.index}): "
-                               f"{type(err).__name__}: {err}")
-            return
+            if isinstance(unit, DrawGroup):
+                lane = self.progress.lanes[BATCH]
+                lane.total_cost += sum(map(unit_cost_s, unit.members)) - unit_cost_s(unit)
+                self.progress.note(f"a group of {len(unit.members)} units sharing their draws "
+                                   f"failed ({type(err).__name__}: {err}); they run again alone")
+                return list(unit.members)
+            self.failed(unit, err)
+            return []
         self.progress.advance(unit.producer, unit_cost_s(unit), out.get("wall_s"))
         for name, index, part in parts_of(unit, out):
             self.take(name, index, part)
+        return []
+
+    def failed(self, unit: Unit, err: BaseException) -> None:
+        """`unit` failed with `err`: each experiment it serves is recorded as failed."""
+        self.progress.advance(unit.producer, unit_cost_s(unit))
+        for name in unit.serves or (unit.experiment,):
+            self.summary.failed[name] = f"{type(err).__name__}: {err}"
+        self.progress.note(f"FAILED {unit.experiment} (unit {unit.index}): "
+                           f"{type(err).__name__}: {err}")
+
+    def rerun(self, units: list[Unit], futures: dict) -> None:
+        """Submit `units` again to the batch pool (a pool that cannot take them fails them)."""
+        for u in units:
+            try:
+                futures[self._batch_pool.submit(run_unit, u)] = u
+            except Exception as err:           # noqa: BLE001 - a broken pool: reported
+                self.failed(u, err)
 
     def take(self, name: str, index: int, part: dict) -> None:
         """Chunk `index` of experiment `name`; the experiment is saved once it has every one."""
@@ -158,7 +181,7 @@ class Scheduler:
             while futures:
                 done, _ = cf.wait(list(futures), return_when=cf.FIRST_COMPLETED)
                 for fut in done:
-                    self.on_done(futures.pop(fut), fut)
+                    self.rerun(self.on_done(futures.pop(fut), fut), futures)
         except BaseException:
             for lane in lanes:
                 lane.close(cancel=True)
