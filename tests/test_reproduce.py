@@ -14,8 +14,10 @@ import pytest
 
 from scc.config import load_scenario
 from scc.reproduce import analysis as an
-from scc.reproduce.experiments import (SWEEP_RMSE_M, Budget, Unit, combine_rates, lp_name,
-                                       mse_name, plan, run_unit, scenario_seeds)
+from scc.reproduce.chunks import combine_rates
+from scc.reproduce.experiments import SWEEP_RMSE_M, Budget, lp_name, mse_name, plan, scenario_seeds
+from scc.reproduce.units import Unit
+from scc.reproduce.workers import run_unit
 from scc.reproduce.runner import DEFAULT_CONFIGS, RunOptions, main, run
 from scc.reproduce.store import Store
 from scc.reproduce.variants import side_by_side

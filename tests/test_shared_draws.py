@@ -14,11 +14,12 @@ import pytest
 
 from scc import engine, trace
 from scc.config import load_scenario
-from scc.reproduce.experiments import (BATCH, Budget, DrawGroup, Experiment, Unit, plan, run_unit,
-                                       scenario_seeds, unit_cost_s)
+from scc.reproduce.experiments import Budget, Experiment, plan, scenario_seeds
 from scc.reproduce.progress import Lane, Progress
 from scc.reproduce.runner import DEFAULT_CONFIGS, RunSummary, Scheduler
 from scc.reproduce.store import Store
+from scc.reproduce.units import BATCH, DrawGroup, Unit, unit_cost_s
+from scc.reproduce.workers import run_unit
 from scc.reproduce.sharing import DRAW_GROUP, group_units, parts_of, plan_units
 from tests.conftest import CONFIGS
 

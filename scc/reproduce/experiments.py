@@ -1,4 +1,4 @@
-"""The experiments of the paper's Sec. V as data, and the functions that run one unit of them.
+"""The experiments of the paper's Sec. V as data.
 
 An :class:`Experiment` is what one result JSON holds (e.g. one point of the MSE_req sweep of
 Fig. 12a–14a). It is made of one or more :class:`Unit` objects, the pieces of work a worker
@@ -6,37 +6,24 @@ runs: a batch-engine run, a chunk of a long run, or a lockstep SIL run. Long swe
 into chunks run with consecutive seeds (scenario seed + k): each chunk is an independent run that
 starts at rest at the HPs, and the chunks' counts are summed (the metrics are rates).
 
-:func:`plan` is pure (the experiments for a :class:`Budget`); :func:`run_unit` is what a worker
-calls and returns a JSON-serialisable dict, the same for the same unit (all randomness comes from
-the unit's seed); :func:`combine_rates` sums chunk counts.
+:func:`plan` is pure (the experiments for a :class:`Budget`). What a worker does with a unit is
+:mod:`.workers`; how the chunks' outputs make an experiment's result, :mod:`.chunks`.
 """
 from __future__ import annotations
 
 import hashlib
 import json
-import multiprocessing
-import os
-import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Mapping
 
-import numpy as np
-
-from .. import trace
-from ..config import load_scenario, scenario_from_dict, scenario_to_dict
-from .signals import sigterm_as_interrupt
-
-BATCH = "batch engine"
-SIL = "SIL (lockstep)"
+from ..config import load_scenario, scenario_to_dict
+from .units import BATCH, SIL, Unit
 
 SWEEP_RMSE_M = tuple(range(2, 13))                     # Fig. 12a-14a: MSE_req = 2^2 .. 12^2 m^2
 SWEEP_SCHEMES = ("proposed", "periodic", "continuous")
 SWEEP_LAMBDA = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)          # Fig. 12b-14b: scaling factor lambda
 SWEEP_P_REQ = (0.70, 0.75, 0.80, 0.85, 0.90, 0.95)      # Fig. 12b-14b: success rate P_req^(c)
-
-SERIES_FIELDS = trace.SERIES        # per-slot fields kept for the time-series figures (Fig. 5-11)
-
 
 @dataclass(frozen=True)
 class Budget:
@@ -61,48 +48,6 @@ class Budget:
         if sweep_slots < 1:
             raise ValueError(f"--sweep-slots must be >= 1 (got {sweep_slots})")
         return cls(sweep_slots=sweep_slots, chunk_slots=sweep_slots, long_slots=sweep_slots)
-
-
-@dataclass(frozen=True)
-class Unit:
-    """One piece of work: a batch run (or chunk) or a lockstep SIL run of a resolved scenario."""
-
-    experiment: str
-    index: int
-    config: dict = field(repr=False)   # resolved scenario (scenario_to_dict), slots/seed set
-    scheme: str
-    slots: int
-    seed: int
-    series: bool                        # keep per-slot traces (short runs only)
-    producer: str = BATCH
-    config_path: str = ""               # SIL only: the scenario file it came from
-    sil_out: str = ""                   # SIL only: where the SIL writes logs, traces, tlog
-    count_at: tuple[float, ...] = ()    # a shared run: the MSE_req of each experiment it serves
-    serves: tuple[str, ...] = ()        # ... and those experiments, in order (.sharing)
-
-
-@dataclass(frozen=True)
-class DrawGroup:
-    """Batch units that draw the same random numbers (one run seed, slots and stream layout:
-    :func:`scc.engine.stream_layout`), run in one worker on one set of draws
-    (:func:`scc.engine.run_many`, :mod:`.sharing`); each member's output is exactly what its
-    own unit gives."""
-
-    members: tuple[Unit, ...]
-    producer: str = BATCH
-
-    @property
-    def experiment(self) -> str:
-        return self.members[0].experiment
-
-    @property
-    def index(self) -> int:
-        return self.members[0].index
-
-    @property
-    def serves(self) -> tuple[str, ...]:
-        """Every experiment the group's members produce (a shared member serves several)."""
-        return tuple(n for u in self.members for n in (u.serves or (u.experiment,)))
 
 
 @dataclass(frozen=True)
@@ -300,148 +245,3 @@ def plan(budget: Budget, seeds: Mapping[str, int]) -> list[Experiment]:
             + mse_sweep_experiments(s, budget) + lambda_p_experiments(s, budget))
     variants = variant_experiments(base)
     return base + variants + seed_experiments(base + variants, budget.spread_seeds) + optimized_experiments(base)
-
-
-# ---------------------------------------------------------------- running one unit (workers)
-
-def _series_payload(traces: dict[str, np.ndarray]) -> dict:
-    """The per-slot traces as JSON lists; dev = x[:, :, 0:2] when the truth is available."""
-    out = {k: np.asarray(traces[k]).astype(int if traces[k].dtype == bool else float).tolist()
-           for k in SERIES_FIELDS}
-    if "x" in traces:
-        out["dev"] = np.asarray(traces["x"])[:, :, 0:2].tolist()
-    return out
-
-
-def _batch_output(unit: Unit, res) -> dict:
-    """What a batch unit returns from its engine result."""
-    out = {"metrics": res.metrics.data, "serving": res.world.serving.tolist()}
-    if unit.count_at:
-        out["metrics_at"] = [m.data for m in res.metrics_at]
-    if unit.series:
-        out["series"] = _series_payload(res.traces)
-    return out
-
-
-def run_batch_unit(unit: Unit) -> dict:
-    """A batch-engine run of the unit's scenario; traces when unit.series (Fig. 5-11)."""
-    from .. import engine
-    sc = scenario_from_dict(unit.config, unit.experiment)
-    res = engine.run(sc, slots=unit.slots, seed=unit.seed, scheme=unit.scheme,
-                     traces=unit.series, count_at=unit.count_at)
-    return _batch_output(unit, res)
-
-
-def run_batch_group(group: DrawGroup) -> list[dict]:
-    """The members of `group` on one set of draws; each member's :func:`run_batch_unit` output."""
-    from .. import engine
-    units = group.members
-    members = [engine.Member(scenario_from_dict(u.config, u.experiment), u.scheme, u.count_at)
-               for u in units]
-    results = engine.run_many(members, units[0].slots, units[0].seed)
-    return [_batch_output(u, res) for u, res in zip(units, results)]
-
-
-def run_sil_unit(unit: Unit) -> dict:
-    """The same scenario through the SIL processes in lockstep (Fig. 11); traces from the CC."""
-    from ..sil.launch import run_sil
-    from ..world import World
-    sc = scenario_from_dict(unit.config, unit.experiment)
-    try:
-        with sigterm_as_interrupt():      # a cancelled run stops the SIL processes it started
-            metrics = run_sil(unit.config_path, sc, slots=unit.slots, seed=unit.seed,
-                              out=unit.sil_out, force=True)
-    except KeyboardInterrupt:
-        if multiprocessing.parent_process() is not None:
-            os._exit(130)                 # a pool worker: take no further (queued) SIL unit
-        raise
-    with np.load(Path(unit.sil_out) / "traces.npz") as tr:
-        traces = {k: tr[k] for k in tr.files}
-    return {"metrics": metrics, "serving": World.build(sc).serving.tolist(),
-            "series": _series_payload(traces), "sil_out": unit.sil_out}
-
-
-def run_unit(unit: Unit | DrawGroup) -> dict:
-    """Entry point of a worker (process pool, Dask worker or the SIL thread): the unit's output
-    (a group's: its members' outputs, ``members``) and the wall time it took there."""
-    t0 = time.perf_counter()
-    if isinstance(unit, DrawGroup):
-        out = {"members": run_batch_group(unit)}
-    else:
-        out = run_sil_unit(unit) if unit.producer == SIL else run_batch_unit(unit)
-    out["wall_s"] = time.perf_counter() - t0
-    return out
-
-
-# ---------------------------------------------------------------- combining chunks
-
-def combine_rates(parts: list[dict], slot_s: float = 1.0) -> dict:
-    """Sum the counts of chunk metrics into one set of rates (schedules, symbols, failures)."""
-    if len(parts) == 1:
-        return dict(parts[0])
-    slots = sum(p["slots"] for p in parts)
-    duration = slots * slot_s
-    n_uav = len(parts[0]["per_uav"])
-    n_ue = len(parts[0]["service_failure_rate_per_ue"])
-    sched = np.zeros(n_uav)
-    succ = np.zeros(n_uav)
-    sym = np.zeros(n_uav)
-    fail = np.zeros(n_ue)
-    err2 = 0.0
-    for p in parts:
-        d = p["slots"] * slot_s
-        sched += [u["schedules"] for u in p["per_uav"]]
-        succ += [u["successes"] for u in p["per_uav"]]
-        sym += [u["symbols_rate"] * d for u in p["per_uav"]]
-        fail += np.rint(np.asarray(p["service_failure_rate_per_ue"]) * p["slots"])
-        err2 += (p["rms_position_error"] or 0.0) ** 2 * p["slots"] * n_ue
-    n_sched = int(sched.sum())
-    out = dict(parts[0])
-    out.update({
-        "slots": slots,
-        "seed": [p["seed"] for p in parts],
-        "scheduling_rate": float((sched / duration).mean()),
-        "symbols_rate": float((sym / duration).mean()),
-        "sensing_success_rate": float(succ.sum() / n_sched) if n_sched else None,
-        "service_failure_rate": float(fail.sum() / (slots * n_ue)),
-        "service_failure_rate_per_ue": (fail / slots).tolist(),
-        "max_expected_mse": max(p["max_expected_mse"] for p in parts),
-        "max_position_error": max(p["max_position_error"] for p in parts),
-        "rms_position_error": float(np.sqrt(err2 / (slots * n_ue))),
-        "blocklength_cap_hits": sum(p["blocklength_cap_hits"] for p in parts),
-        "schedules": n_sched,
-        "successes": int(succ.sum()),
-        "per_uav": [{"uav": j + 1, "scheduling_rate": float(sched[j] / duration),
-                     "symbols_rate": float(sym[j] / duration), "schedules": int(sched[j]),
-                     "successes": int(succ[j])} for j in range(n_uav)],
-    })
-    return out
-
-
-def combine(exp: Experiment, parts: list[dict]) -> dict:
-    """The result of an experiment from its units' outputs (in unit order)."""
-    result = {"metrics": combine_rates([p["metrics"] for p in parts]),
-              "serving": parts[0]["serving"]}
-    if len(parts) > 1:
-        result["chunks"] = [p["metrics"] for p in parts]
-    if exp.series:
-        result["series"] = parts[0]["series"]
-        if exp.name.endswith(SEEDS):
-            result["seed_series"] = [p["series"] for p in parts]
-    result["compute_s"] = float(sum(p.get("wall_s", 0.0) for p in parts))
-    if "shared_run" in parts[0]:
-        result["shared_run"] = parts[0]["shared_run"]
-    if "sil_out" in parts[0]:
-        result["sil_out"] = parts[0]["sil_out"]
-    return result
-
-
-def unit_cost_s(unit: Unit | DrawGroup) -> float:
-    """A rough cost in seconds, for the ETA (SIL: ~20 s per 120 slots on 2 cores; a group:
-    its members' sum, less the draws they share)."""
-    if isinstance(unit, DrawGroup):
-        return 0.8 * sum(unit_cost_s(u) for u in unit.members)
-    if unit.producer == SIL:
-        return 0.15 * unit.slots
-    rate = 55_000.0 if unit.scheme == "continuous" else 90_000.0
-    return 0.05 + unit.slots / rate

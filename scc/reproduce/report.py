@@ -5,9 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from . import analysis as an
-from .experiments import (SIL, SWEEP_LAMBDA, SWEEP_P_REQ, SWEEP_RMSE_M, SWEEP_SCHEMES,
-                          Experiment, lp_name, mse_name)
+from .experiments import (SWEEP_LAMBDA, SWEEP_P_REQ, SWEEP_RMSE_M, SWEEP_SCHEMES, Experiment,
+                          lp_name, mse_name)
 from .limit_table import limit_rows
+from .units import SIL
 from .variants import SideBySide, inconsistencies, model_choices, side_by_side
 from .store import atomic_write_text
 

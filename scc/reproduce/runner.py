@@ -19,13 +19,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from .chunks import combine
 from .executors import Executor, LocalPool, make_pool
-from .experiments import (BATCH, SIL, Budget, DrawGroup, Experiment, Unit, combine, plan,
-                          run_unit, scenario_seeds, unit_cost_s)
+from .experiments import Budget, Experiment, plan, scenario_seeds
 from .progress import Lane, Progress
 from .sharing import group_units, parts_of, plan_units
 from .signals import sigterm_as_interrupt
 from .store import Store, atomic_write_text
+from .units import BATCH, SIL, DrawGroup, Unit, unit_cost_s
+from .workers import run_unit
 
 DEFAULT_CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 

@@ -29,7 +29,8 @@ from pathlib import Path
 
 from ..config import scenario_from_dict
 from ..scheme_registry import spec
-from .experiments import BATCH, DrawGroup, Experiment, Unit
+from .experiments import Experiment
+from .units import BATCH, DrawGroup, Unit
 
 MSE_OVERRIDE = "positioning.mse_req_m2="
 DRAW_GROUP = 6
