@@ -171,13 +171,13 @@ class _Flight:
         refused = batch_refusal(sc.events)
         if refused is not None:
             raise ConfigError(f"{sc.name}: {refused}")
+        self.count_at = tuple(m.count_at)
         self.w = m.world or World.build(sc)
         self.faults = SensingFaults(self.w, seed)
-        self.core = CcCore(self.w, m.scheme, scenario=sc, count_at=tuple(m.count_at))
+        self.core = CcCore(self.w, m.scheme, scenario=sc, count_at=self.count_at)
         self.truth = Truth.build(self.w, self.core.spec.controlled)
         self.ue = UeModel.build(self.w)
         self.x = np.zeros((self.w.n_uav, 6))
-        self.count_at = tuple(m.count_at)
         self.traces: list[dict[str, np.ndarray]] | None = [] if traces else None
 
     def fly(self, done: int, n: int, draws: Draws, dummy) -> None:

@@ -29,10 +29,10 @@ from pathlib import Path
 
 from ..config import scenario_from_dict
 from ..scheme_registry import spec
+from ..world import World
 from .experiments import Experiment
 from .units import BATCH, DrawGroup, Unit
 
-MSE_OVERRIDE = "positioning.mse_req_m2="
 DRAW_GROUP = 6
 """Units per :class:`DrawGroup`: the draws paid once for six runs (about 0.79 of their time
 one by one, bench/bench_shared_draws.py), in units of about ten seconds that two workers still
@@ -80,20 +80,19 @@ def plan_units(experiments: list[Experiment], configs: dict[str, dict], configs_
 
 
 def _layout(config: dict) -> tuple[int, int, int, int]:
-    """The stream layout (:func:`scc.engine.stream_layout`) of a resolved scenario."""
-    g = scenario_from_dict(config).geometry
-    n_ue = len(g.ue_positions_m) if g.ue_positions_m is not None else g.ue_count
-    return (len(g.hovering_points_m), g.beacon_count, n_ue,
-            int(config["positioning"]["serving_uavs"]))
+    """The stream layout of a resolved scenario: the engine's own :func:`scc.engine.stream_layout`
+    of the world it builds (what run_many checks its members against)."""
+    from ..engine import stream_layout
+    return stream_layout(World.build(scenario_from_dict(config)))
 
 
 def draw_key(unit: Unit, layouts: dict[str, tuple]) -> str | None:
     """What `unit` shares its draws on (seed, slots, stream layout), or None: a SIL run or a
-    run whose traces are kept (short runs) runs alone. `layouts` caches the layout per config."""
+    run whose traces are kept (short runs) runs alone. `layouts` caches the layout by the
+    sections a world's counts come from (geometry: UAV_A, UAV_B, UEs; positioning: serving)."""
     if unit.producer != BATCH or unit.series:
         return None
-    config = {k: v for k, v in unit.config.items() if k != "seed"}
-    ckey = json.dumps(config, sort_keys=True)
+    ckey = json.dumps([unit.config["geometry"], unit.config["positioning"]], sort_keys=True)
     if ckey not in layouts:
         layouts[ckey] = _layout(unit.config)
     return json.dumps([unit.seed, unit.slots, layouts[ckey]])
