@@ -73,13 +73,16 @@ class Inbox:
             print(f"cc: dropped {err}", file=sys.stderr, flush=True)
 
     def on_frames(self, j: int, msgs: list) -> None:
-        """Frames from UAV_A j's link: report parts to the slot round, the rest to the fleet."""
+        """Frames from UAV_A j's link: report parts to the slot round, the rest to the fleet,
+        then to the ground station: a GCS that answers a vehicle's first HEARTBEAT at once is
+        routed by the system id the fleet has just learnt from it (forwarded first, the answer
+        could reach :meth:`cc.service.ControlCentre.from_gcs` before it, and went nowhere)."""
         for msg in msgs:
             if self.round.accept(j, msg):
                 continue
+            self.fleet.on_message(j, msg, self.wall())
             if self.gcs is not None:
                 self.gcs.forward(msg)
-            self.fleet.on_message(j, msg, self.wall())
             if msg.get_type() == "STATUSTEXT":
                 st = self.texts.accept(msg)
                 if st is not None:
