@@ -38,7 +38,7 @@ def children(root: int) -> dict[int, str]:
         for pid in kids.get(todo.pop(), []):
             todo.append(pid)
             try:
-                argv = Path(f"/proc/{pid}/cmdline").read_text().split("\0")
+                argv = Path(f"/proc/{pid}/cmdline").read_text().replace("\0", " ").split()
             except OSError:
                 continue
             name = argv[argv.index("-m") + 1] if "-m" in argv else Path(argv[0]).name

@@ -96,7 +96,7 @@ def cmd_sil(args) -> int:
         m = run_sil(args.config, sc, slots=args.slots, seed=args.seed, realtime=args.realtime,
                     out=args.out, overrides=args.set, gcs=args.gcs, insecure=args.insecure,
                     allow_lost=args.allow_lost, secrets=args.secrets, force=args.force,
-                    resume=args.resume, progress=not args.json, figure=True)
+                    resume=args.resume, progress=not args.json, figure=True, fork=not args.no_fork)
     except SilError as err:
         if err.metrics is not None:
             print(json.dumps(err.metrics)) if args.json else print_summary(err.metrics)
@@ -194,6 +194,9 @@ def parser() -> argparse.ArgumentParser:
                           "(sil.restart: on-failure)")
     sil.add_argument("--allow-lost", action="store_true",
                      help="exit 0 even if a vehicle was lost (default: exit 3)")
+    sil.add_argument("--no-fork", action="store_true",
+                     help="start every process with its own Python interpreter instead of forking "
+                          "them from one that loaded their code once (slower start-up)")
     sil.set_defaults(func=cmd_sil)
     chk = sub.add_parser("check", help="run scenario files and judge their expectations")
     chk.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario files (e.g. scenarios/*.yaml)")

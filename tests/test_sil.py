@@ -37,11 +37,13 @@ def assert_same_metrics(batch: dict, sil: dict) -> None:
 @pytest.mark.parametrize("name", ["paper", "low_success", "link_blocking"])
 def test_lockstep_sil_reproduces_batch(tmp_path, name):
     # the paper's run as `scc sil` runs it (a process per vehicle), the others four to a process;
-    # link_blocking's over TLS (sil.tls: on; docs/sil.md, "Security")
-    tls = name == "link_blocking"
+    # link_blocking's over TLS (sil.tls: on; docs/sil.md, "Security"); low_success's processes
+    # each start their own interpreter (--no-fork), the others are forked by the fork server
+    tls, fork = name == "link_blocking", name != "low_success"
     path, sc = ((CONFIGS / "paper.yaml", load_scenario(CONFIGS / "paper.yaml")) if name == "paper"
                 else grouped_config(tmp_path, name, sil={"tls": {"mode": "on"}} if tls else None))
-    sil = run_sil(str(path), sc, slots=SLOTS, out=str(tmp_path / "run"))
+    sil = run_sil(str(path), sc, slots=SLOTS, out=str(tmp_path / "run"), fork=fork)
+    assert (tmp_path / "run" / "logs" / "forkserver.log").exists() == fork
     batch = engine.run(sc, slots=SLOTS, traces=True)
     tr = np.load(tmp_path / "run" / "traces.npz")
     np.testing.assert_array_equal(tr["phi"], batch.traces["phi"])

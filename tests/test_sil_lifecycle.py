@@ -28,14 +28,29 @@ def _stat(pid: int) -> list[str]:
 
 def run_pids(out, launcher: subprocess.Popen) -> dict[str, tuple[int, str]]:
     """The services' PIDs that the launcher we started recorded (processes.json), each checked
-    to be a child of that launcher, with its start time (to tell it from a reused PID)."""
+    to be a child of that launcher or of its fork server (itself the launcher's child, which
+    then is in the result as "forkserver"), with its start time (to tell it from a reused PID);
+    each shows its own command line (``ps``), not the fork server's."""
     pids = json.loads((out / "processes.json").read_text())
     found = {}
     for name, pid in pids.items():
         fields = _stat(pid)
-        assert int(fields[1]) == launcher.pid, name
+        parent = int(fields[1])
+        if parent != launcher.pid:
+            assert int(_stat(parent)[1]) == launcher.pid, name
+            assert "scc.sil.forkserver" in _cmdline(parent), name
+            found["forkserver"] = (parent, _stat(parent)[19])
+        argv = _cmdline(pid)
+        assert argv[1] == "-m" and argv[2] in ("link_emulator.router", "link_emulator", "uav_sim",
+                                               "ue_sim", "cc"), (name, argv)
         found[name] = (pid, fields[19])
     return found
+
+
+def _cmdline(pid: int) -> list[str]:
+    """The command line of process `pid` as ``ps`` shows it (split at spaces)."""
+    with open(f"/proc/{pid}/cmdline") as fh:
+        return fh.read().replace("\0", " ").split()
 
 
 def alive(pid_start: tuple[int, str]) -> bool:

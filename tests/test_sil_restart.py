@@ -169,13 +169,13 @@ def test_a_sigterm_nobody_asked_for_is_a_death_to_restart_and_the_supervisors_ow
         assert f"--- supervisor: {name} was killed by SIGTERM; restart 1 of 1" in log
 
 
-def test_restarts_are_bounded_and_only_crashes_restart(tmp_path):
+def test_restarts_are_bounded_and_only_crashes_restart(tmp_path, monkeypatch):
     crash = Service("crash", ("sh", "-c", "echo run >> runs.txt; exit 1"), restart_args=())
     # (it outlives start(), which reports a side service that already ended with a result)
     result = Service("result", ("sh", "-c", "sleep 0.5; exit 2"), restart_args=())
     seen = []
     sup = Supervisor(max_restarts=2, on_restart=lambda n, c, k: seen.append((n, c, k)))
-    os.chdir(tmp_path)
+    monkeypatch.chdir(tmp_path)        # (the test's own: later tests keep their directory)
     sup.start([crash], log_dir=tmp_path / "logs")
     assert sup.wait("crash", timeout_s=20) == 1                 # the third crash is the result
     assert seen == [("crash", 1, 1), ("crash", 1, 2)]

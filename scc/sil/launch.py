@@ -78,6 +78,9 @@ class RunOptions:
     resume: bool = False
     progress: bool = False
     """Show the progress line on stderr (only ever on a terminal: :mod:`scc.sil.progress`)."""
+    fork: bool = True
+    """Fork the Python services from one fork server that loaded their code and kernels once
+    (:mod:`scc.sil.forkserver`); False (``--no-fork``): each starts its own interpreter."""
     figure: bool = False
     """Draw OUT/run.png once the run's records are final (:mod:`scc.run_figure`)."""
 
@@ -222,9 +225,11 @@ def _run(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path, locato
                                 + n * (sc.dynamics.slot_s * 1.5 if opts.realtime else 2.0))
     with RunProgress(out_dir, n, sc.name, tty=None if opts.progress else False) as progress:
         progress.phase("loading the compiled kernels")
-        warm_up(World.build(sc))      # compile once here: the children then load the cache
-        progress.phase("starting the processes", len(services))
-        rc = _supervise(sc, services, out_dir, budget, on_spawn=progress.started)
+        if not opts.fork:
+            warm_up(World.build(sc))  # compile once here: the children then load the cache
+        starting = progress.starting(len(services))    # from the first process started
+        rc = _supervise(sc, services, out_dir, budget, on_spawn=starting,
+                        fork_config=str(resolved) if opts.fork else None)
     metrics_path = out_dir / "metrics.json"
     if opts.figure and rc in (0, EXIT_VEHICLE_LOST) and metrics_path.exists():
         draw_after_run(out_dir)       # the records are final: restarts are in metrics.json
@@ -275,10 +280,10 @@ def run_services(config_path: str, sc: Scenario, opts: RunOptions, out_dir: Path
 
 
 def _supervise(sc: Scenario, services: list, out_dir: Path, budget: float,
-               on_spawn: Callable[[], None]) -> int:
+               on_spawn: Callable[[], None], fork_config: str | None = None) -> int:
     """Start the process graph, wait for the CC (at most ``budget`` s), stop everything; the
     CC's exit code, with the supervisor's restarts recorded in metrics.json. ``on_spawn`` is
-    called as each service is started."""
+    called as each service is started; ``fork_config``: see :class:`Supervisor`."""
     restarts: list[dict] = []
 
     def restarted(name: str, code: int, n: int) -> None:
@@ -286,7 +291,7 @@ def _supervise(sc: Scenario, services: list, out_dir: Path, budget: float,
         write_pids(out_dir / "processes.json", sup)
 
     sup = Supervisor(max_restarts=sc.sil.max_restarts if sc.sil.restart == "on-failure" else 0,
-                     on_restart=restarted)
+                     on_restart=restarted, fork_config=fork_config)
     try:
         def spawned() -> None:
             write_pids(out_dir / "processes.json", sup)

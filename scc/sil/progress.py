@@ -103,6 +103,15 @@ class RunProgress:
         """One more process of the graph is started (the supervisor's ``on_spawn``)."""
         self._started += 1
 
+    def starting(self, processes: int):
+        """The supervisor's ``on_spawn`` for a graph of ``processes``: the first call shows
+        the phase "starting the processes" (until then the kernels load), each counts one."""
+        def on_spawn() -> None:
+            if self._started == 0:
+                self.phase("starting the processes", processes)
+            self.started()
+        return on_spawn
+
     def read(self) -> None:
         """Take in what the CC's log and slots.jsonl gained since the last read."""
         for raw in self._log.lines():

@@ -9,7 +9,6 @@ the early death of any other process into one clear :class:`ChildDied` error.
 
 from __future__ import annotations
 
-import ctypes
 import functools
 import os
 import signal
@@ -21,6 +20,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from types import FrameType, TracebackType
 from typing import IO, Any
+
+from .fork_client import ForkedProcess, ForkServer, ForkServerError, modules_of
+from .lifeline import die_with_parent
 
 POLL_S = 0.02
 """Polling period of the supervision loops."""
@@ -72,21 +74,6 @@ def _describe_code(returncode: int) -> str:
         except ValueError:
             return f"was killed by signal {-returncode}"
     return f"exited with code {returncode}"
-
-
-_PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent(parent: int) -> None:
-    """In the child, before exec: get SIGKILL when the supervisor dies, however it dies
-    (Linux PR_SET_PDEATHSIG), so that a ``kill -9`` of ``scc sil`` leaves no process behind."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    except (OSError, AttributeError):  # not Linux: the children outlive a killed supervisor
-        pass
-    if os.getppid() != parent:         # the supervisor died before prctl: do not start at all
-        os._exit(1)
 
 
 class SupervisorError(RuntimeError):
@@ -159,7 +146,7 @@ def _tail(path: Path, n: int = TAIL_LINES, max_bytes: int = 65536) -> tuple[str,
 @dataclass
 class _Child:
     service: Service
-    proc: subprocess.Popen[bytes]
+    proc: subprocess.Popen[bytes] | ForkedProcess
     log_path: Path
 
     def died(self) -> ChildDied:
@@ -176,12 +163,19 @@ class Supervisor:
     Args:
         grace_s: default time between SIGTERM and SIGKILL in :meth:`stop`
             (also used when a signal interrupts :meth:`wait` or a start fails).
+        fork_config: a scenario file: the services that run a module of this interpreter
+            (``python -m MODULE``) are forked from a fork server that loaded their code and
+            the scenario's kernels once (:mod:`scc.sil.forkserver`, its log
+            ``<log_dir>/forkserver.log``); None: every service is its own ``exec``.
     """
 
     def __init__(self, grace_s: float = 3.0, max_restarts: int = 0,
-                 on_restart: Callable[[str, int, int], None] | None = None) -> None:
+                 on_restart: Callable[[str, int, int], None] | None = None,
+                 fork_config: str | None = None) -> None:
         """``max_restarts``: how often each restartable service may be started again after a
         crash (0: never); ``on_restart(name, returncode, n)`` is called after the n-th restart."""
+        self.fork_config = fork_config
+        self._forks: ForkServer | None = None
         self.grace_s = grace_s
         self.max_restarts = max_restarts
         self.on_restart = on_restart
@@ -217,7 +211,9 @@ class Supervisor:
         log_dir.mkdir(parents=True, exist_ok=True)
         child_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
         self._env = child_env
+        services = list(services)
         try:
+            self._start_forks(services, child_env, log_dir)
             for service in services:
                 with self._lock:
                     if service.name in self._children:
@@ -232,18 +228,34 @@ class Supervisor:
             self.stop()
             raise
 
+    def _start_forks(self, services: list[Service], env: dict[str, str], log_dir: Path) -> None:
+        modules = modules_of([s.argv for s in services])
+        if self.fork_config is None or self._forks is not None or not modules:
+            return
+        try:
+            self._forks = ForkServer.start(self.fork_config, modules, env, log_dir / "forkserver.log")
+        except ForkServerError as err:
+            raise SupervisorError(str(err)) from None
+
     def _spawn(self, service: Service, env: dict[str, str], log_path: Path) -> _Child:
+        if self._forks is not None and self._forks.can_fork(service.argv):
+            try:
+                return self._register(_Child(service, self._forks.spawn(service.argv, log_path), log_path))
+            except ForkServerError as err:
+                raise SupervisorError(str(err)) from None
         log: IO[bytes] = log_path.open("ab")
         try:
             proc = subprocess.Popen(
                 list(service.argv), stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                env=env, start_new_session=True, close_fds=True, preexec_fn=functools.partial(_die_with_parent, os.getpid()),
+                env=env, start_new_session=True, close_fds=True, preexec_fn=functools.partial(die_with_parent, os.getpid()),
             )
         finally:
             log.close()
-        child = _Child(service, proc, log_path)
+        return self._register(_Child(service, proc, log_path))
+
+    def _register(self, child: _Child) -> _Child:
         with self._lock:
-            self._children[service.name] = child
+            self._children[child.service.name] = child
         return child
 
     def _wait_ready(self, child: _Child, ready_line: str, timeout_s: float) -> None:
@@ -384,6 +396,12 @@ class Supervisor:
     def _signal_group(child: _Child, sig: int) -> None:
         if child.proc.poll() is not None:
             return
+        if isinstance(child.proc, ForkedProcess):
+            try:
+                child.proc.signal_group(sig)
+            except ForkServerError:      # the server is gone: its children went with it
+                pass
+            return
         try:
             os.killpg(child.proc.pid, sig)
         except (ProcessLookupError, PermissionError):
@@ -408,6 +426,9 @@ class Supervisor:
             self._signal_group(child, signal.SIGKILL)
         for child in children:
             child.proc.wait()
+        if self._forks is not None:
+            self._forks.close()
+            self._forks = None
 
     def __enter__(self) -> Supervisor:
         return self
