@@ -33,6 +33,7 @@ def test_a_killed_launcher_takes_every_child_with_it(tmp_path):
     try:
         wait_for_slots(tmp_path, 3)
         pids = run_pids(tmp_path, p)
+        assert "forkserver" in pids                    # the services' parent: it dies first
         os.kill(p.pid, signal.SIGKILL)                 # no clean-up code runs in the launcher
         p.wait(timeout=10)
         deadline = time.monotonic() + 10
