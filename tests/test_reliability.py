@@ -2,7 +2,7 @@
 the launcher killed with SIGKILL, a process paused longer than Zenoh's default lease, an --out
 that already holds a run, run-time faults on the radio (forced loss, command loss, latency)
 and malformed fault commands. Every process signalled here is one this test started (its PID
-from the launcher's processes.json, checked to be the launcher's child)."""
+from the launcher's processes.json, checked to be the launcher's or its fork server's child)."""
 from __future__ import annotations
 
 import json

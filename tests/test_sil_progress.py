@@ -166,9 +166,10 @@ def test_the_cc_reports_the_flight_when_the_count_changes(capsys):
     assert report(FLIGHT_PROGRESS_S * 4 + FLIGHT_REPORT_S + 0.01, final=True) == [(2, 2, "UAV_A 1 ...")]
 
 
-@pytest.mark.parametrize("argv,shown", [([], True), (["--json"], False)])
+@pytest.mark.parametrize("argv,shown,fork", [([], True, True), (["--json"], False, True),
+                                             (["--no-fork"], True, False)])
 def test_scc_sil_asks_for_the_line_unless_json_and_always_for_the_figure(monkeypatch, tmp_path,
-                                                                          argv, shown):
+                                                                          argv, shown, fork):
     got = {}
 
     def run_sil(*_a, **kw):
@@ -177,4 +178,4 @@ def test_scc_sil_asks_for_the_line_unless_json_and_always_for_the_figure(monkeyp
     monkeypatch.setattr(launch, "run_sil", run_sil)
     monkeypatch.setattr(cli, "print_summary", lambda m: None)
     assert cli.main(["sil", "configs/paper.yaml", "--out", str(tmp_path), *argv]) == 0
-    assert (got["progress"], got["figure"]) == (shown, True)
+    assert (got["progress"], got["figure"], got["fork"]) == (shown, True, fork)
