@@ -10,8 +10,8 @@ Measures, on one core (the process pins itself to one CPU and limits BLAS/OpenMP
     scc/slot.py called slot by slot, with the JIT disabled (NUMBA_DISABLE_JIT=1 in a
     subprocess); median of 3 runs of --baseline-slots slots. Its metrics are checked to equal
     the compiled engine's for the same slots;
-(c) peak memory (getrusage ru_maxrss) of a fresh process running 10^5 and 10^6 slots without
-    traces, to show that memory does not grow with the number of slots.
+(c) peak memory (VmHWM: the process's own peak resident set) of a fresh process running 10^5 and
+    10^6 slots without traces, to show that memory does not grow with the number of slots.
 
 By default numba compiles into a fresh cache directory, so the numbers are those of the current
 sources (numba's cache is not invalidated when a called function in another file changes);
@@ -74,16 +74,29 @@ def _child(mode: str, slots: int, repeats: int) -> None:
         assert numba.config.DISABLE_JIT and not hasattr(slot.cc_plan, "py_func"), "JIT is on"
         out = _timed_runs(slots, repeats, warmup_slots=min(slots, 50))
     else:  # memory
-        import resource
         from scc import engine
         sc = _scenario()
         engine.run(sc, slots=100, scheme=SCHEME)             # load the compiled code
-        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        before = _peak_rss_kib()
         t = time.perf_counter()
         engine.run(sc, slots=slots, scheme=SCHEME)
         out = {"slots": slots, "seconds": time.perf_counter() - t, "maxrss_before_kib": before,
-               "maxrss_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}
+               "maxrss_kib": _peak_rss_kib()}
     print(json.dumps(out))
+
+
+def _peak_rss_kib() -> int:
+    """This process's own peak resident set (KiB): VmHWM of /proc/self/status. Not
+    getrusage's ru_maxrss: Linux carries that over exec from the process that forked us, so a
+    child of this benchmark (which compiled with LLVM, ~490 MiB) reported the parent's peak."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    import resource
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 
 
 def _run_child(mode: str, slots: int, repeats: int, extra_env: dict | None = None) -> dict:
@@ -173,7 +186,7 @@ def main() -> None:
     print(f"| {'speed-up engine / baseline':46} | {'':>9} | {'':>8} | "
           f"{eng_rate / base_rate:>8,.0f}x |")
     print()
-    print(f"| {'peak memory (fresh process, no traces)':46} | {'slots':>9} | {'maxrss':>10} |")
+    print(f"| {'peak memory (fresh process, no traces)':46} | {'slots':>9} | {'peak RSS':>10} |")
     print(f"|{'-' * 48}|{'-' * 10}:|{'-' * 11}:|")
     for m in mem:
         print(f"| {'engine.run':46} | {m['slots']:>9,} | {m['maxrss_kib'] / 1024:>6.1f} MiB |")
