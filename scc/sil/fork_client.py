@@ -109,7 +109,11 @@ class ForkServer:
         os.close(req_r)
         os.close(rep_w)
         server = cls(proc, req_w, rep_r, list(modules), Path(log_path))
-        server._await_ready(timeout_s)
+        try:
+            server._await_ready(timeout_s)
+        except BaseException:            # not ready, or interrupted (Ctrl-C) while it loads
+            server.close()
+            raise
         return server
 
     def _await_ready(self, timeout_s: float) -> None:
@@ -118,7 +122,6 @@ class ForkServer:
             while self.ready is None and not self.dead and time.monotonic() < deadline:
                 self._cond.wait(0.1)
         if self.ready is None:
-            self.close()
             raise ForkServerError(self._why("did not start" if not self.dead else "exited before it was ready"))
 
     def _why(self, what: str) -> str:
