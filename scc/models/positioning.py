@@ -56,24 +56,20 @@ def serving_weight(s, j):
 
 @numba.njit(**_INLINE)
 def event_sum(base, c_cl, c_ol, p_cl):
-    """E{MSE} = sum over the 2^n events g of P_g MSE_g (eq. 37-39).
+    """E{MSE} = sum over the 2^n events g of P_g MSE_g (eq. 37-39), in closed form.
 
     Event g is a bit pattern (bit j set = the j-th serving UAV_A is closed loop); its MSE is
-    base + sum_j c_j with c_j = c_cl[j] or c_ol[j] (eq. 35-36), its probability eq. (39).
+    base + sum_j c_j with c_j = c_cl[j] or c_ol[j] (eq. 35-36), its probability the product of
+    p_cl[j] or 1 - p_cl[j] (eq. 39). MSE_g is one term per UAV_A added to base and the P_g sum
+    to one, so by linearity of expectation the 2^n-term sum is exactly
+
+        base + sum_j (p_cl[j] c_cl[j] + (1 - p_cl[j]) c_ol[j]),
+
+    n terms instead of n 2^n (tests/test_slot_kernels sums the 2^n events of eq. 39 itself).
     """
-    n = c_cl.shape[0]
-    total = 0.0
-    for g in range(1 << n):
-        prob = 1.0
-        mse = base
-        for j in range(n):
-            if (g >> j) & 1:
-                prob *= p_cl[j]
-                mse += c_cl[j]
-            else:
-                prob *= 1.0 - p_cl[j]
-                mse += c_ol[j]
-        total += prob * mse
+    total = base
+    for j in range(c_cl.shape[0]):
+        total += p_cl[j] * c_cl[j] + (1.0 - p_cl[j]) * c_ol[j]
     return total
 
 
