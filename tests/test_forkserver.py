@@ -8,6 +8,7 @@ import os
 import signal
 import sys
 import time
+
 import pytest
 
 from scc.sil.supervisor import ChildDied, Service, Supervisor, SupervisorError

@@ -27,7 +27,11 @@ SIGKILL by their lifeline)."""
 
 
 class ForkServerError(RuntimeError):
-    """The fork server did not start, or died; the message says why and where its log is."""
+    """The fork server did not start, or died: `what` happened, `log_path` is its log."""
+
+    def __init__(self, what: str, log_path: Path) -> None:
+        self.what, self.log_path = what, log_path
+        super().__init__(f"sil: the fork server {what} (see {log_path})")
 
 
 @dataclass
@@ -58,17 +62,17 @@ class ForkedProcess:
         self._done.set()
 
 
-def forkable(argv: Sequence[str], modules: Sequence[str]) -> bool:
-    """Is `argv` ``python -m MODULE ...`` of this interpreter, with MODULE one of `modules`?"""
-    return len(argv) >= 3 and argv[0] == sys.executable and argv[1] == "-m" and argv[2] in modules
+def module_of(argv: Sequence[str]) -> str | None:
+    """MODULE if `argv` is ``python -m MODULE ...`` of this interpreter, else None."""
+    return argv[2] if len(argv) >= 3 and argv[0] == sys.executable and argv[1] == "-m" else None
 
 
 def modules_of(argvs: Sequence[Sequence[str]]) -> list[str]:
     """The modules of the ``python -m MODULE`` command lines of this interpreter, in order."""
     found: list[str] = []
-    for argv in argvs:
-        if len(argv) >= 3 and argv[0] == sys.executable and argv[1] == "-m" and argv[2] not in found:
-            found.append(argv[2])
+    for module in map(module_of, argvs):
+        if module is not None and module not in found:
+            found.append(module)
     return found
 
 
@@ -122,15 +126,8 @@ class ForkServer:
             while self.ready is None and not self.dead and time.monotonic() < deadline:
                 self._cond.wait(0.1)
         if self.ready is None:
-            raise ForkServerError(self._why("did not start" if not self.dead else "exited before it was ready"))
-
-    def _why(self, what: str) -> str:
-        try:
-            lines = [ln for ln in self.log_path.read_text(errors="replace").splitlines() if ln.strip()]
-        except OSError:
-            lines = []
-        last = f": {lines[-1].strip()}" if lines else ""
-        return f"sil: the fork server {what} (see {self.log_path}){last}"
+            raise ForkServerError("did not start" if not self.dead else "exited before it was ready",
+                                  self.log_path)
 
     def _read(self) -> None:
         for line in self._replies:
@@ -160,10 +157,10 @@ class ForkServer:
             while data:
                 data = data[os.write(self._requests, data):]
         except (BrokenPipeError, OSError) as err:
-            raise ForkServerError(self._why(f"cannot be reached ({err})")) from None
+            raise ForkServerError(f"cannot be reached ({err})", self.log_path) from None
 
     def can_fork(self, argv: Sequence[str]) -> bool:
-        return not self.dead and forkable(argv, self.modules)
+        return not self.dead and module_of(argv) in self.modules
 
     def spawn(self, argv: Sequence[str], log_path: Path) -> ForkedProcess:
         """Fork the service `argv` (``python -m MODULE ...``), logging to `log_path`."""
@@ -178,7 +175,7 @@ class ForkServer:
                 self._cond.wait(0.5)
             msg = self._spawned.pop(ident, None)
             if msg is None:
-                raise ForkServerError(self._why("died"))
+                raise ForkServerError("died", self.log_path)
             if "failed" in msg:
                 raise OSError(f"{' '.join(argv)}: {msg['error']}")
             child = ForkedProcess(msg["pid"], self)

@@ -143,6 +143,12 @@ def _tail(path: Path, n: int = TAIL_LINES, max_bytes: int = 65536) -> tuple[str,
     return tuple(ln for ln in lines if ln.strip())[-n:]
 
 
+def _fork_failure(err: ForkServerError) -> SupervisorError:
+    """The fork server's failure in one line, with the last line of its log."""
+    last = _tail(err.log_path, 1)
+    return SupervisorError(f"{err}: {last[0]}" if last else str(err))
+
+
 @dataclass
 class _Child:
     service: Service
@@ -235,14 +241,14 @@ class Supervisor:
         try:
             self._forks = ForkServer.start(self.fork_config, modules, env, log_dir / "forkserver.log")
         except ForkServerError as err:
-            raise SupervisorError(str(err)) from None
+            raise _fork_failure(err) from None
 
     def _spawn(self, service: Service, env: dict[str, str], log_path: Path) -> _Child:
         if self._forks is not None and self._forks.can_fork(service.argv):
             try:
                 return self._register(_Child(service, self._forks.spawn(service.argv, log_path), log_path))
             except ForkServerError as err:
-                raise SupervisorError(str(err)) from None
+                raise _fork_failure(err) from None
         log: IO[bytes] = log_path.open("ab")
         try:
             proc = subprocess.Popen(
