@@ -1,16 +1,17 @@
 """The floor of a lockstep slot: what the mandated parts alone cost, with no model and no autopilot.
 
     python bench/bench_lockstep_floor.py [--vehicles 8] [--setpoints 10] [--slots 2000]
-                                         [--no-mavlink]
+                                         [--no-mavlink] [--peers]
 
 Starts the lockstep SIL's process graph with nothing inside it: the project's Zenoh router
-(``python -m link_emulator.router``), a CC, a radio, one process per vehicle and an evaluator,
-each a separate OS process on the project's :class:`scc.bus.session.Bus`. Per slot they exchange
-the fewest messages a lockstep slot of that graph can: the CC sends the slot's datagrams to the
-radio as one message, the radio hands each vehicle its share as one message, each vehicle
-answers once (the radio and the evaluator both receive it), the radio returns the answers as one
-message and the evaluator reports once; the CC starts the next slot when it has both (19 puts and
-27 deliveries per slot; a real lockstep slot of ``configs/paper.yaml`` makes about 42 and 50).
+(``python -m link_emulator.router``; ``--peers``: Zenoh peers in a full mesh on loopback, no
+router), a CC, a radio, one process per vehicle and an evaluator, each a separate OS process on
+the project's :class:`scc.bus.session.Bus`. Per slot they exchange the fewest messages a
+lockstep slot of that graph can: the CC sends the slot's datagrams to the radio as one message,
+the radio hands each vehicle its share as one message, each vehicle answers the radio once, the
+radio returns the answers as one message (to the CC and the evaluator) and the evaluator reports
+once; the CC starts the next slot when it has both (19 puts and 20 deliveries per slot; a real
+lockstep slot of ``configs/paper.yaml`` makes about 42 puts and 50 deliveries).
 
 With MAVLink (the default) the datagrams are real signed frames packed and parsed by pymavlink
 through the project's stack (``scc.mavlink``): per vehicle and slot the CC's HEARTBEAT and
@@ -52,9 +53,22 @@ def _unpack(data: bytes) -> list[bytes]:
     return out
 
 
-def _bus(port: int):
-    from scc.bus.session import Bus, ZenohEndpoint
-    return Bus.connect(ZenohEndpoint(connect=(f"tcp/127.0.0.1:{port}",)))
+def _bus(spec: str):
+    """``"PORT"``: a client of the router on PORT; ``"LISTEN:C1,C2,..."``: a peer listening on
+    LISTEN and connected to the peers on C1, C2, ... (the full mesh is made of these)."""
+    import json
+
+    import zenoh
+
+    from scc.bus.session import Bus, ZenohEndpoint, _base_config
+    if ":" not in spec:
+        return Bus.connect(ZenohEndpoint(connect=(f"tcp/127.0.0.1:{spec}",)))
+    listen, _, connect = spec.partition(":")
+    cfg = _base_config("peer")
+    cfg.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{listen}"]))
+    cfg.insert_json5("connect/endpoints",
+                     json.dumps([f"tcp/127.0.0.1:{c}" for c in connect.split(",") if c]))
+    return Bus(zenoh.open(cfg))
 
 
 def _announce_until_go(bus, role: str, inbox) -> list:
@@ -82,7 +96,7 @@ class _Frames:
         return len(self.node.parse(datagram)) if self.mavlink else 1
 
 
-def role_cc(port: int, n: int, setpoints: int, slots: int, warm: int, mavlink: bool) -> None:
+def role_cc(port: str, n: int, setpoints: int, slots: int, warm: int, mavlink: bool) -> None:
     from scc.mavlink import heartbeat, ids, setpoints as sp
     bus = _bus(port)
     ready = bus.subscribe_queue(f"{_KEY}/ready/*")
@@ -123,7 +137,7 @@ def role_cc(port: int, n: int, setpoints: int, slots: int, warm: int, mavlink: b
     bus.close()
 
 
-def role_radio(port: int, n: int) -> None:
+def role_radio(port: str, n: int) -> None:
     bus = _bus(port)
     inbox = bus.subscribe_queue(f"{_KEY}/steps")
     bus.subscribe_queue(f"{_KEY}/up/*", inbox)
@@ -146,7 +160,7 @@ def role_radio(port: int, n: int) -> None:
                 answers.clear()
 
 
-def role_vehicle(port: int, j: int, mavlink: bool) -> None:
+def role_vehicle(port: str, j: int, mavlink: bool) -> None:
     from scc.mavlink import heartbeat, ids
     bus = _bus(port)
     inbox = bus.subscribe_queue(f"{_KEY}/uav/{j}")
@@ -167,20 +181,15 @@ def role_vehicle(port: int, j: int, mavlink: bool) -> None:
         bus.put(f"{_KEY}/up/{j}", msg.payload[:_SLOT.size] + reply)
 
 
-def role_evaluator(port: int, n: int) -> None:
+def role_evaluator(port: str, n: int) -> None:
     bus = _bus(port)
-    inbox = bus.subscribe_queue(f"{_KEY}/up/*")
+    inbox = bus.subscribe_queue(f"{_KEY}/replies")
     bus.subscribe_queue(f"{_KEY}/steps", inbox)      # only to know the run has started
     pending = _announce_until_go(bus, "evaluator", inbox)
-    seen = 0
     while True:
         msg = pending.pop() if pending else inbox.get()
-        if msg.key.endswith("steps"):
-            continue
-        seen += 1
-        if seen == n:
+        if msg.key.endswith("replies"):
             bus.put(f"{_KEY}/eval", msg.payload[:_SLOT.size] + bytes(64))
-            seen = 0
 
 
 def _cpu(pid: int) -> float:
@@ -196,7 +205,9 @@ def main() -> None:
     ap.add_argument("--warm", type=int, default=200)
     ap.add_argument("--no-mavlink", action="store_true")
     ap.add_argument("--role", help=argparse.SUPPRESS)
-    ap.add_argument("--port", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--peers", action="store_true",
+                    help="Zenoh peers in a full mesh on loopback instead of clients of a router")
+    ap.add_argument("--port", help=argparse.SUPPRESS)
     ap.add_argument("--uav", type=int, help=argparse.SUPPRESS)
     a = ap.parse_args()
     mavlink = not a.no_mavlink
@@ -215,23 +226,27 @@ def main() -> None:
 
 def run(a: argparse.Namespace, mavlink: bool) -> None:
     from scc.sil.launch import free_port
-    port = free_port()
-    me = [sys.executable, os.path.abspath(__file__), "--port", str(port),
-          "--vehicles", str(a.vehicles), "--setpoints", str(a.setpoints)]
-    if not mavlink:
-        me.append("--no-mavlink")
-    router = subprocess.Popen([sys.executable, "-m", "link_emulator.router", "--listen",
-                               f"tcp/127.0.0.1:{port}"], stderr=subprocess.PIPE, text=True)
-    procs = {"router": router}
+    me = [sys.executable, os.path.abspath(__file__), "--vehicles", str(a.vehicles),
+          "--setpoints", str(a.setpoints)] + ([] if mavlink else ["--no-mavlink"])
+    roles = [("radio", ["--role", "radio"]), ("evaluator", ["--role", "evaluator"]),
+             *((f"uav {j}", ["--role", "uav", "--uav", str(j)]) for j in range(1, a.vehicles + 1)),
+             ("cc", ["--role", "cc", "--slots", str(a.slots), "--warm", str(a.warm)])]
+    procs: dict[str, subprocess.Popen] = {}
     try:
-        router.stderr.readline()                                   # the router's ready line
-        for name, extra in [("radio", ["--role", "radio"]), ("evaluator", ["--role", "evaluator"]),
-                            *((f"uav {j}", ["--role", "uav", "--uav", str(j)])
-                              for j in range(1, a.vehicles + 1))]:
-            procs[name] = subprocess.Popen(me + extra)
-        cc = subprocess.Popen(me + ["--role", "cc", "--slots", str(a.slots), "--warm", str(a.warm)],
-                              stdout=subprocess.PIPE, text=True)
-        procs["cc"] = cc
+        if a.peers:                                # each peer connects to those started before it
+            ports = [str(free_port()) for _ in roles]
+            specs = [f"{ports[i]}:{','.join(ports[:i])}" for i in range(len(roles))]
+        else:
+            port = str(free_port())
+            router = subprocess.Popen([sys.executable, "-m", "link_emulator.router", "--listen",
+                                       f"tcp/127.0.0.1:{port}"], stderr=subprocess.PIPE, text=True)
+            procs["router"] = router
+            router.stderr.readline()                                   # the router's ready line
+            specs = [port] * len(roles)
+        for (name, extra), spec in zip(roles, specs):
+            out = subprocess.PIPE if name == "cc" else None
+            procs[name] = subprocess.Popen(me + extra + ["--port", spec], stdout=out, text=True)
+        cc = procs["cc"]
         cc.stdout.readline()
         t0, c0 = time.perf_counter(), {k: _cpu(p.pid) for k, p in procs.items()}
         cc.stdout.readline()
@@ -248,7 +263,7 @@ def run(a: argparse.Namespace, mavlink: bool) -> None:
             except subprocess.TimeoutExpired:
                 p.kill()
     per = {k: (c1[k] - c0[k]) * 1e3 / a.slots for k in procs}
-    what = "signed MAVLink" if mavlink else "bytes, no MAVLink"
+    what = ("signed MAVLink" if mavlink else "bytes, no MAVLink") + (", peers" if a.peers else "")
     print(f"lockstep floor: {a.vehicles} vehicles, {a.setpoints} setpoints per vehicle and slot "
           f"({what}): {a.slots / (t1 - t0):.1f} slots/s, load average {os.getloadavg()[0]:.1f}")
     for k, v in per.items():
