@@ -96,7 +96,8 @@ class _Frames:
         return len(self.node.parse(datagram)) if self.mavlink else 1
 
 
-def role_cc(port: str, n: int, setpoints: int, slots: int, warm: int, mavlink: bool) -> None:
+def role_cc(port: str, n: int, setpoints: int, rounds: int, slots: int, warm: int,
+            mavlink: bool) -> None:
     from scc.mavlink import heartbeat, ids, setpoints as sp
     bus = _bus(port)
     ready = bus.subscribe_queue(f"{_KEY}/ready/*")
@@ -110,28 +111,28 @@ def role_cc(port: str, n: int, setpoints: int, slots: int, warm: int, mavlink: b
     for slot in range(warm + slots):
         if slot == warm:
             print("mark", flush=True)
-        share = []
-        for j, link in enumerate(links, start=1):
-            grams = []
-            if mavlink:
-                heartbeat.send_gcs_heartbeat(link.node.mav)
-                grams.append(link.node.take_bytes())
-                for k in range(setpoints):
-                    sp.send_accel_target(link.node.mav, j, slot * 1000 + k * 100, 0.1, -0.2)
-                    grams.append(link.node.take_bytes())
-            else:
-                grams = [bytes(21)] + [bytes(65)] * setpoints
-            share.append(_pack(grams))
-        bus.put(f"{_KEY}/steps", _SLOT.pack(slot) + _pack(share))
-        got = 0
-        while got < 2:
-            msg = inbox.get()
-            got += 1
-            if msg.key.endswith("replies"):
-                for link, gram in zip(links, _unpack(msg.payload[_SLOT.size:])):
-                    frames += link.parse(gram)
+        for r in range(rounds):
+            share = []
+            for j, link in enumerate(links, start=1):
+                grams = []
+                if r == 0:                                   # the HEARTBEAT in the first round
+                    if mavlink:
+                        heartbeat.send_gcs_heartbeat(link.node.mav)
+                    grams.append(link.node.take_bytes() if mavlink else bytes(21))
+                if r == rounds - 1:                          # the setpoints in the last
+                    for k in range(setpoints):
+                        if mavlink:
+                            sp.send_accel_target(link.node.mav, j, slot * 1000 + k * 100, 0.1, -0.2)
+                        grams.append(link.node.take_bytes() if mavlink else bytes(65))
+                share.append(_pack(grams))
+            bus.put(f"{_KEY}/steps", _SLOT.pack(slot * rounds + r) + _pack(share))
+            for _ in range(2 if r == 0 else 1):             # the answers (and the evaluator's)
+                msg = inbox.get()
+                if msg.key.endswith("replies"):
+                    for link, gram in zip(links, _unpack(msg.payload[_SLOT.size:])):
+                        frames += link.parse(gram)
     print("mark", flush=True)
-    expected = (2 if mavlink else 1) * n * (warm + slots)     # HEARTBEAT + LOCAL_POSITION_NED
+    expected = (2 if mavlink else rounds) * n * (warm + slots)  # HEARTBEAT + LOCAL_POSITION_NED
     if frames != expected:
         raise SystemExit(f"cc: {frames} good frames back, expected {expected}")
     bus.close()
@@ -160,7 +161,7 @@ def role_radio(port: str, n: int) -> None:
                 answers.clear()
 
 
-def role_vehicle(port: str, j: int, mavlink: bool) -> None:
+def role_vehicle(port: str, j: int, rounds: int, mavlink: bool) -> None:
     from scc.mavlink import heartbeat, ids
     bus = _bus(port)
     inbox = bus.subscribe_queue(f"{_KEY}/uav/{j}")
@@ -168,27 +169,30 @@ def role_vehicle(port: str, j: int, mavlink: bool) -> None:
     link = _Frames(j, ids.AUTOPILOT_COMPONENT_ID, mavlink)
     while True:
         msg = pending.pop() if pending else inbox.get()
-        (slot,) = _SLOT.unpack_from(msg.payload, 0)
+        (seq,) = _SLOT.unpack_from(msg.payload, 0)
+        slot, r = divmod(seq, rounds)
         good = sum(link.parse(g) for g in _unpack(msg.payload[_SLOT.size:]))
-        if mavlink:
-            heartbeat.send_heartbeat(link.node.mav, 217, 4, 4, autopilot=3)
-            link.node.mav.local_position_ned_send(slot * 1000, 1.0, 2.0, -30.0, 0.1, 0.2, 0.0)
+        if mavlink:                         # the position in the first round, the HEARTBEAT in the last
+            if r == 0:
+                link.node.mav.local_position_ned_send(slot * 1000, 1.0, 2.0, -30.0, 0.1, 0.2, 0.0)
+            if r == rounds - 1:
+                heartbeat.send_heartbeat(link.node.mav, 217, 4, 4, autopilot=3)
             reply = link.node.take_bytes()
         else:
-            reply = bytes(21 + 28 + 2 * 25)
+            reply = bytes((21 + 28 + 2 * 25) // rounds)
         if good < 1:
             raise SystemExit(f"uav {j}: nothing good in slot {slot}")
         bus.put(f"{_KEY}/up/{j}", msg.payload[:_SLOT.size] + reply)
 
 
-def role_evaluator(port: str, n: int) -> None:
+def role_evaluator(port: str, rounds: int) -> None:
     bus = _bus(port)
     inbox = bus.subscribe_queue(f"{_KEY}/replies")
     bus.subscribe_queue(f"{_KEY}/steps", inbox)      # only to know the run has started
     pending = _announce_until_go(bus, "evaluator", inbox)
     while True:
         msg = pending.pop() if pending else inbox.get()
-        if msg.key.endswith("replies"):
+        if msg.key.endswith("replies") and _SLOT.unpack_from(msg.payload, 0)[0] % rounds == 0:
             bus.put(f"{_KEY}/eval", msg.payload[:_SLOT.size] + bytes(64))
 
 
@@ -203,6 +207,9 @@ def main() -> None:
     ap.add_argument("--setpoints", type=int, default=10, help="per vehicle and slot")
     ap.add_argument("--slots", type=int, default=2000)
     ap.add_argument("--warm", type=int, default=200)
+    ap.add_argument("--rounds", type=int, default=1, choices=(1, 2),
+                    help="bus rounds per slot (a real lockstep slot makes 2: the tick with the "
+                         "sensing requests, then the rest of the slot)")
     ap.add_argument("--no-mavlink", action="store_true")
     ap.add_argument("--role", help=argparse.SUPPRESS)
     ap.add_argument("--peers", action="store_true",
@@ -212,13 +219,13 @@ def main() -> None:
     a = ap.parse_args()
     mavlink = not a.no_mavlink
     if a.role == "cc":
-        return role_cc(a.port, a.vehicles, a.setpoints, a.slots, a.warm, mavlink)
+        return role_cc(a.port, a.vehicles, a.setpoints, a.rounds, a.slots, a.warm, mavlink)
     if a.role == "radio":
         return role_radio(a.port, a.vehicles)
     if a.role == "uav":
-        return role_vehicle(a.port, a.uav, mavlink)
+        return role_vehicle(a.port, a.uav, a.rounds, mavlink)
     if a.role == "evaluator":
-        return role_evaluator(a.port, a.vehicles)
+        return role_evaluator(a.port, a.rounds)
     if a.vehicles < 1 or a.setpoints < 0 or a.slots < 1 or a.warm < 0:
         raise SystemExit("bench_lockstep_floor: --vehicles, --slots >= 1; --setpoints, --warm >= 0")
     run(a, mavlink)
@@ -227,7 +234,7 @@ def main() -> None:
 def run(a: argparse.Namespace, mavlink: bool) -> None:
     from scc.sil.launch import free_port
     me = [sys.executable, os.path.abspath(__file__), "--vehicles", str(a.vehicles),
-          "--setpoints", str(a.setpoints)] + ([] if mavlink else ["--no-mavlink"])
+          "--setpoints", str(a.setpoints), "--rounds", str(a.rounds)] + ([] if mavlink else ["--no-mavlink"])
     roles = [("radio", ["--role", "radio"]), ("evaluator", ["--role", "evaluator"]),
              *((f"uav {j}", ["--role", "uav", "--uav", str(j)]) for j in range(1, a.vehicles + 1)),
              ("cc", ["--role", "cc", "--slots", str(a.slots), "--warm", str(a.warm)])]
@@ -264,7 +271,8 @@ def run(a: argparse.Namespace, mavlink: bool) -> None:
                 p.kill()
     per = {k: (c1[k] - c0[k]) * 1e3 / a.slots for k in procs}
     what = ("signed MAVLink" if mavlink else "bytes, no MAVLink") + (", peers" if a.peers else "")
-    print(f"lockstep floor: {a.vehicles} vehicles, {a.setpoints} setpoints per vehicle and slot "
+    print(f"lockstep floor: {a.vehicles} vehicles, {a.setpoints} setpoints per vehicle and slot, "
+          f"{a.rounds} round{'s' if a.rounds > 1 else ''} per slot "
           f"({what}): {a.slots / (t1 - t0):.1f} slots/s, load average {os.getloadavg()[0]:.1f}")
     for k, v in per.items():
         print(f"  {k:<12} {v:6.2f} ms CPU/slot")
