@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import queue
 import random
 import struct
 import subprocess
@@ -77,7 +78,7 @@ def _announce_until_go(bus, role: str, inbox) -> list:
         bus.put(f"{_KEY}/ready/{role}", role)
         try:
             return [inbox.get(timeout=0.2)]
-        except Exception:  # queue.Empty
+        except queue.Empty:
             continue
 
 
@@ -106,7 +107,10 @@ def role_cc(port: str, n: int, setpoints: int, rounds: int, slots: int, warm: in
     links = [_Frames(ids.CC_SYSTEM_ID, ids.CC_COMPONENT_ID, mavlink) for _ in range(n)]
     roles = {"radio", "evaluator", *(f"uav{j}" for j in range(1, n + 1))}
     while roles:
-        roles.discard(ready.get().payload.decode())
+        try:
+            roles.discard(ready.get(timeout=60.0).payload.decode())
+        except queue.Empty:
+            raise SystemExit(f"cc: {', '.join(sorted(roles))} not subscribed after 60 s")
     frames = 0
     for slot in range(warm + slots):
         if slot == warm:
@@ -127,7 +131,10 @@ def role_cc(port: str, n: int, setpoints: int, rounds: int, slots: int, warm: in
                 share.append(_pack(grams))
             bus.put(f"{_KEY}/steps", _SLOT.pack(slot * rounds + r) + _pack(share))
             for _ in range(2 if r == 0 else 1):             # the answers (and the evaluator's)
-                msg = inbox.get()
+                try:
+                    msg = inbox.get(timeout=30.0)
+                except queue.Empty:
+                    raise SystemExit(f"cc: no answer in slot {slot} for 30 s (a process died?)")
                 if msg.key.endswith("replies"):
                     for link, gram in zip(links, _unpack(msg.payload[_SLOT.size:])):
                         frames += link.parse(gram)
