@@ -52,7 +52,9 @@ def test_a_vehicle_left_out_of_control_is_lost_and_the_run_exits_3(tmp_path):
     secrets = write_secrets(cfg, router, tmp_path / "secrets")
     fault_at(router, secrets, 2, {"block_commands": {"uav": 6, "slots": 1000}})
     out = tmp_path / "run"
-    p = subprocess.run([sys.executable, "-m", "scc.cli", "sil", str(cfg), "--slots", "20",
+    # 30 slots: the failsafe 3 s after the block, the loss 4 s out of control later, with room
+    # for the operator's command landing a few slots after it saw slot 2
+    p = subprocess.run([sys.executable, "-m", "scc.cli", "sil", str(cfg), "--slots", "30",
                         "--out", str(out), "--json", "--secrets", secrets,
                         "--set", f"sil.router_listen={router}", "--set", "sil.vehicle_lost_s=4"],
                        cwd=ROOT, capture_output=True, text=True, timeout=300)

@@ -11,6 +11,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -239,6 +240,30 @@ def test_wait_for_router_without_router_raises_clear_error() -> None:
         Bus.connect(ZenohEndpoint((locator,)), timeout_s=0)
 
 
+def test_a_client_started_before_its_router_joins_it_soon_after_it_listens() -> None:
+    """An operator or a tool may start before the run's router. Zenoh's own backoff tries at
+    0, 1, 3 and 7 s: a router listening at about 1.5 s was joined only at 3 s (and one at 3.5 s
+    only at 7 s), after a short lockstep run was over."""
+    locator = f"tcp/127.0.0.1:{free_port()}"
+    joined: list[float] = []
+
+    def join() -> None:
+        with Bus.connect(ZenohEndpoint((locator,)), timeout_s=20):
+            joined.append(time.monotonic())
+    client = threading.Thread(target=join, daemon=True)
+    client.start()
+    time.sleep(1.2)
+    r = Router(locator)
+    try:
+        r.ready_line()
+        listening = time.monotonic()
+        client.join(timeout=20)
+    finally:
+        r.stop()
+    assert joined, "the client never joined"
+    assert joined[0] - listening < 1.0, f"joined {joined[0] - listening:.2f} s after the router listened"
+
+
 def test_router_exits_cleanly_on_sigint_and_sigterm() -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):
         r = Router(f"tcp/127.0.0.1:{free_port()}")
@@ -262,6 +287,7 @@ def test_configs_stay_on_loopback() -> None:
     assert c.get_json("scouting/gossip/enabled") == "false"
     assert json.loads(c.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7447"]
     assert json.loads(c.get_json("listen/endpoints")) == []
+    assert json.loads(c.get_json("connect/retry"))["period_max_ms"] <= 250   # see the test above
     r = router_config(("tcp/127.0.0.1:7447",))
     assert r.get_json("mode") == '"router"'
     assert r.get_json("scouting/multicast/enabled") == "false"

@@ -65,6 +65,12 @@ silently; the launcher's configs set 3 x the lockstep timeout (at least 10 s).""
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
 """How long :func:`open_session` keeps retrying a router that is not up yet."""
 
+CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 250, "period_increase_factor": 1.5}
+"""How often :func:`open_session` tries a router that is not up yet. Zenoh's own backoff (1 s,
+then 2 and 4 s) left a client that started before its router (an operator, a tool attaching to
+a run) unconnected up to 4 s after the router listened, longer than a short lockstep run lasts;
+on loopback a try every 250 ms at most costs nothing."""
+
 
 @dataclass(frozen=True)
 class ZenohEndpoint:
@@ -134,6 +140,7 @@ def client_config(endpoint: ZenohEndpoint, timeout_s: float = DEFAULT_CONNECT_TI
     cfg = _base_config(endpoint.mode, endpoint.config_file)
     cfg.insert_json5("connect/endpoints", json.dumps(list(endpoint.connect)))
     cfg.insert_json5("connect/timeout_ms", str(max(0, int(timeout_s * 1000))))
+    cfg.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
     cfg.insert_json5("listen/endpoints", "[]")
     return cfg
 
