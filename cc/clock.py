@@ -25,7 +25,8 @@ Sim time, as every node computes it: tick (slot t, sub-tick s) is
 Lockstep messages per slot (what the lockstep rate is made of): tick (t, 0), whose channel
 state the radio has already sent after the previous slot's end; the allocation and the sensing
 requests, waiting for the radio's end of the slot (the one round trip a slot waits for); then
-one :class:`~scc.bus.lockstep.SlotSteps` with u, the HEARTBEAT polls and the ``subs - 1``
+one :class:`~scc.bus.lockstep.SlotSteps` with u, the HEARTBEAT polls of external autopilots
+(the project's vehicles send theirs on sim time unasked) and the ``subs - 1``
 sub-ticks (t, 1..subs-1) each with its round of setpoints, which the radio hands each vehicle
 as one message (with a bridged endpoint: a tick and a setpoint round per sub-tick instead).
 Every slot ends with its records written and the checkpoint replaced

@@ -1,6 +1,6 @@
 """What the CC asks of its fleet over the links outside the slot round: the telemetry it wants
 when the vehicles connect and from slot 0 on, the flight phase's and the mission watch's steps,
-lockstep's per-slot HEARTBEAT poll and the flight phase's refresh, the hold at the mission's
+lockstep's per-slot HEARTBEAT poll of external autopilots and the flight phase's refresh, the hold at the mission's
 end, and the flight phase's progress line. The fleet's state is :mod:`cc.fleet`'s, the frames
 :mod:`cc.flight_plan`'s; here is when they are sent and what is awaited."""
 from __future__ import annotations
@@ -45,7 +45,7 @@ class FleetCommands:
 
     def __init__(self, links: VehicleLinks, fleet: Fleet, clock: SilClock, sil: Sil, bus: Bus) -> None:
         self.links, self.fleet, self.clock, self.sil, self.bus = links, fleet, clock, sil, bus
-        self.external_autopilots = [v.uav for v in sil.vehicles if v.mavlink and v.clock == "wall"]
+        self.external_autopilots = {v.uav for v in sil.vehicles if v.mavlink and v.clock == "wall"}
         self.unanswered: dict[int, float] = {}   # flight phase: since when (wall) a vehicle is silent
         self.last_report = clock.wall()
         self.reported_ready: int | None = None   # ready vehicles in the last flight report
@@ -124,12 +124,15 @@ class FleetCommands:
                                 self.bus)
 
     def poll_heartbeats(self) -> None:
-        """Lockstep: ask every vehicle for its HEARTBEAT each slot, so the mission watch sees a
-        mode change within a slot of sim time however fast the run goes (housekeeping HEARTBEATs
-        come on the wall clock)."""
+        """Lockstep, each slot: ask every external autopilot for its HEARTBEAT, so the mission
+        watch sees a mode change within a slot of sim time however fast the run goes (their
+        HEARTBEATs come on their own clock). The project's vehicles send theirs on sim time in
+        lockstep, with each slot tick (``uav_sim.vehicle.SimVehicle.sim_heartbeat``): they are
+        not asked."""
         with self.links.bundle():
             for j, view in self.fleet.views.items():
-                self.links.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
+                if j in self.external_autopilots:
+                    self.links.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
                 if view.phase not in (Phase.READY, Phase.REENGAGING, Phase.CONNECTING):
                     # flying the phase again (a restarted vehicle): where it is, for the next step
                     self.links.send(j, request_message(view, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))

@@ -123,6 +123,26 @@ def test_failsafe_runs_on_the_sil_clock_not_the_wall_clock(paper_world, cc):
     assert len(texts) == 1 and texts[0].severity == M.MAV_SEVERITY_CRITICAL
 
 
+def heartbeat_modes(frames: list[bytes]) -> list[str]:
+    return [mavutil.mode_string_v10(m) for f in frames for m in receiver().feed(f)
+            if m.get_type() == "HEARTBEAT"]
+
+
+def test_lockstep_heartbeat_is_one_per_second_of_sim_time_and_none_while_down(paper_world, cc):
+    v = ready(paper_world, cc)
+    v.poll(BOOT + 0.5)                       # the wall-clock HEARTBEAT of boot is out of the way
+    assert heartbeat_modes(v.sim_heartbeat(0.0)) == ["GUIDED"]
+    assert v.sim_heartbeat(0.0) == [] and v.sim_heartbeat(0.5) == []     # once a second only
+    beats = [t for t in (1.0, 1.5, 2.0, 2.5, 3.0) if heartbeat_modes(v.sim_heartbeat(t))]
+    assert beats == [1.0, 2.0, 3.0]          # the slot ticks 1 s apart, none between
+    # prelude + t dt: a whole second apart up to rounding, still due
+    assert heartbeat_modes(v.sim_heartbeat(24.3)) and heartbeat_modes(v.sim_heartbeat(25.3 - 1e-12))
+    v.shut_down()
+    assert v.sim_heartbeat(30.0) == []       # an autopilot that is down says nothing
+    v.boot(BOOT + 40.0, sim_s=40.0)
+    assert heartbeat_modes(v.sim_heartbeat(40.0)) == ["STABILIZE"]   # booted, in its boot mode
+
+
 def test_failsafe_takes_effect_at_the_timeout_inside_the_slot(paper_world, cc):
     v = ready(paper_world, cc)
     v.autopilot.params.set_key("failsafe_timeout_s", 2.5)

@@ -136,6 +136,8 @@ class VehicleHost:
         if (tick.sub == 0 or tick.final) and tick.slot >= 0:   # slot < 0: the flight phase
             moved = tick.slot > v.slot
             self.links[j].send(v.tick(tick.slot, sim_s))
+            if not self.opts.realtime:                  # lockstep: its HEARTBEAT on sim time
+                self.links[j].send(v.sim_heartbeat(sim_s))
             if moved:
                 bus.put(k.truth(j), protocol.Truth(v.slot, v.x).encode())
                 self.payloads[j].measure(v.slot, v.x)

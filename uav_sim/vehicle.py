@@ -9,7 +9,8 @@ Clocks
     noise; from its first tick on its physics and its autopilot's failsafe timers run only on
     the SIL clock (:meth:`SimVehicle.tick`), and from slot 0 on it follows the paper's hovering
     model, noise included, whatever its height (the batch engine has no ground): one draw of
-    ``scc.streams.process_noise(seed, uav)`` per slot, as ``scc/engine.py`` draws it.
+    ``scc.streams.process_noise(seed, uav)`` per slot, as ``scc/engine.py`` draws it. In
+    lockstep its 1 Hz HEARTBEAT also runs on that clock (:meth:`SimVehicle.sim_heartbeat`).
 
 Bit-exactness
     A slot that ran on one held acceleration target u moves the truth with
@@ -19,6 +20,7 @@ Bit-exactness
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -34,9 +36,11 @@ from scc.world import World
 from .autopilot import Autopilot, AutopilotSetup
 from .flight import SUBSTEP_S, FlightModel, Guidance
 from .guidance import motors_off
-from .telemetry import VehicleState
+from .telemetry import HEARTBEAT_S, VehicleState
 
 M = mavlink2
+SIM_BEAT_TOLERANCE_S = 1e-9
+"""Sim times a HEARTBEAT_S apart may differ by rounding (slot ticks at prelude + t Δt)."""
 
 
 def default_sysid(uav: int) -> int:
@@ -108,6 +112,7 @@ class SimVehicle:
         self._noise_next = wall + self._slot_s   # free run: next slot boundary for noise
         self._guidance = self.autopilot.guidance
         self._down = False                       # the autopilot is down (a reboot's window)
+        self._next_sim_beat = -math.inf          # lockstep: the next HEARTBEAT on sim time
         self._log: list[tuple[float, Guidance]] = []   # changes not in the autopilot's log
         self._earlier_counters: dict[str, int] = {}    # of the autopilot before its reboots
         self.autopilot.take_guidance_log()
@@ -213,6 +218,18 @@ class SimVehicle:
         else:
             self._sim_s = max(self._sim_s, sim_s)
         return [] if self._down else self.autopilot.poll(self._sim_s, self._wall)
+
+    def sim_heartbeat(self, sim_s: float) -> list[bytes]:
+        """Lockstep, at a slot tick at sim time ``sim_s``: the autopilot's 1 Hz HEARTBEAT on its
+        own clock, which in lockstep is the SIL's (a lockstepped SITL's scheduler runs on sim
+        time too), with the first slot tick at least HEARTBEAT_S after the last one (every
+        slot when Δt >= 1 s), so the CC's watch sees each slot's mode and state without asking.
+        Its wall-clock HEARTBEAT goes on as well. Nothing while the autopilot is down."""
+        if self._down or sim_s < self._next_sim_beat - SIM_BEAT_TOLERANCE_S:
+            return []
+        self._next_sim_beat = sim_s + HEARTBEAT_S
+        self.autopilot.send_heartbeat()
+        return self.autopilot.poll(self._sim_s, self._wall)
 
     def awaits_setpoint(self, t: int, sub: int = 0) -> bool:
         """Lockstep: armed in GUIDED/OFFBOARD and the acceleration target the CC sent before

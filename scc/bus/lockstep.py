@@ -32,7 +32,8 @@ MAX_SUB = 10**6
 class SlotSteps:
     """Lockstep: the rest of slot ``slot`` in sim time in one message from the CC to the radio.
 
-    Step 0 holds the datagrams the CC sends when the slot closes (u, the HEARTBEAT requests);
+    Step 0 holds the datagrams the CC sends when the slot closes (u, the HEARTBEAT requests to
+    external autopilots);
     step ``s`` >= 1 is the tick ``(slot, s)`` followed by the datagrams of that sub-slot (the
     setpoints streamed at ``command_rate_hz`` in sim time), each step a :class:`LinkBundle`'s
     entries. It replaces ``subs - 1`` ticks and ``subs + 1`` bundles: the radio judges every
