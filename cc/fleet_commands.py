@@ -127,8 +127,8 @@ class FleetCommands:
         """Lockstep, each slot: ask every external autopilot for its HEARTBEAT, so the mission
         watch sees a mode change within a slot of sim time however fast the run goes (their
         HEARTBEATs come on their own clock). The project's vehicles send theirs on sim time in
-        lockstep, with each slot tick (``uav_sim.vehicle.SimVehicle.sim_heartbeat``): they are
-        not asked."""
+        lockstep, once a slot in their answer to its steps
+        (``uav_sim.vehicle.SimVehicle.sim_heartbeat``): they are not asked."""
         with self.links.bundle():
             for j, view in self.fleet.views.items():
                 if j in self.external_autopilots:

@@ -12,7 +12,6 @@ import json
 import pytest
 from pymavlink import mavutil
 
-from scc.bus import protocol
 from scc.config import load_scenario, scenario_to_dict
 from scc.sil.launch import SilError, free_port, run_sil
 from tests.conftest import CONFIGS, GROUPED, grouped_config
@@ -81,8 +80,8 @@ def test_gcs_mode_in_the_mission_is_a_takeover_the_cc_re_engages(tmp_path):
     v2 = per["2"]
     assert v2["takeovers"] == 1 and v2["failsafes"] == 0 and v2["reengagements"] == 1, v2
     assert v2["phase"] == "ready" and v2["losses"] == 0
-    # out of control from the first HEARTBEAT in LOITER (one each slot tick and one at once
-    # on the mode change; one may come in a slot late) to the first in GUIDED again, each
+    # out of control from the first HEARTBEAT in LOITER (one each slot and one at once on the
+    # mode change; one may come in a slot late) to the first in GUIDED again, each
     # noticed by the watch at the next slot's start: on the mission clock, the events' time base
     [[start, end]] = v2["out_of_control"]
     beats = heartbeats(tmp_path / "run" / "cc.tlog", 2)
@@ -93,7 +92,7 @@ def test_gcs_mode_in_the_mission_is_a_takeover_the_cc_re_engages(tmp_path):
     assert guided <= end <= guided + 1.1, (end, beats)
     assert v2["out_of_control_s"] == pytest.approx(end - start, abs=1e-3)
     assert others_untouched(per, 2)
-    # the watch saw it all in the vehicles' own HEARTBEATs on sim time, one per slot tick:
+    # the watch saw it all in the vehicles' own HEARTBEATs on sim time, one per slot:
     # the CC asks none of them (it asks only external autopilots)
     assert heartbeat_requests(tmp_path / "run" / "cc.tlog") == 0
     assert len([t for t, _ in beats if t is not None]) >= 12
@@ -106,15 +105,13 @@ def test_an_autopilot_reboot_is_a_heartbeat_gap_of_its_window_then_the_cc_flies_
                                         "autopilot_reboot": {"uav": 5}}])
     m = run(tmp_path, cfg, sc, slots=35)
     beats = heartbeats(tmp_path / "run" / "cc.tlog", 5)
-    # a HEARTBEAT each slot tick (the vehicle's on sim time, labelled by the CC's last setpoint
-    # before it: one sub-slot earlier; one answered late leaves a gap of 2 s); the reboot's is
-    # its window: from the last before it to the first of the booted autopilot, in its boot
-    # mode (ArduCopter's STABILIZE), sent at the window's end and not before
-    sub = sc.dynamics.slot_s / protocol.subticks(sc.sil.command_rate_hz, sc.dynamics.slot_s)
+    # a HEARTBEAT each slot (the vehicle's on sim time, in its answer to the slot's steps; one
+    # that comes in a slot late leaves a gap of 2 s); the reboot's is its window: from the last
+    # before it to the first of the booted autopilot, in its boot mode (ArduCopter's STABILIZE)
     first = next(i for i, (t, mode) in enumerate(beats) if t > at and mode == "STABILIZE")
     gap = beats[first][0] - beats[first - 1][0]
     assert window - 1.0 <= gap <= window + 2.0, beats
-    assert beats[first - 1][1] == "GUIDED" and beats[first][0] >= at + window - sub - 1e-9, beats
+    assert beats[first - 1][1] == "GUIDED" and beats[first][0] >= at + window, beats
     assert max(b[0] - a[0] for a, b in zip(beats, beats[1:])) == gap
     v5 = m["sil"]["fleet"]["per_vehicle"]["5"]
     assert v5["takeovers"] + v5["failsafes"] == 1 and v5["reengagements"] == 1, v5

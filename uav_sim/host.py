@@ -136,15 +136,16 @@ class VehicleHost:
         if (tick.sub == 0 or tick.final) and tick.slot >= 0:   # slot < 0: the flight phase
             moved = tick.slot > v.slot
             self.links[j].send(v.tick(tick.slot, sim_s))
-            if not self.opts.realtime:                  # lockstep: its HEARTBEAT on sim time
-                self.links[j].send(v.sim_heartbeat(sim_s))
             if moved:
                 bus.put(k.truth(j), protocol.Truth(v.slot, v.x).encode())
                 self.payloads[j].measure(v.slot, v.x)
             self.payloads[j].publish_report(bus, k)
             self.links[j].send(events.after(time.monotonic()))
             return []
-        return v.tick(tick.slot, sim_s) + events.after(time.monotonic())
+        frames = v.tick(tick.slot, sim_s)
+        if tick.slot >= 0 and not self.opts.realtime:   # lockstep: its HEARTBEAT on sim time, in
+            frames += v.sim_heartbeat(sim_s)            # the one answer to the slot's steps
+        return frames + events.after(time.monotonic())
 
     def play_steps(self, j: int, data: bytes, where: str) -> None:
         """Lockstep: vehicle j's share of the rest of a slot (see lockstep.VehicleSteps), in

@@ -220,11 +220,12 @@ class SimVehicle:
         return [] if self._down else self.autopilot.poll(self._sim_s, self._wall)
 
     def sim_heartbeat(self, sim_s: float) -> list[bytes]:
-        """Lockstep, at a slot tick at sim time ``sim_s``: the autopilot's 1 Hz HEARTBEAT on its
-        own clock, which in lockstep is the SIL's (a lockstepped SITL's scheduler runs on sim
-        time too), with the first slot tick at least HEARTBEAT_S after the last one (every
-        slot when Δt >= 1 s), so the CC's watch sees each slot's mode and state without asking.
-        Its wall-clock HEARTBEAT goes on as well. Nothing while the autopilot is down."""
+        """Lockstep, at a sub-slot tick at sim time ``sim_s``: the autopilot's 1 Hz HEARTBEAT on
+        its own clock, which in lockstep is the SIL's (a lockstepped SITL's scheduler runs on
+        sim time too), with the first sub-slot tick at least HEARTBEAT_S after the last one
+        (tick (t, 1) of every slot when Δt = 1 s), so the CC's watch sees each slot's mode and
+        state without asking; it rides the vehicle's one answer to the slot's steps. Its
+        wall-clock HEARTBEAT goes on as well. Nothing while the autopilot is down."""
         if self._down or sim_s < self._next_sim_beat - SIM_BEAT_TOLERANCE_S:
             return []
         self._next_sim_beat = sim_s + HEARTBEAT_S
