@@ -12,8 +12,9 @@ share of one core that 500 vehicles would need, and the RSS added per vehicle (t
 and ``ru_maxrss``).
 
 ``--lockstep`` instead plays what a lockstep SIL slot asks of one vehicle on ``configs/paper.yaml``
-(``sil.command_rate_hz`` sub-slots): the slot's tick, a signed HEARTBEAT request, then each
-sub-tick followed by its signed acceleration target, and reports the best of ``--repeat`` runs as
+(``sil.command_rate_hz`` sub-slots): the slot's tick, then each sub-tick (with the vehicle's
+HEARTBEAT on sim time when due, as ``uav_sim.host`` sends it) followed by its signed acceleration
+target, and reports the best of ``--repeat`` runs as
 ``lockstep vehicle N us CPU per vehicle-slot`` (the vehicle's side of ``bench/bench_sil.py``
 without the processes, the bus and the radio).
 """
@@ -25,8 +26,6 @@ import time
 import tracemalloc
 
 import numpy as np
-
-from pymavlink.dialects.v20 import ardupilotmega as M
 
 from scc import flavours
 from scc.bus import protocol
@@ -100,18 +99,16 @@ def lockstep(world: World, flavour: str, n: int, seconds: int) -> float:
         v.sign_with(key)
     engage(vehicles, cc, flavour)
     subs = protocol.subticks(world.scenario.sil.command_rate_hz, world.scenario.dynamics.slot_s)
-    heartbeat = M.MAVLINK_MSG_ID_HEARTBEAT
-    frames = [[(sent(cc, commands.send_command_long, v.sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, heartbeat),
-                [sent(cc, setpoints.send_accel_target, v.sysid, v.slot_ms(t), 0.1, -0.1)
-                 for _ in range(1, subs)]) for v in vehicles] for t in range(1, seconds + 1)]
+    frames = [[[sent(cc, setpoints.send_accel_target, v.sysid, v.slot_ms(t), 0.1, -0.1)
+                for _ in range(1, subs)] for v in vehicles] for t in range(1, seconds + 1)]
     cpu0 = time.process_time()                      # the CC's packing above is not counted
     for t, slot in enumerate(frames, start=1):
         wall = t * LOCKSTEP_WALL_S
-        for v, (request, targets) in zip(vehicles, slot):
+        for v, targets in zip(vehicles, slot):
             v.tick(t, float(t))
-            v.handle(request, wall)
             for sub, target in enumerate(targets, start=1):
                 v.tick(t, t + sub / subs)
+                v.sim_heartbeat(t + sub / subs)
                 v.handle(target, wall)
     return time.process_time() - cpu0
 
