@@ -33,9 +33,9 @@ import struct
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
+from cpu_sil import cpu_s          # bench/: a process's user + system CPU from /proc
+
 _LEN = struct.Struct("<I")
 _SLOT = struct.Struct("<q")
 _KEY = "floor"
@@ -203,11 +203,6 @@ def role_evaluator(port: str, rounds: int) -> None:
             bus.put(f"{_KEY}/eval", msg.payload[:_SLOT.size] + bytes(64))
 
 
-def _cpu(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) * TICK_S
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--vehicles", type=int, default=8)
@@ -262,9 +257,9 @@ def run(a: argparse.Namespace, mavlink: bool) -> None:
             procs[name] = subprocess.Popen(me + extra + ["--port", spec], stdout=out, text=True)
         cc = procs["cc"]
         cc.stdout.readline()
-        t0, c0 = time.perf_counter(), {k: _cpu(p.pid) for k, p in procs.items()}
+        t0, c0 = time.perf_counter(), {k: cpu_s(p.pid) for k, p in procs.items()}
         cc.stdout.readline()
-        t1, c1 = time.perf_counter(), {k: _cpu(p.pid) for k, p in procs.items()}
+        t1, c1 = time.perf_counter(), {k: cpu_s(p.pid) for k, p in procs.items()}
         if cc.wait(timeout=60) != 0:
             raise SystemExit("bench_lockstep_floor: the CC failed")
     finally:

@@ -1,7 +1,7 @@
 """What the CC asks of its fleet over the links outside the slot round: the telemetry it wants
 when the vehicles connect and from slot 0 on, the flight phase's and the mission watch's steps,
-lockstep's per-slot HEARTBEAT poll of external autopilots and the flight phase's refresh, the hold at the mission's
-end, and the flight phase's progress line. The fleet's state is :mod:`cc.fleet`'s, the frames
+lockstep's per-slot HEARTBEAT poll of external autopilots and the flight phase's refresh, the
+hold at the mission's end, and the flight phase's progress line. The fleet's state is :mod:`cc.fleet`'s, the frames
 :mod:`cc.flight_plan`'s; here is when they are sent and what is awaited."""
 from __future__ import annotations
 

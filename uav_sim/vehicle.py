@@ -230,7 +230,7 @@ class SimVehicle:
             return []
         self._next_sim_beat = sim_s + HEARTBEAT_S
         self.autopilot.send_heartbeat()
-        return self.autopilot.poll(self._sim_s, self._wall)
+        return self.autopilot.node.take()          # the tick's poll has just run
 
     def awaits_setpoint(self, t: int, sub: int = 0) -> bool:
         """Lockstep: armed in GUIDED/OFFBOARD and the acceleration target the CC sent before
